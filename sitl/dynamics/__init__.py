@@ -1,0 +1,1 @@
+"""Vehicle dynamics: the JSBSim quadrotor model generated from ``configs/vehicle/`` and its stepping."""
