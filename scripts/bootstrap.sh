@@ -39,9 +39,12 @@ stamp=.venv/.project-stamp
 want="$(sha256sum pyproject.toml | cut -d' ' -f1)"
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   echo "bootstrap: installing the project into .venv (first run takes a few minutes)"
-  .venv/bin/python -m pip install -q --upgrade pip
-  # torch first and pinned: its CPU build lies on disk; an unpinned resolve would fetch a CUDA build of GB.
-  .venv/bin/python -m pip install -q "torch==2.13.0"
-  .venv/bin/python -m pip install -q -e ".[dev]"
+  log=.venv/bootstrap.log
+  {
+    .venv/bin/python -m pip install --upgrade pip &&
+    # torch first and pinned: its CPU build lies on disk; an unpinned resolve would fetch a CUDA build of GB.
+    .venv/bin/python -m pip install "torch==2.13.0" &&
+    .venv/bin/python -m pip install -e ".[dev]"
+  } > "$log" 2>&1 || { tail -n 40 "$log" >&2; echo "bootstrap: pip install failed (full log: $log)" >&2; exit 1; }
   echo "$want" > "$stamp"
 fi
