@@ -1,0 +1,205 @@
+"""Quadrotor rigid-body dynamics on JSBSim: fixed-step stepping, state read-back in SI.
+
+Units are converted at exactly one boundary, :meth:`QuadDynamics._read` (JSBSim's ft, lbf, fps in; SI out) and
+the wind setter. Position is exact: JSBSim's ECEF position turned into NED about home by :mod:`sitl.geo`.
+Attitude comes from JSBSim's NED->body matrix ``Tl2b`` (no quaternion property exists).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from configs.vehicle import VehicleConfig
+from configs.world import Home
+from sitl.dynamics.loader import create_fdm, write_root
+from sitl.dynamics.model_xml import MOTOR_COUNT
+from sitl.geo import NedFrame, ecef_to_geodetic, normal_gravity_mps2
+
+FT_M = 0.3048
+LBF_N = 4.4482216152605
+
+
+@dataclass(frozen=True)
+class RigidBodyState:
+    """Truth state of the vehicle after a step.
+
+    ``pos_ned_m`` about home (home = ground at the home point), ``vel_ned_mps`` ground velocity,
+    ``q_wxyz`` body(FRD)->NED, ``euler_rad`` (roll, pitch, yaw) ZYX with yaw in (-pi, pi],
+    ``rates_frd_radps`` inertial body rates (what a gyro measures), ``specific_force_frd_mps2`` total
+    non-gravitational force / mass in body FRD (what an accelerometer measures; z = -g at rest),
+    ``alt_amsl_m`` height above the WGS84 ellipsoid, ``on_ground`` any foot touching,
+    ``motor_out_norm`` the lagged motor outputs 0..1.
+    """
+
+    t_s: float
+    pos_ned_m: np.ndarray
+    vel_ned_mps: np.ndarray
+    q_wxyz: np.ndarray
+    euler_rad: np.ndarray
+    rates_frd_radps: np.ndarray
+    specific_force_frd_mps2: np.ndarray
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+    on_ground: bool
+    motor_out_norm: np.ndarray
+
+
+def dcm_to_quat_wxyz(R: np.ndarray) -> np.ndarray:
+    """Rotation matrix (body->NED) -> unit quaternion [w, x, y, z] with w >= 0 (Shepperd's method)."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q = np.array([0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s])
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q = np.array([(R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s])
+    elif R[1, 1] > R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        q = np.array([(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s])
+    else:
+        s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        q = np.array([(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s])
+    if q[0] < 0.0:
+        q = -q
+    return q / np.linalg.norm(q)
+
+
+def wrap_pi(a: float) -> float:
+    """Angle wrapped to (-pi, pi]."""
+    w = math.fmod(a + math.pi, 2.0 * math.pi)
+    if w <= 0.0:
+        w += 2.0 * math.pi
+    return w - math.pi
+
+
+class QuadDynamics:
+    """One JSBSim quad-X, stepped at a fixed ``dt_s`` with four normalised motor commands (PX4 quad-X order).
+
+    The vehicle spawns at rest on its feet at home (CG at foot depth less the static sink above the ground), heading
+    ``home.yaw_deg``, held down (``forces/hold-down``) until :meth:`set_hold_down` (False) releases it.
+    """
+
+    def __init__(self, vehicle: VehicleConfig, home: Home, dt_s: float = 1.0 / 400.0) -> None:
+        if not (1e-4 <= dt_s <= 0.02):
+            raise ValueError(f"dt_s {dt_s!r} outside [1e-4, 0.02] s")
+        self.vehicle = vehicle
+        self.home = home
+        self.dt_s = float(dt_s)
+        self.ned = NedFrame(home.lat_deg, home.lon_deg, home.alt_amsl_m)
+        self._root = write_root(vehicle)
+        self._fdm = create_fdm(self._root, vehicle.name, self.dt_s)
+        pm = self._fdm.get_property_manager()
+        node = pm.get_node
+        self._n_cmd = [node(f"fcs/motor-cmd-norm[{i}]", False) for i in range(MOTOR_COUNT)]
+        self._n_out = [node(f"fcs/motor-out-norm[{i}]", False) for i in range(MOTOR_COUNT)]
+        self._n_ecef = [node(f"position/ecef-{a}-ft", False) for a in "xyz"]
+        self._n_vel = [node(f"velocities/v-{a}-fps", False) for a in ("north", "east", "down")]
+        self._n_rate = [node(f"velocities/{a}i-rad_sec", False) for a in "pqr"]
+        self._n_force = [node(f"forces/fb{a}-total-lbs", False) for a in "xyz"]
+        self._n_euler = [node(f"attitude/{a}-rad", False) for a in ("phi", "theta", "psi")]
+        self._n_wow = [node(f"contact/unit[{i}]/WOW", False) for i in range(len(vehicle.foot_pos_frd_m))]
+        self._n_wind = [node(f"atmosphere/wind-{a}-fps", False) for a in ("north", "east", "down")]
+        self._n_hold = node("forces/hold-down", False)
+        self._n_time = node("simulation/sim-time-sec", False)
+        for n, path in zip([*self._n_cmd, *self._n_ecef, *self._n_rate, *self._n_wind, self._n_hold],
+                           ["cmd"] * 4 + ["ecef"] * 3 + ["rates"] * 3 + ["wind"] * 3 + ["hold-down"]):
+            if n is None:
+                raise RuntimeError(f"JSBSim property for {path} missing in model {vehicle.name!r}")
+        self._propagate = self._fdm.get_propagate()
+        self._hold = True
+        self._wind_ned_mps = np.zeros(3)
+        self._apply_ic()
+        self._state = self._read()
+
+    # -- setup -----------------------------------------------------------------------------------------------
+    def _apply_ic(self) -> None:
+        f = self._fdm
+        g = normal_gravity_mps2(self.home.lat_deg, self.home.alt_amsl_m)
+        agl_m = self.vehicle.foot_depth_m - self.vehicle.static_sink_m(g)  # feet compressed by the static sink
+        f["ic/lat-geod-deg"] = self.home.lat_deg
+        f["ic/long-gc-deg"] = self.home.lon_deg
+        f["ic/terrain-elevation-ft"] = self.home.alt_amsl_m / FT_M
+        f["ic/h-agl-ft"] = agl_m / FT_M
+        f["ic/psi-true-deg"] = self.home.yaw_deg % 360.0
+        f["ic/phi-deg"] = 0.0
+        f["ic/theta-deg"] = 0.0
+        for k in ("ic/u-fps", "ic/v-fps", "ic/w-fps", "ic/p-rad_sec", "ic/q-rad_sec", "ic/r-rad_sec"):
+            f[k] = 0.0
+        if not f.run_ic():
+            raise RuntimeError("JSBSim run_ic() failed")
+        self._write_inputs(np.zeros(MOTOR_COUNT))
+
+    def _write_inputs(self, cmd: np.ndarray) -> None:
+        for n, c in zip(self._n_cmd, cmd):
+            n.set_double_value(float(c))
+        self._n_hold.set_double_value(1.0 if self._hold else 0.0)
+        for n, w in zip(self._n_wind, self._wind_ned_mps):
+            n.set_double_value(float(w) / FT_M)
+
+    # -- API -------------------------------------------------------------------------------------------------
+    def step(self, motor_cmd_norm: np.ndarray) -> RigidBodyState:
+        """Apply four motor commands (clipped to 0..1, NaN -> 0) for one ``dt_s`` and return the new state."""
+        cmd = np.asarray(motor_cmd_norm, dtype=float).reshape(-1)
+        if cmd.shape != (MOTOR_COUNT,):
+            raise ValueError(f"motor_cmd_norm must have {MOTOR_COUNT} values, got shape {cmd.shape}")
+        cmd = np.clip(np.nan_to_num(cmd, nan=0.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
+        for n, c in zip(self._n_cmd, cmd):
+            n.set_double_value(float(c))
+        if not self._fdm.run():
+            raise RuntimeError("JSBSim run() failed")
+        self._state = self._read()
+        return self._state
+
+    def state(self) -> RigidBodyState:
+        return self._state
+
+    def set_hold_down(self, hold: bool) -> None:
+        """Pin the vehicle to the ground (True, before arming) or release it (False)."""
+        self._hold = bool(hold)
+        self._n_hold.set_double_value(1.0 if self._hold else 0.0)
+
+    @property
+    def hold_down(self) -> bool:
+        return self._hold
+
+    def set_wind_ned(self, wind_ned_mps: np.ndarray) -> None:
+        """Steady wind in NED (m/s, the direction the air moves to)."""
+        w = np.asarray(wind_ned_mps, dtype=float).reshape(3)
+        if not np.all(np.isfinite(w)):
+            raise ValueError(f"wind must be finite, got {w}")
+        self._wind_ned_mps = w.copy()
+        for n, c in zip(self._n_wind, w):
+            n.set_double_value(float(c) / FT_M)
+
+    def reset(self) -> None:
+        """Back to the spawn state (t = 0, at rest on the feet, motors 0); keeps hold-down and wind settings."""
+        self._fdm.reset_to_initial_conditions(0)
+        self._write_inputs(np.zeros(MOTOR_COUNT))
+        self._state = self._read()
+
+    # -- the unit boundary -----------------------------------------------------------------------------------
+    def _read(self) -> RigidBodyState:
+        ecef_m = np.array([n.get_double_value() for n in self._n_ecef]) * FT_M
+        lat, lon, alt = ecef_to_geodetic(ecef_m)
+        R_n2b = np.asarray(self._propagate.get_Tl2b())
+        euler = np.array([n.get_double_value() for n in self._n_euler])
+        euler[2] = wrap_pi(euler[2])
+        return RigidBodyState(
+            t_s=self._n_time.get_double_value(),
+            pos_ned_m=self.ned.ecef_to_ned(ecef_m),
+            vel_ned_mps=np.array([n.get_double_value() for n in self._n_vel]) * FT_M,
+            q_wxyz=dcm_to_quat_wxyz(R_n2b.T),
+            euler_rad=euler,
+            rates_frd_radps=np.array([n.get_double_value() for n in self._n_rate]),
+            specific_force_frd_mps2=np.array([n.get_double_value() for n in self._n_force])
+            * (LBF_N / self.vehicle.mass_kg),
+            lat_deg=float(lat),
+            lon_deg=float(lon),
+            alt_amsl_m=float(alt),
+            on_ground=any(n.get_double_value() > 0.5 for n in self._n_wow),
+            motor_out_norm=np.array([n.get_double_value() for n in self._n_out]),
+        )
