@@ -1,0 +1,494 @@
+"""Commander: arming, flight modes, failsafes, geofence, land detector and auto-disarm (PX4 ``commander``).
+
+Personality-free core: modes are :class:`FlightMode`, settings come in SI units as :class:`CommanderSettings`
+(a personality builds them from its parameter table), results are MAVLink ``MAV_RESULT`` values. The MAVLink
+encoding of modes and commands lives in :mod:`sitl.autopilot.personality` implementations.
+
+Pure with respect to time: every call takes the simulator clock ``t_s``; no I/O. State changes are reported to an
+optional ``on_event(text)`` callback (one line each) and refusals are queued as status texts.
+
+Frames: local NED about home (m), heights above home are ``-pos_ned_m[2]``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from enum import Enum, IntEnum
+
+import numpy as np
+
+from sitl.autopilot.navigator import Navigator, NavPhase, NavSettings, yaw_from_q
+from sitl.autopilot.offboard import OffboardStream
+from sitl.autopilot.types import AttitudeSetpoint, EstimatedState, Setpoint, TrajectorySetpoint
+
+
+class FlightMode(Enum):
+    """Flight modes of the core (PX4 names; a personality maps them to its own numbers)."""
+
+    MANUAL = "MANUAL"
+    ALTCTL = "ALTCTL"
+    POSCTL = "POSCTL"
+    STABILIZED = "STABILIZED"
+    ACRO = "ACRO"
+    OFFBOARD = "OFFBOARD"
+    AUTO_TAKEOFF = "AUTO.TAKEOFF"
+    AUTO_LOITER = "AUTO.LOITER"
+    AUTO_MISSION = "AUTO.MISSION"
+    AUTO_RTL = "AUTO.RTL"
+    AUTO_LAND = "AUTO.LAND"
+
+
+class LandedState(IntEnum):
+    """MAV_LANDED_STATE."""
+
+    UNDEFINED = 0
+    ON_GROUND = 1
+    IN_AIR = 2
+    TAKEOFF = 3
+    LANDING = 4
+
+
+class MavResult(IntEnum):
+    """MAV_RESULT."""
+
+    ACCEPTED = 0
+    TEMPORARILY_REJECTED = 1
+    DENIED = 2
+    UNSUPPORTED = 3
+    FAILED = 4
+    IN_PROGRESS = 5
+
+
+class FailsafeAction(Enum):
+    """What a failsafe does (each personality maps its parameter values onto these)."""
+
+    NONE = "none"
+    WARN = "warn"
+    HOLD = "hold"
+    POSCTL = "posctl"
+    ALTCTL = "altctl"
+    STABILIZED = "stabilized"
+    RETURN = "return"
+    LAND = "land"
+    TERMINATE = "terminate"
+    DISARM = "disarm"
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """Result of a request: MAV_RESULT and, for refusals, the text sent as STATUSTEXT."""
+
+    result: MavResult
+    text: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.result == MavResult.ACCEPTED
+
+
+ACCEPTED = Outcome(MavResult.ACCEPTED)
+
+# STATUSTEXT severities (MAV_SEVERITY)
+SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
+
+
+@dataclass(frozen=True)
+class Health:
+    """Sensor and estimator health as the arming checks and SYS_STATUS see it."""
+
+    gyro: bool = True
+    accel: bool = True
+    mag: bool = True
+    baro: bool = True
+    gps: bool = True  # 3D fix
+    local_position: bool = True
+    global_position: bool = True
+
+    @property
+    def all_ok(self) -> bool:
+        return all((self.gyro, self.accel, self.mag, self.baro, self.gps, self.local_position, self.global_position))
+
+
+@dataclass(frozen=True)
+class CommanderSettings:
+    """Commander figures in SI units (PX4 parameter in brackets)."""
+
+    nav: NavSettings = NavSettings()
+    offboard_loss_timeout_s: float = 1.0  # COM_OF_LOSS_T
+    offboard_loss_action: FailsafeAction = FailsafeAction.POSCTL  # COM_OBL_RC_ACT
+    offboard_stream_max_age_s: float = 0.5  # "fresh stream" for switching/arming: >= 2 Hz
+    geofence_action: FailsafeAction = FailsafeAction.HOLD  # GF_ACTION
+    geofence_max_hor_m: float = 0.0  # GF_MAX_HOR_DIST, 0 = off
+    geofence_max_ver_m: float = 0.0  # GF_MAX_VER_DIST, 0 = off
+    disarm_land_s: float = 2.0  # COM_DISARM_LAND, < 0 off
+    disarm_preflight_s: float = 10.0  # COM_DISARM_PRFLT, < 0 off
+    land_z_vel_max_mps: float = 0.25  # LNDMC_Z_VEL_MAX
+    land_xy_vel_max_mps: float = 1.5  # LNDMC_XY_VEL_MAX
+    land_trigger_s: float = 1.0  # LNDMC_TRIG_TIME
+    arm_without_gps: bool = False  # COM_ARM_WO_GPS
+    hover_thrust: float = 0.5  # MPC_THR_HOVER
+    manual_control: bool = False  # COM_RC_IN_MODE != 4: modes needing sticks are allowed
+
+
+_NEEDS_STICKS = {FlightMode.MANUAL, FlightMode.STABILIZED, FlightMode.ACRO}
+_UNSUPPORTED = {FlightMode.AUTO_MISSION}
+
+
+class LandDetector:
+    """Landed / in-air decision (PX4 ``land_detector``, multicopter), on the estimate and the thrust.
+
+    Landed: low vertical and horizontal speed, a descending or idle demand, and either low thrust (< 0.8 hover) or
+    a height within 0.3 m of the arming height, all held for ``trigger_s``. In air: 0.3 m above the arming height,
+    or climbing faster than 0.5 m/s.
+    """
+
+    def __init__(self) -> None:
+        self.landed = True
+        self.ground_z_m = 0.0
+        self._cand_since: float | None = None
+
+    def reset(self, est: EstimatedState) -> None:
+        self.landed = True
+        self.ground_z_m = float(est.pos_ned_m[2])
+        self._cand_since = None
+
+    def update(self, t_s: float, est: EstimatedState, thrust_norm: float, descending: bool,
+               s: CommanderSettings) -> bool:
+        z = float(est.pos_ned_m[2])
+        v = np.asarray(est.vel_ned_mps, float)
+        if self.landed:
+            if self.ground_z_m - z > 0.3 or v[2] < -0.5:
+                self.landed = False
+                self._cand_since = None
+            return self.landed
+        slow = abs(v[2]) < s.land_z_vel_max_mps and float(np.hypot(v[0], v[1])) < s.land_xy_vel_max_mps
+        low = thrust_norm < 0.8 * s.hover_thrust or (self.ground_z_m - z) < 0.3
+        if slow and descending and low:
+            if self._cand_since is None:
+                self._cand_since = t_s
+            if t_s - self._cand_since >= s.land_trigger_s:
+                self.landed = True
+                self.ground_z_m = z
+                self._cand_since = None
+        else:
+            self._cand_since = None
+        return self.landed
+
+
+class Commander:
+    """The autopilot's state machine. Call :meth:`update` every autopilot step; requests may come any time."""
+
+    def __init__(self, settings: CommanderSettings | None = None,
+                 on_event: Callable[[str], None] | None = None) -> None:
+        self.settings = settings or CommanderSettings()
+        self.nav = Navigator(self.settings.nav)
+        self.stream = OffboardStream()
+        self.land_detector = LandDetector()
+        self.armed = False
+        self.mode = FlightMode.AUTO_LOITER
+        self.landed_state = LandedState.ON_GROUND
+        self.failsafe: str | None = None
+        self.health = Health()
+        self.has_flown = False
+        self._on_event = on_event
+        self._texts: list[tuple[int, str]] = []
+        self._est: EstimatedState | None = None
+        self._t_s = 0.0
+        self._armed_t_s = 0.0
+        self._landed_t_s = 0.0
+        self._fence_breached = False
+        self._thrust = 0.0
+        self._last_sp: Setpoint | None = None
+
+    # --- configuration ------------------------------------------------------------------------------------
+    def apply_settings(self, settings: CommanderSettings) -> None:
+        self.settings = settings
+        self.nav.settings = settings.nav
+
+    # --- output towards the endpoint ----------------------------------------------------------------------
+    def pop_status_texts(self) -> list[tuple[int, str]]:
+        out, self._texts = self._texts, []
+        return out
+
+    def _text(self, severity: int, text: str) -> None:
+        self._texts.append((severity, text))
+
+    def _event(self, text: str) -> None:
+        if self._on_event is not None:
+            self._on_event(text)
+
+    def _refuse(self, result: MavResult, text: str) -> Outcome:
+        self._text(SEV_CRITICAL, text)
+        return Outcome(result, text)
+
+    @property
+    def in_air(self) -> bool:
+        return self.landed_state in (LandedState.IN_AIR, LandedState.TAKEOFF, LandedState.LANDING)
+
+    # --- requests -----------------------------------------------------------------------------------------
+    def arm(self, t_s: float, force: bool = False) -> Outcome:
+        """Arm after the pre-arm checks (``force`` skips them, PX4 21196)."""
+        if self.armed:
+            return ACCEPTED
+        if not force:
+            why = self.prearm_failure(t_s)
+            if why:
+                return self._refuse(MavResult.TEMPORARILY_REJECTED, f"Arming denied: {why}")
+        self.armed = True
+        self.has_flown = False
+        self._armed_t_s = t_s
+        self._landed_t_s = t_s
+        if self._est is not None:
+            self.land_detector.reset(self._est)
+            if self.mode in (FlightMode.AUTO_LOITER, FlightMode.POSCTL, FlightMode.ALTCTL):
+                self.nav.start_hold(self._est, at_ned_m=np.asarray(self._est.pos_ned_m, float).copy())
+        self._event(f"armed{' (forced)' if force else ''} in {self.mode.value}")
+        return ACCEPTED
+
+    def prearm_failure(self, t_s: float) -> str | None:
+        """Why arming is refused now, or ``None``."""
+        h = self.health
+        if self._est is None:
+            return "no estimate yet"
+        if not (h.gyro and h.accel):
+            return "inertial sensors not healthy"
+        if not h.baro:
+            return "barometer not healthy"
+        if not h.mag:
+            return "compass not healthy"
+        if not self.settings.arm_without_gps and not (h.gps and h.global_position):
+            return "no 3D GPS fix"
+        if not h.local_position:
+            return "no local position"
+        if self.in_air:
+            return "vehicle in air"
+        if self.mode in (FlightMode.AUTO_RTL, FlightMode.AUTO_LAND, FlightMode.AUTO_MISSION):
+            return f"mode {self.mode.value} not suitable for arming"
+        if self.mode == FlightMode.OFFBOARD and not self.stream.alive(t_s, self.settings.offboard_stream_max_age_s):
+            return "offboard setpoint stream missing"
+        if self.mode in _NEEDS_STICKS and not self.settings.manual_control:
+            return "no manual control input"
+        return None
+
+    def disarm(self, t_s: float, force: bool = False, reason: str = "") -> Outcome:
+        """Disarm; refused in air unless ``force`` (flight termination)."""
+        if not self.armed:
+            return ACCEPTED
+        if self.in_air and not force:
+            return self._refuse(MavResult.TEMPORARILY_REJECTED, "Disarming denied: not landed")
+        self.armed = False
+        self.landed_state = LandedState.ON_GROUND
+        self.land_detector.landed = True
+        why = reason or ("forced" if force else "")
+        self._event("disarmed" + (f" ({why})" if why else ""))
+        return ACCEPTED
+
+    def set_mode(self, t_s: float, mode: FlightMode, reason: str = "") -> Outcome:
+        """Switch flight mode (user request or failsafe)."""
+        if mode in _UNSUPPORTED:
+            return self._refuse(MavResult.UNSUPPORTED, f"Mode {mode.value} not supported")
+        if mode in _NEEDS_STICKS and not self.settings.manual_control and not reason:
+            return self._refuse(MavResult.TEMPORARILY_REJECTED, f"Switching to {mode.value} is currently not "
+                                "available: no manual control input")
+        if mode == FlightMode.OFFBOARD and not self.stream.alive(t_s, self.settings.offboard_stream_max_age_s):
+            return self._refuse(MavResult.TEMPORARILY_REJECTED,
+                                "Switching to Offboard is currently not available: no setpoint stream")
+        if mode == FlightMode.AUTO_TAKEOFF:
+            return self.takeoff(t_s)
+        if self._est is None:
+            return self._refuse(MavResult.TEMPORARILY_REJECTED, "No position estimate yet")
+        if not reason:
+            self.failsafe = None
+        self._enter(t_s, mode, reason)
+        return ACCEPTED
+
+    def takeoff(self, t_s: float, alt_m: float | None = None) -> Outcome:
+        """AUTO.TAKEOFF to ``alt_m`` above home (None: the takeoff altitude setting). Needs armed and landed."""
+        if not self.armed:
+            return self._refuse(MavResult.TEMPORARILY_REJECTED, "Takeoff denied: disarmed")
+        if self.in_air and self.landed_state != LandedState.TAKEOFF:
+            return self._refuse(MavResult.TEMPORARILY_REJECTED, "Takeoff denied: already in air")
+        if alt_m is not None and (not math.isfinite(alt_m) or not 0.5 <= alt_m <= 1000.0):
+            return self._refuse(MavResult.DENIED, f"Takeoff denied: altitude {alt_m!r} m out of range")
+        if self._est is None:
+            return self._refuse(MavResult.TEMPORARILY_REJECTED, "No position estimate yet")
+        self.failsafe = None
+        self.nav.start_takeoff(self._est, alt_m)
+        self._set_mode_value(FlightMode.AUTO_TAKEOFF, "")
+        return ACCEPTED
+
+    def land(self, t_s: float) -> Outcome:
+        return self.set_mode(t_s, FlightMode.AUTO_LAND)
+
+    def return_to_launch(self, t_s: float) -> Outcome:
+        return self.set_mode(t_s, FlightMode.AUTO_RTL)
+
+    def hold(self, t_s: float) -> Outcome:
+        return self.set_mode(t_s, FlightMode.AUTO_LOITER)
+
+    def terminate(self, t_s: float, reason: str = "flight termination") -> Outcome:
+        """Motors off now, in air or not."""
+        self._text(SEV_CRITICAL, f"Flight termination: {reason}")
+        return self.disarm(t_s, force=True, reason=reason)
+
+    def external_setpoint(self, t_s: float, setpoint: Setpoint) -> None:
+        """An accepted offboard setpoint: proof of life in any mode, applied only in OFFBOARD."""
+        self.stream.on_setpoint(t_s, setpoint)
+
+    # --- internals ----------------------------------------------------------------------------------------
+    def _set_mode_value(self, mode: FlightMode, reason: str) -> None:
+        if mode != self.mode:
+            old = self.mode
+            self.mode = mode
+            self._event(f"mode {old.value} -> {mode.value}" + (f" ({reason})" if reason else ""))
+
+    def _enter(self, t_s: float, mode: FlightMode, reason: str) -> None:
+        est = self._est
+        assert est is not None
+        if mode in (FlightMode.AUTO_LOITER, FlightMode.POSCTL, FlightMode.ALTCTL):
+            if mode != self.mode or self.nav.phase != NavPhase.HOLD:
+                self.nav.start_hold(est)
+        elif mode == FlightMode.AUTO_LAND:
+            if self.mode != FlightMode.AUTO_LAND:
+                self.nav.start_land(est)
+        elif mode == FlightMode.AUTO_RTL:
+            if self.mode != FlightMode.AUTO_RTL:
+                self.nav.start_rtl(est)
+        self._set_mode_value(mode, reason)
+
+    def _failsafe(self, t_s: float, what: str, action: FailsafeAction) -> None:
+        self.failsafe = what
+        self._text(SEV_CRITICAL, f"Failsafe: {what}, action {action.value}")
+        self._event(f"failsafe {what}: {action.value}")
+        reason = f"failsafe: {what}"
+        if action in (FailsafeAction.NONE, FailsafeAction.WARN):
+            return
+        if action in (FailsafeAction.TERMINATE, FailsafeAction.DISARM):
+            self.terminate(t_s, reason)
+            return
+        mode = {FailsafeAction.HOLD: FlightMode.AUTO_LOITER, FailsafeAction.POSCTL: FlightMode.POSCTL,
+                FailsafeAction.ALTCTL: FlightMode.ALTCTL, FailsafeAction.STABILIZED: FlightMode.STABILIZED,
+                FailsafeAction.RETURN: FlightMode.AUTO_RTL, FailsafeAction.LAND: FlightMode.AUTO_LAND}[action]
+        if not self.in_air and mode != FlightMode.AUTO_LAND:
+            mode = FlightMode.AUTO_LOITER
+        self._enter(t_s, mode, reason)
+
+    def _check_failsafes(self, t_s: float, est: EstimatedState) -> None:
+        s = self.settings
+        if self.mode == FlightMode.OFFBOARD and not self.stream.alive(t_s, s.offboard_loss_timeout_s):
+            self._failsafe(t_s, "offboard signal lost", s.offboard_loss_action)
+        if not (self.armed and self.in_air):
+            self._fence_breached = False
+            return
+        p = np.asarray(est.pos_ned_m, float)
+        hor, ver = float(np.hypot(p[0], p[1])), -float(p[2])
+        out = (s.geofence_max_hor_m > 0 and hor > s.geofence_max_hor_m) or \
+              (s.geofence_max_ver_m > 0 and ver > s.geofence_max_ver_m)
+        if out and not self._fence_breached:
+            self._fence_breached = True
+            self._failsafe(t_s, "geofence breached", s.geofence_action)
+        elif not out and self._fence_breached:
+            inside_h = s.geofence_max_hor_m <= 0 or hor < 0.95 * s.geofence_max_hor_m
+            inside_v = s.geofence_max_ver_m <= 0 or ver < 0.95 * s.geofence_max_ver_m
+            if inside_h and inside_v:
+                self._fence_breached = False
+
+    def _descending(self, sp: Setpoint | None, est: EstimatedState) -> bool:
+        """Does the current demand push down (or is it idle)? Used by the land detector."""
+        if sp is None:
+            return True
+        if self.mode == FlightMode.AUTO_LAND or (self.mode == FlightMode.AUTO_RTL and self.nav.phase == NavPhase.LAND):
+            return True
+        if isinstance(sp, TrajectorySetpoint):
+            z = float(est.pos_ned_m[2])
+            if math.isfinite(sp.pos_ned_m[2]):
+                return sp.pos_ned_m[2] > z - 0.05
+            if math.isfinite(sp.vel_ned_mps[2]):
+                return sp.vel_ned_mps[2] > 0.05
+            return False
+        return sp.thrust_norm < self.settings.hover_thrust
+
+    def update(self, t_s: float, est: EstimatedState, dt_s: float, health: Health | None = None,
+               thrust_norm: float | None = None) -> Setpoint | None:
+        """One autopilot step: failsafes, land detector, auto-disarm, then the setpoint (``None`` = motors off).
+
+        ``thrust_norm``: the collective thrust the controller produced last step (for the land detector).
+        """
+        self._t_s = t_s
+        self._est = est
+        if health is not None:
+            self.health = health
+        if thrust_norm is not None:
+            self._thrust = float(thrust_norm)
+        if not self.armed:
+            self.land_detector.reset(est)
+            self.landed_state = LandedState.ON_GROUND
+            self._fence_breached = False
+            if self.mode == FlightMode.OFFBOARD and not self.stream.alive(t_s, self.settings.offboard_loss_timeout_s):
+                self._set_mode_value(FlightMode.AUTO_LOITER, "offboard stream stopped while disarmed")
+                self.nav.start_hold(est)
+            self._last_sp = None
+            return None
+        self._check_failsafes(t_s, est)
+        if not self.armed:
+            return None
+        # landed state
+        landed = self.land_detector.update(t_s, est, self._thrust, self._descending(self._last_sp, est), self.settings)
+        prev = self.landed_state
+        if landed:
+            new = LandedState.ON_GROUND
+        elif self.mode == FlightMode.AUTO_TAKEOFF:
+            new = LandedState.TAKEOFF
+        elif self.mode == FlightMode.AUTO_LAND or (self.mode == FlightMode.AUTO_RTL and self.nav.phase == NavPhase.LAND):
+            new = LandedState.LANDING
+        else:
+            new = LandedState.IN_AIR
+        if new != prev:
+            self.landed_state = new
+            self._event(f"landed state {prev.name} -> {new.name}")
+            if new == LandedState.ON_GROUND:
+                self._landed_t_s = t_s
+            elif prev == LandedState.ON_GROUND:
+                self.has_flown = True
+        # auto-disarm
+        if self.landed_state == LandedState.ON_GROUND:
+            delay = self.settings.disarm_land_s if self.has_flown else self.settings.disarm_preflight_s
+            if delay >= 0 and t_s - self._landed_t_s >= delay and self.mode != FlightMode.AUTO_TAKEOFF:
+                self.disarm(t_s, reason="auto: landed" if self.has_flown else "auto: no takeoff")
+                self._last_sp = None
+                return None
+        sp = self._setpoint(t_s, est, dt_s)
+        self._last_sp = sp
+        return sp
+
+    def _setpoint(self, t_s: float, est: EstimatedState, dt_s: float) -> Setpoint | None:
+        on_ground = self.landed_state == LandedState.ON_GROUND
+        m = self.mode
+        if m == FlightMode.OFFBOARD:
+            return self.stream.setpoint
+        if m == FlightMode.AUTO_TAKEOFF:
+            sp = self.nav.update(est, dt_s)
+            if self.nav.takeoff_done:
+                self.nav.start_hold(est, at_ned_m=self.nav._target.copy())
+                self._set_mode_value(FlightMode.AUTO_LOITER, "takeoff complete")
+            return sp
+        if on_ground and m != FlightMode.AUTO_RTL:
+            self._hold_on_ground(est)
+            return None  # idle on the ground until a takeoff
+        if m == FlightMode.STABILIZED:
+            yaw = yaw_from_q(est.q_wxyz)
+            q = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+            return AttitudeSetpoint(q_wxyz=q, thrust_norm=self.settings.hover_thrust)
+        if m == FlightMode.ALTCTL:
+            sp = self.nav.update(est, dt_s)
+            nan = float("nan")
+            return replace(sp, pos_ned_m=np.array([nan, nan, sp.pos_ned_m[2]]), vel_ned_mps=np.array([0.0, 0.0, nan]))
+        if m == FlightMode.AUTO_RTL and on_ground:
+            return None
+        return self.nav.update(est, dt_s)
+
+    def _hold_on_ground(self, est: EstimatedState) -> None:
+        if self.nav.phase != NavPhase.HOLD:
+            self.nav.start_hold(est, at_ned_m=np.asarray(est.pos_ned_m, float).copy())
