@@ -1,0 +1,1 @@
+"""YOLO-style detector (paper eq. 1): model, loss, NMS, inference wrapper."""

@@ -1,0 +1,1 @@
+"""Dataset generation, training and evaluation of the detector and of ActivePerceptionNet."""

@@ -1,0 +1,96 @@
+"""Detector and ActivePerceptionNet configuration (``configs/detector/*.yaml``): architecture, inference
+thresholds, training hyper-parameters, augmentations and dataset generation. Defaults live in the YAML file."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from configs.loader import load_model
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class ModelCfg(_Strict):
+    reg_max: int = Field(8, ge=2, le=32, description="DFL bins per side")
+    widths: list[int] = Field(min_length=5, max_length=5)
+    depths: list[int] = Field(min_length=4, max_length=4)
+    neck_width: int = Field(ge=8, le=512)
+    head_width: int = Field(ge=8, le=512)
+
+
+class InferenceCfg(_Strict):
+    input_width: int = Field(320, ge=64, le=1280, multiple_of=32)
+    input_height: int = Field(256, ge=64, le=1280, multiple_of=32)
+    conf_thres: float = Field(0.25, gt=0.0, lt=1.0)
+    iou_thres: float = Field(0.5, gt=0.0, lt=1.0)
+    max_det: int = Field(50, ge=1, le=1000)
+    min_std: float = Field(2.0, ge=0.0, le=50.0, description="frames whose grey-level std is below this are blank")
+
+
+class AugmentCfg(_Strict):
+    hsv_h: float = Field(0.015, ge=0.0, le=0.5)
+    hsv_s: float = Field(0.5, ge=0.0, le=1.0)
+    hsv_v: float = Field(0.35, ge=0.0, le=1.0)
+    flip_lr: float = Field(0.5, ge=0.0, le=1.0)
+    scale: float = Field(0.35, ge=0.0, le=0.9, description="random zoom in [1-scale, 1+scale]")
+    translate: float = Field(0.1, ge=0.0, le=0.5)
+    blur: float = Field(0.1, ge=0.0, le=1.0, description="probability of a Gaussian blur")
+    noise: float = Field(0.2, ge=0.0, le=1.0, description="probability of Gaussian pixel noise")
+
+
+class TrainCfg(_Strict):
+    epochs: int = Field(40, ge=1, le=1000)
+    batch: int = Field(32, ge=1, le=512)
+    lr: float = Field(2e-3, gt=0.0, le=1.0)
+    weight_decay: float = Field(5e-4, ge=0.0, le=0.1)
+    warmup_epochs: float = Field(1.0, ge=0.0, le=20.0)
+    ema_decay: float = Field(0.999, ge=0.0, lt=1.0)
+    val_every: int = Field(5, ge=1, le=100)
+    box_gain: float = Field(7.5, ge=0.0)
+    cls_gain: float = Field(0.5, ge=0.0)
+    dfl_gain: float = Field(1.5, ge=0.0)
+    topk: int = Field(10, ge=1, le=64)
+    augment: AugmentCfg
+
+
+class DatasetCfg(_Strict):
+    split: list[float] = Field(min_length=3, max_length=3, description="train/val/test shares")
+    empty_share: float = Field(0.1, ge=0.0, le=0.5)
+    min_box_px: float = Field(4.0, ge=1.0, le=100.0, description="truth boxes smaller than this are dropped")
+    distance_min_m: float = Field(30.0, gt=0.0)
+    distance_max_m: float = Field(400.0, gt=0.0)
+
+    @model_validator(mode="after")
+    def _check(self) -> "DatasetCfg":
+        if abs(sum(self.split) - 1.0) > 1e-6 or min(self.split) <= 0:
+            raise ValueError("split must be three positive shares summing to 1")
+        if self.distance_max_m <= self.distance_min_m:
+            raise ValueError("distance_max_m must exceed distance_min_m")
+        return self
+
+
+class ApnetCfg(_Strict):
+    crop: int = Field(32, ge=8, le=256, description="input crop side (paper: 32)")
+    epochs: int = Field(60, ge=1, le=2000)
+    batch: int = Field(64, ge=1, le=4096)
+    lr: float = Field(1e-3, gt=0.0, le=1.0)
+    peak_prominence: float = Field(0.002, ge=0.0, le=1.0, description="minimum prominence of a confidence peak")
+    peak_min_separation_s: float = Field(0.3, ge=0.0, le=60.0)
+    min_peak_to_trough: float = Field(0.01, ge=0.0, le=1.0, description="below: confidence is not periodic")
+
+
+class DetectorConfig(_Strict):
+    classes: list[str] = Field(min_length=1, max_length=16)
+    weights: str = Field(description="weights file, relative to companion/perception/weights/ or absolute")
+    model: ModelCfg
+    inference: InferenceCfg
+    train: TrainCfg
+    dataset: DatasetCfg
+    apnet: ApnetCfg
+
+
+def load_detector_config(path: str = "default") -> DetectorConfig:
+    """Load ``configs/detector/<path>.yaml`` (or a file path)."""
+    return load_model(DetectorConfig, path, kind="detector")
