@@ -1,0 +1,178 @@
+"""The paper's geometry (section III.C): yaw to the target (eqs. 2-6), lambda and visual servoing (eqs. 9-11),
+depth from height (eq. 4 solved for x_c).
+
+Frames: world local NED (m), body FRD = camera frame (Remark 1), ``R`` maps body to world, ``q_wxyz`` body->NED.
+Pixels: ``u`` right, ``v`` down, principal point ``(cx, cy)``, focal length ``f`` (px).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def skew(w: np.ndarray) -> np.ndarray:
+    """``Omega = w^``: the 3x3 skew-symmetric matrix with ``skew(w) @ p == cross(w, p)`` (eq. 12)."""
+    x, y, z = (float(a) for a in np.asarray(w, dtype=float).reshape(3))
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def rotation_from_q_wxyz(q_wxyz: np.ndarray) -> np.ndarray:
+    """Unit quaternion ``[w, x, y, z]`` (body -> NED, normalised here) -> rotation matrix ``R`` (body -> NED)."""
+    q = np.asarray(q_wxyz, dtype=float).reshape(4)
+    n = float(np.linalg.norm(q))
+    if not math.isfinite(n) or n < 1e-12:
+        raise ValueError(f"quaternion must be finite and non-zero, got {q}")
+    w, x, y, z = q / n
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def rotation_from_euler_zyx(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.ndarray:
+    """ZYX Euler angles -> ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (body -> NED)."""
+    cr, sr = math.cos(roll_rad), math.sin(roll_rad)
+    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
+    cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
+    return np.array([
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ])
+
+
+def yaw_to_target(pos_ned_m: np.ndarray, target_ned_m: np.ndarray) -> float:
+    """Eq. (2): heading (rad, from north towards east) that faces the target from the vehicle; atan2 form."""
+    d = np.asarray(target_ned_m, dtype=float)[:2] - np.asarray(pos_ned_m, dtype=float)[:2]
+    return math.atan2(float(d[1]), float(d[0]))
+
+
+def camera_from_world(p_ned_m: np.ndarray, pos_ned_m: np.ndarray, R_body_to_ned: np.ndarray) -> np.ndarray:
+    """Eq. (3): world point(s) ``(..., 3)`` -> camera frame, ``x_c = R^T (p_w - pos_w)`` (m)."""
+    d = np.asarray(p_ned_m, dtype=float) - np.asarray(pos_ned_m, dtype=float)
+    return d @ np.asarray(R_body_to_ned, dtype=float)
+
+
+def world_from_camera(p_c_m: np.ndarray, pos_ned_m: np.ndarray, R_body_to_ned: np.ndarray) -> np.ndarray:
+    """Inverse of eq. (3): camera-frame point(s) ``(..., 3)`` -> world NED, ``p_w = pos_w + R x_c`` (m)."""
+    return np.asarray(p_c_m, dtype=float) @ np.asarray(R_body_to_ned, dtype=float).T + np.asarray(pos_ned_m, float)
+
+
+def lateral_from_pixel(u_px: float, x_c_m: float, cx_px: float, f_px: float) -> float:
+    """Eq. (5): ``y_c = (u - u0) x_c / f`` (m)."""
+    return (u_px - cx_px) * x_c_m / f_px
+
+
+def yaw_offset_from_pixel(u_px: float, cx_px: float, f_px: float) -> float:
+    """Eq. (6): yaw change (rad, positive = turn right/east of the current heading) that centres column ``u``.
+
+    At the calibrated pose (R = I, yaw 0) this is the desired yaw itself; in general add it to the current yaw.
+    """
+    return math.atan((u_px - cx_px) / f_px)
+
+
+def wrap_pi(angle_rad: float) -> float:
+    """Wrap an angle to [-pi, pi)."""
+    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def lambda_from_step(y_p_px: float, dz_des_m: float) -> float:
+    """Eq. (9): ``lambda = (y_p - v0) / dz_des`` given the pixel error and the altitude change that cancels it.
+
+    With a level camera ``lambda = f / x_c`` (px/m, positive): a point ``e`` px above the centre row is reached by
+    ``dz = e / lambda`` (NED, negative = climb). Here ``y_p_px`` is already the error ``y_p - v0``.
+    """
+    if abs(dz_des_m) < 1e-9:
+        raise ValueError("dz_des_m must be non-zero")
+    return y_p_px / dz_des_m
+
+
+def servo_setpoint_z(z_ned_m: float, y_p_px: float, cy_px: float, lam_px_per_m: float,
+                     max_step_m: float) -> float:
+    """Eq. (11): ``z_des = z_w + (y_p - v0) / lambda``, the step bounded to ``max_step_m`` (safety).
+
+    A non-finite or non-positive lambda, or a non-finite pixel, holds the current altitude.
+    """
+    if not (math.isfinite(lam_px_per_m) and lam_px_per_m > 0.0 and math.isfinite(y_p_px) and math.isfinite(z_ned_m)):
+        return z_ned_m
+    step = (y_p_px - cy_px) / lam_px_per_m
+    return z_ned_m + max(-max_step_m, min(max_step_m, step))
+
+
+class LambdaEstimator:
+    """Data-driven lambda, eqs. (9)-(10): stack consecutive differences of the predicted blade-tip row ``y_p`` and
+    of the altitude ``z_w`` (NED) while stepping vertically; ``lambda = -sum(dy dz) / sum(dz^2)`` (least squares,
+    px/m, positive). Converged once the estimate stops changing (``|d lambda| <= rel_tol * lambda``) for ``m``
+    consecutive non-zero altitude differences (eq. 10).
+    """
+
+    def __init__(self, m: int, rel_tol: float, min_dz_m: float) -> None:
+        self.m, self.rel_tol, self.min_dz_m = int(m), float(rel_tol), float(min_dz_m)
+        self.reset()
+
+    def reset(self) -> None:
+        self._last: tuple[float, float] | None = None
+        self._sxy = 0.0
+        self._sxx = 0.0
+        self.lam: float | None = None
+        self.n_steps = 0
+        self._still = 0
+
+    @property
+    def converged(self) -> bool:
+        return self.lam is not None and self._still >= self.m
+
+    def add(self, y_p_px: float, z_ned_m: float) -> float | None:
+        """Add one (tip row, altitude) sample; returns the current lambda (px/m) or None. NaN samples are ignored."""
+        if not (math.isfinite(y_p_px) and math.isfinite(z_ned_m)):
+            return self.lam
+        if self._last is None:
+            self._last = (y_p_px, z_ned_m)
+            return self.lam
+        dy, dz = y_p_px - self._last[0], z_ned_m - self._last[1]
+        if abs(dz) < self.min_dz_m:  # a zero measurement difference does not count (eq. 10)
+            return self.lam
+        self._last = (y_p_px, z_ned_m)
+        self._sxy += dy * dz
+        self._sxx += dz * dz
+        new = -self._sxy / self._sxx
+        self.n_steps += 1
+        if self.lam is not None and new > 0 and abs(new - self.lam) <= self.rel_tol * abs(new):
+            self._still += 1
+        else:
+            self._still = 0
+        self.lam = new if new > 0 else None
+        return self.lam
+
+
+def depth_from_box_height(height_m: float, box_h_px: float, f_px: float) -> float:
+    """Eq. (4) solved for ``x_c`` with a level camera: an object spanning ``height_m`` vertically (ground to top)
+    whose box is ``box_h_px`` tall lies at ``x_c = f * height / h`` (m). NaN when the box height is not positive."""
+    if not (box_h_px > 0.0 and math.isfinite(box_h_px) and math.isfinite(height_m)):
+        return math.nan
+    return f_px * height_m / box_h_px
+
+
+def depth_from_top_row(height_m: float, cam_alt_m: float, v_top_px: float, cy_px: float, f_px: float) -> float:
+    """Eq. (4) solved for ``x_c`` from the top row alone (level camera at altitude ``cam_alt_m`` above the same
+    ground): ``v_top = v0 - f (H - a) / x_c``  =>  ``x_c = f (H - a) / (v0 - v_top)`` (m); NaN if degenerate."""
+    dv = cy_px - v_top_px
+    dh = height_m - cam_alt_m
+    if not (math.isfinite(dv) and math.isfinite(dh)) or abs(dv) < 1e-6 or dv * dh <= 0.0:
+        return math.nan
+    return f_px * dh / dv
+
+
+def depth_along_ray_to_altitude(ray_c: np.ndarray, pos_ned_m: np.ndarray, R_body_to_ned: np.ndarray,
+                                z_target_ned_m: float) -> float:
+    """Depth-from-height for any attitude: ``x_c`` (m) at which the pixel ray ``ray_c`` (camera frame, ``x_c = 1``)
+    reaches the world altitude ``z_target_ned_m`` (NED down). NaN if the ray is (near) horizontal or points away."""
+    d_w = np.asarray(R_body_to_ned, dtype=float) @ np.asarray(ray_c, dtype=float).reshape(3)
+    dz = z_target_ned_m - float(np.asarray(pos_ned_m, dtype=float)[2])
+    if abs(d_w[2]) < 1e-9:
+        return math.nan
+    s = dz / float(d_w[2])
+    return s if s > 0.0 and math.isfinite(s) else math.nan

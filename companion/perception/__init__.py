@@ -1,0 +1,1 @@
+"""Perception: detector, ActivePerceptionNet, masked Canny, motion (eq. 7), blade kinematics (eq. 8), tracker."""

@@ -1,0 +1,62 @@
+# Tracking and localisation defaults (companion/perception, companion/estimation; docs/perception.md).
+# Pixels are px of the 640x480 camera image, times in s, angles in degrees where the key ends in _deg.
+
+edges:                       # masked Canny (paper III.C, III.D)
+  blur_ksize: 3              # Gaussian pre-blur kernel (odd, 1 = none)
+  low_threshold: null        # Canny hysteresis thresholds; null -> median-derived:
+  high_threshold: null       #   low = (1 - sigma) * median, high = (1 + sigma) * median of the crop
+  auto_sigma: 0.33
+  min_high_threshold: 20.0   # floor of the median-derived high threshold (flat crops give no edges)
+  max_points: 400            # LK seeds: edge points thinned on a grid to at most this many
+  grid_px: 4                 # thinning cell size
+  top_tolerance_px: 2.0      # "uppermost" = within this many rows of the top edge point
+
+motion:                      # eq. (7) frame difference + hysteresis
+  diff_threshold: 18         # grey levels: |I_t - I_{t-1}| above this is motion
+  open_ksize: 3              # morphological opening (removes 1-px ghosts from camera jitter)
+  close_ksize: 5             # morphological closing (fills the moving blades)
+  on_fraction: 0.004         # share of the box that must move to count as a moving frame
+  off_fraction: 0.0015       # below this share the frame counts as still
+  on_frames: 3               # consecutive moving frames to switch to "rotating"
+  off_frames: 6              # consecutive still frames to switch back
+
+blades:                      # eq. (8) fit
+  min_frames: 12             # frames of motion before a fit is tried
+  angle_bins: 90             # angular bins for the rotor disc boundary
+  radius_percentile: 90.0    # of the per-bin outermost moving radius: the blade length l_b
+  min_radius_px: 6.0
+  residual_gate_deg: 6.0     # robust refit: drop angle samples further than this from the first fit
+  n_blades: 3
+
+tracker:                     # pyramidal LK + 8-state constant-velocity Kalman (paper III.D)
+  win_px: 21
+  max_level: 3
+  max_iter: 20
+  eps: 0.03
+  fb_max_px: 1.0             # forward-backward error gate
+  min_points: 8              # fewer surviving points -> ask the detector for a re-seed
+  max_coast_frames: 12       # frames the Kalman filter predicts without a measurement before the track is lost
+  q_pos: 4.0                 # process noise: white acceleration of the centre (px/s^2)^2 spectral density
+  q_area_rel: 0.5            #   of the area, relative (1/s^2)^2 * area^2
+  q_ratio: 0.05              #   of the ratio (1/s^2)^2
+  r_pos_px: 2.0              # measurement noise std of centre (px)
+  r_area_rel: 0.05           #   of area, relative
+  r_ratio: 0.05              #   of ratio
+
+ekf:                         # eq. (12) process, eq. (4) measurement
+  pixel_sigma_px: 2.0        # measurement noise std of (u, v)
+  velocity_sigma_mps: 0.05   # process noise: error of the GPS velocity v_c (Q += (sigma*dt)^2 I per step)
+  gyro_sigma_radps: 0.001    # process noise: gyro error (Q += (sigma*dt)^2 [x]x [x]x^T, across the ray)
+  depth_sigma_rel: 0.2       # initial std of x_c along the ray, relative to the initial depth
+  gate_chi2: 13.8            # Mahalanobis^2 gate (chi2, 2 dof, p = 0.001)
+  min_depth_m: 0.5           # state with x_c below this (behind or at the camera) resets the filter
+  max_depth_m: 5000.0
+  max_dt_s: 0.5              # a predict step longer than this is split into sub-steps
+  max_gap_s: 5.0             # a gap longer than this resets the filter (the caller re-initialises); dt < 0 is ignored
+  reset_after_gated: 10      # this many consecutive gated measurements reset the filter (the target changed)
+
+servo:                       # lambda, eqs. (9)-(10), and the servo step, eq. (11)
+  lambda_m_steps: 3          # m: consecutive non-zero altitude steps with a steady lambda
+  lambda_rel_tol: 0.05       # "steady": |d lambda| <= this share of lambda
+  min_dz_m: 0.2              # altitude differences below this are not a step
+  max_step_m: 5.0            # bound of one eq. (11) altitude setpoint step
