@@ -1,0 +1,327 @@
+"""The autopilot's MAVLink endpoint: heartbeat, streams, commands with ACKs, parameters, setpoints, PING.
+
+Dialect-free: everything PX4- or ArduPilot-specific comes from the :class:`~sitl.autopilot.personality.Personality`.
+Single-threaded: the simulation calls :meth:`MavlinkEndpoint.poll` from its loop with a fresh snapshot; nothing
+here blocks. Stream rates and time stamps use the simulator clock; the heartbeat also goes out at least once per
+wall-clock second so that a slow simulation never looks disconnected.
+
+Commands are acknowledged to the sender (target ids = sender ids). A retransmission (same sender, command and
+params within :data:`DUPLICATE_WINDOW_S` wall seconds) gets the first ACK again without running twice.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from sitl.autopilot.commander import Commander, MavResult, Outcome, SEV_CRITICAL, SEV_INFO, SEV_WARNING
+from sitl.autopilot.params import ParamError, ParamStore
+from sitl.autopilot.personality import (
+    MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+    MAV_CMD_REQUEST_MESSAGE,
+    MAV_CMD_SET_MESSAGE_INTERVAL,
+    CommandRequest,
+    Personality,
+)
+from sitl.mavlink.link import LinkSpec, UdpLink, mavlink
+from sitl.mavlink.telemetry import BUILDER_IDS, BUILDERS, VehicleSnapshot
+
+DUPLICATE_WINDOW_S = 1.5
+MAV_CMD_GET_HOME_POSITION = 410
+MAV_STATE_STANDBY, MAV_STATE_ACTIVE, MAV_STATE_CRITICAL = 3, 4, 5
+
+
+@dataclass
+class _Stream:
+    interval_s: float
+    next_t_s: float = 0.0
+
+
+class _LinkState:
+    def __init__(self, link: UdpLink, streams: dict[str, float]) -> None:
+        self.link = link
+        self.default_rates = dict(streams)
+        self.streams: dict[str, _Stream] = {n: _Stream(1.0 / hz) for n, hz in streams.items() if hz > 0}
+
+    def set_interval(self, name: str, interval_us: float) -> bool:
+        """MAV_CMD_SET_MESSAGE_INTERVAL semantics: -1 stop, 0 default rate, > 0 the interval."""
+        if interval_us < 0:
+            self.streams.pop(name, None)
+            return True
+        if interval_us == 0:
+            hz = self.default_rates.get(name, 0.0)
+            if hz > 0:
+                self.streams[name] = _Stream(1.0 / hz)
+            else:
+                self.streams.pop(name, None)
+            return True
+        interval_s = max(interval_us * 1e-6, 1e-3)
+        self.streams[name] = _Stream(interval_s)
+        return True
+
+
+class MavlinkEndpoint:
+    """MAVLink endpoint of one simulated vehicle.
+
+    ``outs``: links to open (PX4 defaults: 14540 onboard, 14550 normal). ``signing_key``: optional 32-byte key;
+    outgoing frames are then signed and incoming signed frames checked; unsigned frames are accepted unless
+    ``accept_unsigned`` is False. ``on_log``: one-line log sink.
+    """
+
+    def __init__(self, personality: Personality, commander: Commander, params: ParamStore,
+                 outs: list[LinkSpec], sysid: int = 1, compid: int = 1, signing_key: bytes | None = None,
+                 accept_unsigned: bool = True, on_log: Callable[[str], None] | None = None) -> None:
+        if signing_key is not None and len(signing_key) != 32:
+            raise ValueError("MAVLink signing key must be 32 bytes")
+        self.personality = personality
+        self.commander = commander
+        self.params = params
+        self.sysid = int(sysid)
+        self.compid = int(compid)
+        self._log = on_log or (lambda s: None)
+        self.links: list[_LinkState] = []
+        for i, spec in enumerate(outs):
+            link = UdpLink(spec, self.sysid, self.compid, link_id=i, signing_key=signing_key,
+                           accept_unsigned=accept_unsigned)
+            link.on_new_peer = (lambda addr, s=spec: self._log(f"mavlink: new peer {addr[0]}:{addr[1]} on {s}"))
+            self.links.append(_LinkState(link, personality.default_streams(spec.profile)))
+        self._hb_next_t = 0.0
+        self._hb_wall = 0.0
+        self._last_cmd: dict[tuple[int, int], tuple[float, tuple, int, MavResult]] = {}
+        self._last_reject_text: dict[str, float] = {}
+        self._snap: VehicleSnapshot | None = None
+        self.rx_count = 0
+        self.setpoints_rejected = 0
+
+    @property
+    def local_ports(self) -> list[int]:
+        return [ls.link.local_port for ls in self.links]
+
+    def close(self) -> None:
+        for ls in self.links:
+            ls.link.close()
+
+    # --- main entry ---------------------------------------------------------------------------------------
+    def poll(self, snap: VehicleSnapshot) -> None:
+        """Handle every pending frame, then send what is due (heartbeat, streams, status texts)."""
+        self._snap = snap
+        for ls in self.links:
+            for msg, addr in ls.link.recv():
+                self.rx_count += 1
+                try:
+                    self._handle(ls, msg, snap)
+                except Exception as exc:  # a message we fail to handle is dropped, never fatal
+                    self._log(f"mavlink: dropped {msg.get_type()}: {type(exc).__name__}: {exc}")
+        for sev, text in self.commander.pop_status_texts():
+            self.statustext(sev, text)
+        t = snap.t_s
+        wall = time.monotonic()
+        if t >= self._hb_next_t or wall - self._hb_wall >= 1.0:
+            self._hb_next_t = t + 1.0
+            self._hb_wall = wall
+            hb = self._heartbeat(snap)
+            for ls in self.links:
+                ls.link.send(hb)
+        for ls in self.links:
+            for name, st in ls.streams.items():
+                if t + 1e-9 >= st.next_t_s:
+                    st.next_t_s = st.next_t_s + st.interval_s if t - st.next_t_s < st.interval_s else t + st.interval_s
+                    self._send_built(ls, name, snap)
+
+    # --- outgoing helpers ---------------------------------------------------------------------------------
+    def _send_built(self, ls: _LinkState, name: str, snap: VehicleSnapshot) -> None:
+        msg = BUILDERS[name](snap, ls.link.mav)
+        if msg is not None:
+            ls.link.send(msg)
+
+    def _heartbeat(self, snap: VehicleSnapshot) -> mavlink.MAVLink_message:
+        p = self.personality
+        status = MAV_STATE_STANDBY if not snap.armed else (MAV_STATE_CRITICAL if snap.in_failsafe else MAV_STATE_ACTIVE)
+        return self.links[0].link.mav.heartbeat_encode(p.vehicle_type, p.autopilot_type,
+                                                       p.base_mode(snap.mode, snap.armed),
+                                                       p.custom_mode(snap.mode), status, 3)
+
+    def statustext(self, severity: int, text: str) -> None:
+        """STATUSTEXT on every link (50 characters a frame; longer texts are cut)."""
+        self._log(f"statustext: {text}")
+        for ls in self.links:
+            ls.link.send(ls.link.mav.statustext_encode(severity, text.encode()[:50]))
+
+    def _broadcast(self, msg_factory: Callable[[mavlink.MAVLink], mavlink.MAVLink_message]) -> None:
+        for ls in self.links:
+            ls.link.send(msg_factory(ls.link.mav))
+
+    # --- incoming -----------------------------------------------------------------------------------------
+    def _for_us(self, msg: mavlink.MAVLink_message) -> bool:
+        ts = getattr(msg, "target_system", 0)
+        tc = getattr(msg, "target_component", 0)
+        return ts in (0, self.sysid) and tc in (0, self.compid)
+
+    def _handle(self, ls: _LinkState, msg: mavlink.MAVLink_message, snap: VehicleSnapshot) -> None:
+        t = msg.get_type()
+        if msg.get_srcSystem() == self.sysid and msg.get_srcComponent() == self.compid:
+            return  # our own frames echoed back
+        if t in ("COMMAND_LONG", "COMMAND_INT"):
+            if self._for_us(msg):
+                self._command(ls, msg, snap)
+        elif t == "SET_POSITION_TARGET_LOCAL_NED" or t == "SET_ATTITUDE_TARGET":
+            if self._for_us(msg):
+                self._setpoint(msg, snap)
+        elif t == "PARAM_REQUEST_LIST":
+            if self._for_us(msg):
+                for i, name in enumerate(self.params.names()):
+                    ls.link.send(self._param_value(ls.link.mav, name, i))
+        elif t == "PARAM_REQUEST_READ":
+            if self._for_us(msg):
+                self._param_read(ls, msg)
+        elif t == "PARAM_SET":
+            if self._for_us(msg):
+                self._param_set(msg)
+        elif t == "PING":
+            if msg.target_system == 0 and msg.target_component == 0:
+                ls.link.send(ls.link.mav.ping_encode(msg.time_usec, msg.seq, msg.get_srcSystem(),
+                                                     msg.get_srcComponent()))
+        elif t == "SET_MODE":
+            if msg.target_system == self.sysid:
+                mode = self.personality.mode_from_set_mode(msg.base_mode, msg.custom_mode)
+                if mode is None:
+                    self.statustext(SEV_CRITICAL, f"Unknown mode {msg.base_mode}/{msg.custom_mode}")
+                else:
+                    self.commander.set_mode(snap.t_s, mode)
+        elif t == "MISSION_REQUEST_LIST":
+            if self._for_us(msg):  # no mission storage: an empty list, so ground stations stop asking
+                ls.link.send(ls.link.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0,
+                                                              getattr(msg, "mission_type", 0)))
+
+    # --- commands -----------------------------------------------------------------------------------------
+    def _command(self, ls: _LinkState, msg: mavlink.MAVLink_message, snap: VehicleSnapshot) -> None:
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if msg.get_type() == "COMMAND_INT":
+            params = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
+            req = CommandRequest(msg.command, tuple(float(v) for v in params), True, msg.frame)
+        else:
+            params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+            req = CommandRequest(msg.command, tuple(float(v) for v in params))
+        key = (req.command, tuple(np.nan_to_num(req.params, nan=1.2345e-30)))  # NaN == NaN for duplicates
+        wall = time.monotonic()
+        last = self._last_cmd.get(src)
+        if last is not None and last[1] == key and wall - last[0] <= DUPLICATE_WINDOW_S:
+            self._ack(ls, req.command, last[3], src)
+            return
+        outcome, after = self._run_command(ls, req, src, snap)
+        self._last_cmd[src] = (wall, key, req.command, outcome.result)
+        self._ack(ls, req.command, outcome.result, src)
+        if outcome.result != MavResult.ACCEPTED:
+            self._log(f"command {req.command} from {src[0]}/{src[1]}: {outcome.result.name} {outcome.text}")
+            if outcome.text and not self._text_already_queued(outcome.text):
+                self.statustext(SEV_CRITICAL, outcome.text)
+        for sev, text in self.commander.pop_status_texts():
+            self.statustext(sev, text)
+        if after is not None:
+            after()  # the requested message goes out after its ACK
+
+    def _text_already_queued(self, text: str) -> bool:
+        return any(t == text for _, t in self.commander._texts)
+
+    def _ack(self, ls: _LinkState, command: int, result: MavResult, src: tuple[int, int]) -> None:
+        ls.link.send(ls.link.mav.command_ack_encode(command, int(result), 0, 0, src[0], src[1]))
+
+    def _run_command(self, ls: _LinkState, req: CommandRequest, src: tuple[int, int],
+                     snap: VehicleSnapshot) -> tuple[Outcome, Callable[[], None] | None]:
+        c, p = req.command, req.params
+        if c == MAV_CMD_SET_MESSAGE_INTERVAL:
+            if not math.isfinite(p[0]) or int(p[0]) not in BUILDER_IDS or not math.isfinite(p[1]):
+                return Outcome(MavResult.UNSUPPORTED, f"Message {p[0]!r} cannot be streamed"), None
+            ls.set_interval(BUILDER_IDS[int(p[0])], p[1])
+            return Outcome(MavResult.ACCEPTED), None
+        if c in (MAV_CMD_REQUEST_MESSAGE, MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, MAV_CMD_GET_HOME_POSITION):
+            msg_id = 148 if c == MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES else (
+                242 if c == MAV_CMD_GET_HOME_POSITION else (int(p[0]) if math.isfinite(p[0]) else -1))
+            factory = self._one_shot(msg_id, snap)
+            if factory is None:
+                return Outcome(MavResult.UNSUPPORTED, f"Message {msg_id} not available"), None
+            return Outcome(MavResult.ACCEPTED), lambda: ls.link.send(factory(ls.link.mav))
+        outcome = self.personality.handle_command(req, self.commander, snap.t_s)
+        if outcome is None:
+            return Outcome(MavResult.UNSUPPORTED, ""), None
+        return outcome, None
+
+    def _one_shot(self, msg_id: int, snap: VehicleSnapshot) -> Callable[[mavlink.MAVLink], object] | None:
+        p = self.personality
+        if msg_id == 148:
+            return lambda mav: mav.autopilot_version_encode(p.capabilities, p.flight_sw_version, 0, 0, 0,
+                                                            [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid)
+        if msg_id == 0:
+            return lambda mav: self._heartbeat(snap)
+        name = BUILDER_IDS.get(msg_id)
+        if name is None:
+            return None
+        if BUILDERS[name](snap, self.links[0].link.mav) is None:
+            return None
+        return lambda mav: BUILDERS[name](snap, mav)
+
+    # --- setpoints ----------------------------------------------------------------------------------------
+    def _setpoint(self, msg: mavlink.MAVLink_message, snap: VehicleSnapshot) -> None:
+        if "MAV_FWDEXTSP" in self.params and self.params.get_int("MAV_FWDEXTSP") == 0:
+            return
+        if not self.personality.accepts_setpoints_in(self.commander.mode):
+            return
+        if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+            dec = self.personality.decode_position_target_local_ned(msg, snap.est.q_wxyz)
+        else:
+            dec = self.personality.decode_attitude_target(msg)
+        if dec.setpoint is None:
+            self.setpoints_rejected += 1
+            now = time.monotonic()
+            key = f"{msg.get_type()}: {dec.error}"
+            if now - self._last_reject_text.get(key, -1e9) > 2.0:  # at most one text per reason per 2 s
+                self._last_reject_text[key] = now
+                self.statustext(SEV_WARNING, f"Offboard: {dec.error}")
+            return
+        self.commander.external_setpoint(snap.t_s, dec.setpoint)
+
+    # --- parameters ---------------------------------------------------------------------------------------
+    def _param_value(self, mav: mavlink.MAVLink, name: str, index: int | None = None) -> mavlink.MAVLink_message:
+        idx = self.params.index(name) if index is None else index
+        typ = self.params.mav_type(name)
+        wire = self.personality.encode_param(self.params.get(name), typ)
+        return mav.param_value_encode(name.encode(), wire, typ, len(self.params), idx)
+
+    @staticmethod
+    def _param_name(raw: object) -> str:
+        if isinstance(raw, bytes):
+            raw = raw.decode("ascii", errors="replace")
+        return str(raw).split("\x00", 1)[0]
+
+    def _param_read(self, ls: _LinkState, msg: mavlink.MAVLink_message) -> None:
+        try:
+            if msg.param_index >= 0:
+                name = self.params.name_at(msg.param_index)
+            else:
+                name = self._param_name(msg.param_id)
+                self.params.index(name)
+        except ParamError:
+            return  # PX4 stays silent for unknown parameters; the requester times out
+        ls.link.send(self._param_value(ls.link.mav, name))
+
+    def _param_set(self, msg: mavlink.MAVLink_message) -> None:
+        name = self._param_name(msg.param_id)
+        if name not in self.params:
+            self.statustext(SEV_WARNING, f"Unknown parameter {name}")
+            return
+        try:
+            value = self.personality.decode_param(msg.param_value, msg.param_type)
+            self.params.set(name, value)
+            self._log(f"param {name} = {self.params.get(name):g}")
+        except (ParamError, ValueError, OverflowError) as exc:
+            self.statustext(SEV_CRITICAL, f"Param set refused: {exc}"[:50])
+            self._log(f"param set refused: {exc}")
+        # the (new or unchanged) value goes to everyone, as PX4 does
+        self._broadcast(lambda mav: self._param_value(mav, name))
+
+
+__all__ = ["MavlinkEndpoint", "SEV_INFO"]

@@ -1,0 +1,131 @@
+"""``python -m sitl run``: the SITL until SIGINT/SIGTERM (exits within 2 s), one log line per state change.
+
+    python -m sitl run --world configs/worlds/empty.yaml [--speedup X] [--autopilot px4] [--no-camera]
+        [--seed N] [--mavlink-out udp:HOST:PORT[:onboard|normal] ...] [--sysid N] [--param NAME=VALUE ...]
+        [--signing-key HEX64 [--require-signing]] [--sensors NAME]
+
+Default links are PX4 SITL's: API/companion link to udp:127.0.0.1:14540 (onboard profile) and ground station to
+udp:127.0.0.1:14550 (normal profile). Any ``--mavlink-out`` replaces both.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import threading
+import time
+
+log = logging.getLogger("sitl")
+
+DEFAULT_OUTS = ["udp:127.0.0.1:14540:onboard", "udp:127.0.0.1:14550:normal"]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--world", default="empty", help="world file (configs/worlds/NAME.yaml or a path)")
+    p.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
+    p.add_argument("--autopilot", default="px4", help="autopilot personality (px4)")
+    p.add_argument("--no-camera", action="store_true", help="do not start the camera publisher")
+    p.add_argument("--seed", type=int, default=None, help="sensor noise seed (default: the world's seed)")
+    p.add_argument("--mavlink-out", action="append", default=None, metavar="udp:HOST:PORT",
+                   help="MAVLink link target, repeatable (default 14540 onboard + 14550 normal)")
+    p.add_argument("--sysid", type=int, default=1, help="MAVLink system id (default 1)")
+    p.add_argument("--vehicle-id", default="uav1", help="vehicle name in Zenoh keys (default uav1)")
+    p.add_argument("--sensors", default="default", help="sensor config (configs/sensors/NAME.yaml)")
+    p.add_argument("--vehicle", default="quadx", help="vehicle config (configs/vehicle/NAME.yaml)")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set an autopilot parameter at boot, repeatable")
+    p.add_argument("--signing-key", default=None, metavar="HEX64", help="MAVLink 2 signing key (32 bytes as hex)")
+    p.add_argument("--require-signing", action="store_true", help="with --signing-key: refuse unsigned frames")
+    p.add_argument("--autopilot-hz", type=float, default=400.0, choices=[400.0, 250.0])
+
+
+def _parse_params(items: list[str]) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for it in items:
+        name, sep, value = it.partition("=")
+        if not sep:
+            raise ValueError(f"--param {it!r}: expected NAME=VALUE")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise ValueError(f"--param {it!r}: value is not a number") from None
+    return out
+
+
+def main(args: argparse.Namespace) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", stream=sys.stderr)
+    import os
+
+    os.environ.setdefault("JSBSIM_DEBUG", "0")
+    from configs.loader import ConfigError
+    from configs.sensors import load_sensors
+    from configs.vehicle import load_vehicle
+    from configs.world import load_world
+    from sitl.mavlink.link import parse_link_url
+    from sitl.sim import Simulation
+
+    try:
+        world = load_world(args.world)
+        vehicle = load_vehicle(args.vehicle)
+        sensors = load_sensors(args.sensors)
+        outs = [parse_link_url(u) for u in (args.mavlink_out or DEFAULT_OUTS)]
+        params = _parse_params(args.param)
+        key = bytes.fromhex(args.signing_key) if args.signing_key else None
+        if key is not None and len(key) != 32:
+            raise ValueError("--signing-key must be 64 hex digits (32 bytes)")
+        if not 0.01 <= args.speedup <= 1000.0:
+            raise ValueError("--speedup must be within 0.01..1000")
+        if not 1 <= args.sysid <= 250:
+            raise ValueError("--sysid must be within 1..250")
+    except (ConfigError, ValueError) as exc:
+        log.error("%s", exc)
+        return 2
+    seed = world.seed if args.seed is None else args.seed
+    try:
+        sim = Simulation(world, vehicle, sensors, personality=args.autopilot, seed=seed, outs=outs,
+                         sysid=args.sysid, autopilot_hz=args.autopilot_hz, signing_key=key,
+                         accept_unsigned=not args.require_signing, param_overrides=params, on_log=log.info)
+    except Exception as exc:  # a model or parameter that cannot be used: a clear error, not a traceback
+        log.error("cannot start the simulation: %s: %s", type(exc).__name__, exc)
+        return 2
+    camera = None
+    if not args.no_camera:
+        try:
+            from configs.camera import load_camera
+            from sitl.camera.publisher import CameraPublisher
+
+            camera = CameraPublisher(world, load_camera("default"), args.vehicle_id, None)
+            sim.add_step_hook(camera.on_step)
+            log.info("camera publishing on uav/%s/camera/image", args.vehicle_id)
+        except Exception as exc:
+            log.error("camera unavailable: %s: %s", type(exc).__name__, exc)
+            camera = None
+    stop = threading.Event()
+
+    def _stop(signum: int, _frame: object) -> None:
+        log.info("signal %d: stopping", signum)
+        stop.set()
+
+    signal.signal(signal.SIGINT, _stop)
+    signal.signal(signal.SIGTERM, _stop)
+    ports = sim.endpoint.local_ports if sim.endpoint else []
+    log.info("sitl: world %s, autopilot %s, sysid %d, speedup %g, links %s (local ports %s)", world.name,
+             args.autopilot, args.sysid, args.speedup, ", ".join(str(o) for o in outs), ports)
+    t0 = time.monotonic()
+    try:
+        rtf = sim.run(stop, speedup=args.speedup)
+    except Exception as exc:
+        log.exception("simulation stopped by an error: %s", exc)
+        return 1
+    finally:
+        if camera is not None:
+            try:
+                camera.close()
+            except Exception as exc:
+                log.error("camera close: %s", exc)
+        sim.close()
+    log.info("sitl: stopped at t=%.2f s sim after %.1f s wall (real-time factor %.2f)", sim.t_s,
+             time.monotonic() - t0, rtf)
+    return 0
