@@ -94,9 +94,11 @@ uniform sampler2D u_tex; uniform float u_scale;
 in vec3 v_world;
 layout(location = 0) out vec4 f_col; layout(location = 1) out int f_id;
 void main() {
+    // two samples at different scales and orientations hide the repeat of the tile
     vec3 a = texture(u_tex, v_world.xy / u_scale).rgb;
-    vec3 b = texture(u_tex, v_world.yx / (u_scale * 7.31) + vec2(0.37, 0.61)).rgb;
-    vec3 albedo = a * (0.75 + 0.5 * b.g / max(a.g, 0.05) * 0.5);
+    vec2 p2 = mat2(0.8, -0.6, 0.6, 0.8) * v_world.xy / (u_scale * 5.3) + vec2(0.37, 0.61);
+    vec3 b = texture(u_tex, p2).rgb;
+    vec3 albedo = mix(a, b, 0.55);
     f_col = vec4(finish(albedo, vec3(0.0, 0.0, -1.0), v_world), 1.0); f_id = 0;
 }
 """
