@@ -23,6 +23,7 @@ from enum import Enum
 import numpy as np
 
 from sitl.autopilot.types import EstimatedState, TrajectorySetpoint
+from sitl.dynamics.rotation import euler_from_quat
 
 
 @dataclass(frozen=True)
@@ -55,9 +56,8 @@ class NavPhase(Enum):
 
 
 def yaw_from_q(q_wxyz: np.ndarray) -> float:
-    """Heading (rad) of a body->NED quaternion, ZYX Euler yaw."""
-    w, x, y, z = (float(c) for c in q_wxyz)
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    """Heading (rad, ZYX yaw) of a body->NED quaternion."""
+    return float(euler_from_quat(q_wxyz)[2])
 
 
 def move_toward(cur: np.ndarray, target: np.ndarray, max_step: float) -> np.ndarray:

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sitl.dynamics.rotation import quat_to_dcm
 from sitl.autopilot.types import AttitudeSetpoint, RatesSetpoint, Setpoint, TrajectorySetpoint
 
 # MAV_FRAME
@@ -59,16 +60,6 @@ class Decoded:
 
     setpoint: Setpoint | None
     error: str | None = None
-
-
-def _rot_from_q(q_wxyz: np.ndarray) -> np.ndarray:
-    """Rotation matrix body->NED from a unit quaternion ``[w, x, y, z]``."""
-    w, x, y, z = (float(c) for c in q_wxyz)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 def _masked(values: tuple[float, float, float], mask: int, bits: tuple[int, int, int]) -> np.ndarray:
@@ -133,7 +124,7 @@ def decode_position_target_local_ned(
         return Decoded(None, f"yaw rate magnitude above {bounds.yaw_rate_radps:g}")
     if coordinate_frame == FRAME_BODY_NED:
         q = np.asarray(q_wxyz_now, float)
-        R = _rot_from_q(q / np.linalg.norm(q))
+        R = quat_to_dcm(q / np.linalg.norm(q))
         psi = math.atan2(R[1, 0], R[0, 0])
         c, s = math.cos(psi), math.sin(psi)
         p = np.full(3, np.nan)
