@@ -210,6 +210,7 @@ class Renderer:
         import moderngl
 
         ctx = self.ctx
+        ctx.__enter__()
         self._release_world()
         self.world = world
         self.scene = scene if scene is not None else build_scene(world)
@@ -260,6 +261,7 @@ class Renderer:
 
     def set_appearance(self, exposure: float | None = None) -> None:
         """Push the world's light, sky and haze (and an exposure gain overriding ``light.exposure``) to shaders."""
+        self.ctx.__enter__()
         w = self.world
         sun = sun_direction_ned(w.light.sun_azimuth_deg, w.light.sun_elevation_deg)
         to_sun = sun  # Lambert needs the unit vector towards the sun
@@ -286,6 +288,7 @@ class Renderer:
         import moderngl
 
         ctx = self.ctx
+        ctx.__enter__()  # make this context current: other renderers may live in the same thread
         V = pinhole.view_matrix(pos_ned_m, q_wxyz)
         VP = self._P @ V
         vp = _f4(VP)
@@ -361,6 +364,7 @@ class Renderer:
         """Release the GL objects and the context."""
         if getattr(self, "ctx", None) is None:
             return
+        self.ctx.__enter__()
         self._release_world()
         self.ctx.release()
         self.ctx = None
