@@ -75,6 +75,8 @@ class TrackerConfig(_Strict):
     eps: float = Field(gt=0.0, le=1.0)
     fb_max_px: float = Field(gt=0.0, le=50.0)
     min_points: int = Field(ge=2, le=5000)
+    refresh_fraction: float = Field(ge=0.0, le=1.0)
+    ransac_px: float = Field(gt=0.0, le=50.0)
     max_coast_frames: int = Field(ge=0, le=1000)
     q_pos: float = Field(gt=0.0, le=1e6)
     q_area_rel: float = Field(gt=0.0, le=1e3)

@@ -7,7 +7,7 @@ edges:                       # masked Canny (paper III.C, III.D)
   high_threshold: null       #   low = (1 - sigma) * median, high = (1 + sigma) * median of the crop
   auto_sigma: 0.33
   min_high_threshold: 20.0   # floor of the median-derived high threshold (flat crops give no edges)
-  max_points: 400            # LK seeds: edge points thinned on a grid to at most this many
+  max_points: 120            # LK seeds: edge points thinned on a grid to at most this many
   grid_px: 4                 # thinning cell size
   top_tolerance_px: 2.0      # "uppermost" = within this many rows of the top edge point
 
@@ -23,18 +23,20 @@ motion:                      # eq. (7) frame difference + hysteresis
 blades:                      # eq. (8) fit
   min_frames: 12             # frames of motion before a fit is tried
   angle_bins: 90             # angular bins for the rotor disc boundary
-  radius_percentile: 90.0    # of the per-bin outermost moving radius: the blade length l_b
+  radius_percentile: 50.0    # of the per-bin outermost moving radius about the fitted centre: l_b
   min_radius_px: 6.0
   residual_gate_deg: 6.0     # robust refit: drop angle samples further than this from the first fit
   n_blades: 3
 
 tracker:                     # pyramidal LK + 8-state constant-velocity Kalman (paper III.D)
-  win_px: 21
-  max_level: 3
+  win_px: 13
+  max_level: 2
   max_iter: 20
   eps: 0.03
   fb_max_px: 1.0             # forward-backward error gate
   min_points: 8              # fewer surviving points -> ask the detector for a re-seed
+  refresh_fraction: 0.5      # fewer than this share of the seeded points -> re-seed from Canny in the current box
+  ransac_px: 2.0             # RANSAC inlier distance of the seed->now similarity: points not moving with the object drop
   max_coast_frames: 12       # frames the Kalman filter predicts without a measurement before the track is lost
   q_pos: 4.0                 # process noise: white acceleration of the centre (px/s^2)^2 spectral density
   q_area_rel: 0.5            #   of the area, relative (1/s^2)^2 * area^2

@@ -1,0 +1,187 @@
+"""Blade kinematics in the image plane, paper eq. (8):
+
+    d(beta)/dt = omega_beta,   x_p = x_bc + l_b sin(beta),   y_p = y_bc - l_b cos(beta)      (px, rad, s)
+
+``beta = 0`` is a blade pointing straight up; ``beta`` grows clockwise on the image (the tip moves right at the top).
+
+Fit from motion (eq. 7 masks) over a sequence, robustly:
+- the rotor disc: the union of the moving pixels; its outer boundary (outermost moving pixel per angular bin) is a
+  circle through the blade tips: an algebraic (Kasa) circle fit with outlier rejection gives ``(x_bc, y_bc)`` and
+  the per-bin radii give ``l_b``;
+- the angle: the mask ``|I(t1) - I(t0)|`` is the symmetric difference of the rotor at t0 and t1, whose n-fold
+  circular mean (phase of ``sum r e^{i n theta}``, n blades) is ``n beta`` at the mid time ``(t0 + t1)/2``;
+- ``n beta(t)`` unwrapped in time and fitted by a line (least squares, residual gate, refit): ``beta_0``,
+  ``omega_beta``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from configs.perception import BladesConfig
+
+
+@dataclass(frozen=True)
+class BladeModel:
+    """Eq. (8) with ``n_blades`` equally spaced blades; ``beta(t) = beta0 + omega (t - t0)`` of blade 0."""
+
+    x_bc: float
+    y_bc: float
+    l_b: float
+    beta0_rad: float
+    t0_s: float
+    omega_radps: float
+    n_blades: int
+    rms_rad: float
+    n_samples: int
+
+    @property
+    def period_s(self) -> float:
+        """One full revolution, ``2 pi / |omega|`` (inf when still)."""
+        return 2.0 * math.pi / abs(self.omega_radps) if self.omega_radps != 0.0 else math.inf
+
+    def beta(self, t_s: float) -> float:
+        return self.beta0_rad + self.omega_radps * (t_s - self.t0_s)
+
+    def upper_beta(self, t_s: float) -> float:
+        """Angle of the uppermost blade at ``t_s``, wrapped to ``[-pi/n, pi/n)``."""
+        sector = 2.0 * math.pi / self.n_blades
+        return (self.beta(t_s) + sector / 2.0) % sector - sector / 2.0
+
+    def tip(self, beta_rad: float) -> np.ndarray:
+        """Eq. (8): the tip ``(x_p, y_p)`` (px) of a blade at angle ``beta_rad``."""
+        return np.array([self.x_bc + self.l_b * math.sin(beta_rad), self.y_bc - self.l_b * math.cos(beta_rad)])
+
+    def upper_tip(self, t_s: float) -> np.ndarray:
+        """Predicted upper blade tip at any time (px)."""
+        return self.tip(self.upper_beta(t_s))
+
+    def next_mercedes_s(self, t_s: float) -> float:
+        """Earliest time ``>= t_s`` with one blade straight up (the 'Mercedes' orientation); inf when still."""
+        if self.omega_radps == 0.0:
+            return math.inf
+        sector = 2.0 * math.pi / self.n_blades
+        b = self.beta(t_s)
+        to_go = (-b) % sector if self.omega_radps > 0 else b % sector
+        return t_s + to_go / abs(self.omega_radps)
+
+
+def fit_circle(points_uv: np.ndarray) -> tuple[float, float, float]:
+    """Algebraic (Kasa) least-squares circle through (N, 2) points: ``(xc, yc, r)``."""
+    x, y = points_uv[:, 0], points_uv[:, 1]
+    A = np.column_stack([x, y, np.ones_like(x)])
+    b = x * x + y * y
+    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
+    xc, yc = sol[0] / 2.0, sol[1] / 2.0
+    r2 = sol[2] + xc * xc + yc * yc
+    return float(xc), float(yc), float(math.sqrt(max(r2, 0.0)))
+
+
+def rotor_disc(points_uv: np.ndarray, n_bins: int, percentile: float,
+               iterations: int = 3) -> tuple[float, float, float] | None:
+    """Centre and blade length from the union of moving pixels: outermost pixel per angular bin about the current
+    centre, circle fit with 3-MAD rejection, repeated; ``l_b`` = ``percentile`` of the per-bin radii."""
+    if len(points_uv) < 3 * n_bins:
+        return None
+    c = points_uv.mean(axis=0)
+    r_out = None
+    for _ in range(iterations):
+        d = points_uv - c
+        ang = np.arctan2(d[:, 1], d[:, 0])
+        rad = np.hypot(d[:, 0], d[:, 1])
+        b = ((ang + math.pi) / (2 * math.pi) * n_bins).astype(int) % n_bins
+        order = np.lexsort((rad, b))  # within each bin the largest radius is last
+        last = np.r_[b[order][1:] != b[order][:-1], True]
+        outer = points_uv[order[last]]
+        if len(outer) < max(8, n_bins // 2):
+            return None
+        xc, yc, r = fit_circle(outer)
+        res = np.hypot(outer[:, 0] - xc, outer[:, 1] - yc) - r
+        mad = float(np.median(np.abs(res - np.median(res)))) + 1e-6
+        keep = np.abs(res - np.median(res)) <= 3.0 * 1.4826 * mad + 0.5
+        if keep.sum() >= 8:
+            xc, yc, r = fit_circle(outer[keep])
+        c = np.array([xc, yc])
+        r_out = np.hypot(outer[keep, 0] - xc, outer[keep, 1] - yc)
+    if r_out is None or len(r_out) == 0:
+        return None
+    return float(c[0]), float(c[1]), float(np.percentile(r_out, percentile))
+
+
+class BladeFitter:
+    """Collects motion masks of one rotor over a sequence and fits :class:`BladeModel` (eq. 8)."""
+
+    def __init__(self, cfg: BladesConfig, max_points_per_frame: int = 4000) -> None:
+        self.cfg = cfg
+        self.max_points = int(max_points_per_frame)
+        self.reset()
+
+    def reset(self) -> None:
+        self._t: list[float] = []
+        self._pts: list[np.ndarray] = []
+
+    @property
+    def n_frames(self) -> int:
+        return len(self._t)
+
+    def add(self, t0_s: float, t1_s: float, moving_mask: np.ndarray | None) -> None:
+        """Add the motion mask ``|I(t1) - I(t0)|`` (full image, non-zero = moving); empty / NaN input is ignored."""
+        if moving_mask is None or not (math.isfinite(t0_s) and math.isfinite(t1_s)) or t1_s <= t0_s:
+            return
+        vv, uu = np.nonzero(moving_mask)
+        if len(uu) < 4:
+            return
+        pts = np.column_stack([uu, vv]).astype(np.float64)
+        if len(pts) > self.max_points:
+            pts = pts[np.linspace(0, len(pts) - 1, self.max_points).astype(int)]
+        self._t.append(0.5 * (t0_s + t1_s))
+        self._pts.append(pts)
+
+    def fit(self) -> BladeModel | None:
+        """The eq. (8) parameters, or None with too little or inconsistent motion."""
+        c = self.cfg
+        if self.n_frames < c.min_frames:
+            return None
+        disc = rotor_disc(np.concatenate(self._pts), c.angle_bins, c.radius_percentile)
+        if disc is None or disc[2] < c.min_radius_px:
+            return None
+        xbc, ybc, lb = disc
+        n = c.n_blades
+        ts, phis, ws = [], [], []
+        for t, p in zip(self._t, self._pts):
+            dx, dy = p[:, 0] - xbc, p[:, 1] - ybc
+            r = np.hypot(dx, dy)
+            sel = (r > 0.3 * lb) & (r < 1.05 * lb)
+            if sel.sum() < 4:
+                continue
+            th = np.arctan2(dx[sel], -dy[sel])  # eq. (8): beta = atan2(x - x_bc, -(y - y_bc))
+            z = np.sum(r[sel] * np.exp(1j * n * th))
+            strength = abs(z) / np.sum(r[sel])  # 1: all moving pixels agree on the n-fold phase
+            if strength < 0.2:
+                continue
+            ts.append(t)
+            phis.append(float(np.angle(z)))
+            ws.append(strength)
+        if len(ts) < c.min_frames:
+            return None
+        order = np.argsort(ts)
+        t = np.asarray(ts)[order]
+        phi = np.unwrap(np.asarray(phis)[order])
+        w = np.asarray(ws)[order]
+        t0 = float(t.mean())
+        keep = np.ones(len(t), bool)
+        gate = math.radians(c.residual_gate_deg) * n
+        for _ in range(3):
+            A = np.column_stack([np.ones(keep.sum()), t[keep] - t0]) * w[keep, None]
+            sol, *_ = np.linalg.lstsq(A, phi[keep] * w[keep], rcond=None)
+            res = phi - (sol[0] + sol[1] * (t - t0))
+            new_keep = np.abs(res) <= gate
+            if new_keep.sum() < c.min_frames or np.array_equal(new_keep, keep):
+                break
+            keep = new_keep
+        rms = float(np.sqrt(np.mean(res[keep] ** 2))) / n
+        return BladeModel(x_bc=xbc, y_bc=ybc, l_b=lb, beta0_rad=float(sol[0]) / n, t0_s=t0,
+                          omega_radps=float(sol[1]) / n, n_blades=n, rms_rad=rms, n_samples=int(keep.sum()))

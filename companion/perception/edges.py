@@ -1,0 +1,123 @@
+"""Masked Canny (paper III.C climb stage and III.D tracker seeding) and the upper contour point.
+
+Everything outside the box is masked (the edge detector runs on the box crop only, so the box border itself never
+becomes an edge); Canny thresholds are configured or derived from the crop's median grey level; the external
+contours and texture edges become a list of 2D points (px, image coordinates, ``(u, v)`` = (column, row)).
+Boxes are paper eq. (1): centre ``(u, v)`` and size ``(w, h)`` in pixels.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from configs.perception import EdgesConfig
+
+
+def to_gray(image: np.ndarray) -> np.ndarray:
+    """uint8 grey image from grey / RGB (H, W, 3) / RGBA input; other dtypes are clipped to 0..255."""
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        img = np.clip(np.nan_to_num(img.astype(np.float32)), 0, 255).astype(np.uint8)
+    if img.ndim == 3 and img.shape[2] == 3:
+        return cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+    if img.ndim == 3 and img.shape[2] == 4:
+        return cv2.cvtColor(img, cv2.COLOR_RGBA2GRAY)
+    if img.ndim == 3 and img.shape[2] == 1:
+        return img[:, :, 0]
+    if img.ndim != 2:
+        raise ValueError(f"expected a grey or RGB image, got shape {img.shape}")
+    return img
+
+
+def box_window(box_uvwh: np.ndarray | tuple[float, float, float, float] | None,
+               width: int, height: int) -> tuple[int, int, int, int] | None:
+    """Eq. (1) box -> integer window ``(x0, y0, x1, y1)`` (x1, y1 exclusive) clipped to the image, or None when
+    the box is missing, not finite, empty or wholly outside the image."""
+    if box_uvwh is None:
+        return None
+    b = np.asarray(box_uvwh, dtype=float).reshape(-1)
+    if b.size != 4 or not np.all(np.isfinite(b)) or b[2] <= 0 or b[3] <= 0:
+        return None
+    x0 = int(np.floor(b[0] - b[2] / 2.0))
+    y0 = int(np.floor(b[1] - b[3] / 2.0))
+    x1 = int(np.ceil(b[0] + b[2] / 2.0))
+    y1 = int(np.ceil(b[1] + b[3] / 2.0))
+    x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, width), min(y1, height)
+    if x1 - x0 < 2 or y1 - y0 < 2:
+        return None
+    return x0, y0, x1, y1
+
+
+@dataclass(frozen=True)
+class EdgeResult:
+    """Masked Canny output. ``points``: (N, 2) float32 ``(u, v)`` edge pixels (thinned); ``contours``: external
+    contours in image coordinates; ``edges``: the full-image binary edge map (0/255, zero outside the box)."""
+
+    points: np.ndarray
+    contours: list[np.ndarray]
+    edges: np.ndarray
+    window: tuple[int, int, int, int] | None
+    thresholds: tuple[float, float]
+
+
+def canny_thresholds(gray_crop: np.ndarray, cfg: EdgesConfig) -> tuple[float, float]:
+    """Configured thresholds, or median-derived: ``hi = max(floor, min(255, (1+s) m))``,
+    ``lo = min((1-s) m, hi/2)`` with ``m`` the crop's median grey level."""
+    if cfg.low_threshold is not None and cfg.high_threshold is not None:
+        return float(cfg.low_threshold), float(cfg.high_threshold)
+    m = float(np.median(gray_crop))
+    hi = max(cfg.min_high_threshold, min(255.0, (1.0 + cfg.auto_sigma) * m))
+    lo = min(max(0.0, (1.0 - cfg.auto_sigma) * m), 0.5 * hi)
+    return lo, hi
+
+
+def thin_points(points_uv: np.ndarray, grid_px: int, max_points: int) -> np.ndarray:
+    """Keep at most one point per ``grid_px`` cell, then at most ``max_points`` spread evenly (deterministic)."""
+    if len(points_uv) == 0:
+        return np.zeros((0, 2), np.float32)
+    cells = (points_uv // grid_px).astype(np.int64)
+    key = cells[:, 1] * 1_000_003 + cells[:, 0]
+    _, first = np.unique(key, return_index=True)
+    pts = points_uv[np.sort(first)]
+    if len(pts) > max_points:
+        pts = pts[np.linspace(0, len(pts) - 1, max_points).round().astype(int)]
+    return pts.astype(np.float32)
+
+
+def masked_canny(gray: np.ndarray, box_uvwh, cfg: EdgesConfig) -> EdgeResult:
+    """Canny inside the box only (paper III.C/III.D). A missing, empty or outside box gives no points."""
+    g = to_gray(gray)
+    h, w = g.shape
+    win = box_window(box_uvwh, w, h)
+    edges = np.zeros((h, w), np.uint8)
+    if win is None:
+        return EdgeResult(np.zeros((0, 2), np.float32), [], edges, None, (0.0, 0.0))
+    x0, y0, x1, y1 = win
+    crop = g[y0:y1, x0:x1]
+    if cfg.blur_ksize > 1:
+        crop = cv2.GaussianBlur(crop, (cfg.blur_ksize, cfg.blur_ksize), 0)
+    lo, hi = canny_thresholds(crop, cfg)
+    e = cv2.Canny(crop, lo, hi, L2gradient=True)
+    edges[y0:y1, x0:x1] = e
+    contours, _ = cv2.findContours(e, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    contours = [c.reshape(-1, 2) + np.array([x0, y0]) for c in contours]
+    vv, uu = np.nonzero(e)
+    pts = np.column_stack([uu + x0, vv + y0]).astype(np.float32)
+    return EdgeResult(thin_points(pts, cfg.grid_px, cfg.max_points), contours, edges, win, (lo, hi))
+
+
+def upper_contour_point(contours: list[np.ndarray], cx_px: float, tolerance_px: float) -> np.ndarray | None:
+    """The uppermost contour point nearest the principal point's column (the tower top of the climb stage):
+    among contour points within ``tolerance_px`` rows of the topmost one, the one with the smallest ``|u - cx|``.
+    Returns ``(u, v)`` (px) or None without contours."""
+    if not contours:
+        return None
+    pts = np.concatenate([np.asarray(c).reshape(-1, 2) for c in contours]).astype(float)
+    if len(pts) == 0:
+        return None
+    v_top = pts[:, 1].min()
+    cand = pts[pts[:, 1] <= v_top + tolerance_px]
+    return cand[np.argmin(np.abs(cand[:, 0] - cx_px))].copy()
