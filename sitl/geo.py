@@ -88,3 +88,14 @@ def normal_gravity_mps2(lat_deg: float, alt_m: float) -> float:
     g0 = 9.7803253359 * (1.0 + 0.00193185265241 * s2) / np.sqrt(1.0 - WGS84_E2 * s2)
     return float(g0 * (1.0 - 2.0 / WGS84_A_M * (1.0 + WGS84_F + 0.00344978600308 - 2.0 * WGS84_F * s2) * alt_m
                        + 3.0 / WGS84_A_M**2 * alt_m**2))
+
+
+def radii_of_curvature_m(lat_deg: float) -> tuple[float, float]:
+    """(meridian M, prime-vertical N) radii of curvature of WGS84 at a geodetic latitude, metres.
+
+    A small north offset dn moves the latitude by dn / (M + h) rad; an east offset de the longitude by
+    de / ((N + h) cos lat) rad.
+    """
+    s2 = np.sin(np.radians(lat_deg)) ** 2
+    d = 1.0 - WGS84_E2 * s2
+    return float(WGS84_A_M * (1.0 - WGS84_E2) / d**1.5), float(WGS84_A_M / np.sqrt(d))

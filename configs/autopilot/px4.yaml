@@ -34,7 +34,7 @@ params:
   MPC_THR_MAX: {type: REAL32, default: 1.0, min: 0.0, max: 1.0, description: Maximum collective thrust}
   MPC_XY_P: {type: REAL32, default: 0.95, min: 0.0, max: 2.0, description: Horizontal position gain}
   MPC_Z_P: {type: REAL32, default: 1.0, min: 0.0, max: 1.5, description: Vertical position gain}
-  MPC_XY_VEL_P_ACC: {type: REAL32, default: 1.8, min: 1.2, max: 5.0, description: Horizontal velocity P gain (acceleration per m/s)}
+  MPC_XY_VEL_P_ACC: {type: REAL32, default: 2.5, min: 1.2, max: 5.0, description: "Horizontal velocity P gain (acceleration per m/s); SITL quad-X airframe tuning: PX4 generic 1.8 overshoots a 5 m offboard step by 12 %, 2.5 by 3 %"}
   MPC_XY_VEL_I_ACC: {type: REAL32, default: 0.4, min: 0.0, max: 60.0, description: Horizontal velocity I gain}
   MPC_XY_VEL_D_ACC: {type: REAL32, default: 0.2, min: 0.0, max: 2.0, description: Horizontal velocity D gain}
   MPC_Z_VEL_P_ACC: {type: REAL32, default: 4.0, min: 2.0, max: 15.0, description: Vertical velocity P gain}
@@ -56,6 +56,14 @@ params:
   MC_YAWRATE_P: {type: REAL32, default: 0.2, min: 0.0, max: 0.6, description: Yaw rate P gain}
   MC_YAWRATE_I: {type: REAL32, default: 0.1, min: 0.0, max: 10.0, description: Yaw rate I gain}
   MC_YAWRATE_D: {type: REAL32, default: 0.0, min: 0.0, max: 0.01, description: Yaw rate D gain}
+  MPC_THR_XY_MARG: {type: REAL32, default: 0.3, min: 0.0, max: 0.5, description: Horizontal thrust margin kept when vertical thrust is prioritised}
+  MPC_VELD_LP: {type: REAL32, default: 5.0, min: 0.0, max: 10.0, unit: Hz, description: Low-pass cutoff of the velocity derivative (D term)}
+  HTE_HT_NOISE: {type: REAL32, default: 0.0036, min: 0.0001, max: 1.0, description: Hover thrust estimator process noise}
+  HTE_ACC_GATE: {type: REAL32, default: 3.0, min: 1.0, max: 10.0, description: Hover thrust estimator innovation gate (sigma)}
+  MC_RR_INT_LIM: {type: REAL32, default: 0.3, min: 0.0, max: 1.0, description: Roll rate integrator limit}
+  MC_PR_INT_LIM: {type: REAL32, default: 0.3, min: 0.0, max: 1.0, description: Pitch rate integrator limit}
+  MC_YR_INT_LIM: {type: REAL32, default: 0.3, min: 0.0, max: 1.0, description: Yaw rate integrator limit}
+  IMU_DGYRO_CUTOFF: {type: REAL32, default: 30.0, min: 0.0, max: 1000.0, unit: Hz, description: Low-pass cutoff of the angular acceleration (rate D term)}
   GF_ACTION: {type: INT32, default: 2, min: 0, max: 5, description: "Geofence breach action: 0 none, 1 warning, 2 Hold, 3 Return, 4 Terminate, 5 Land"}
   GF_MAX_HOR_DIST: {type: REAL32, default: 0.0, min: 0.0, max: 10000.0, unit: m, description: Maximum horizontal distance from home (0 off)}
   GF_MAX_VER_DIST: {type: REAL32, default: 0.0, min: 0.0, max: 10000.0, unit: m, description: Maximum altitude above home (0 off)}

@@ -7,7 +7,6 @@ Attitude comes from JSBSim's NED->body matrix ``Tl2b`` (no quaternion property e
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +15,7 @@ from configs.vehicle import VehicleConfig
 from configs.world import Home
 from sitl.dynamics.loader import create_fdm, write_root
 from sitl.dynamics.model_xml import MOTOR_COUNT
+from sitl.dynamics.rotation import dcm_to_quat, wrap_pi
 from sitl.geo import NedFrame, ecef_to_geodetic, normal_gravity_mps2
 
 FT_M = 0.3048
@@ -46,34 +46,6 @@ class RigidBodyState:
     alt_amsl_m: float
     on_ground: bool
     motor_out_norm: np.ndarray
-
-
-def dcm_to_quat_wxyz(R: np.ndarray) -> np.ndarray:
-    """Rotation matrix (body->NED) -> unit quaternion [w, x, y, z] with w >= 0 (Shepperd's method)."""
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    if tr > 0.0:
-        s = 2.0 * math.sqrt(1.0 + tr)
-        q = np.array([0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s])
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q = np.array([(R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s])
-    elif R[1, 1] > R[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        q = np.array([(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s])
-    else:
-        s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        q = np.array([(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s])
-    if q[0] < 0.0:
-        q = -q
-    return q / np.linalg.norm(q)
-
-
-def wrap_pi(a: float) -> float:
-    """Angle wrapped to (-pi, pi]."""
-    w = math.fmod(a + math.pi, 2.0 * math.pi)
-    if w <= 0.0:
-        w += 2.0 * math.pi
-    return w - math.pi
 
 
 class QuadDynamics:
@@ -192,7 +164,7 @@ class QuadDynamics:
             t_s=self._n_time.get_double_value(),
             pos_ned_m=self.ned.ecef_to_ned(ecef_m),
             vel_ned_mps=np.array([n.get_double_value() for n in self._n_vel]) * FT_M,
-            q_wxyz=dcm_to_quat_wxyz(R_n2b.T),
+            q_wxyz=dcm_to_quat(R_n2b.T),
             euler_rad=euler,
             rates_frd_radps=np.array([n.get_double_value() for n in self._n_rate]),
             specific_force_frd_mps2=np.array([n.get_double_value() for n in self._n_force])

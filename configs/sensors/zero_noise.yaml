@@ -1,0 +1,35 @@
+# Perfect sensors (for tests): every noise and bias is zero, so the samples equal the simulator's truth.
+imu:
+  accel_noise_mps2: 0.0
+  accel_bias_mps2: [0.0, 0.0, 0.0]
+  gyro_noise_radps: 0.0
+  gyro_bias_radps: [0.0, 0.0, 0.0]
+gps:
+  rate_hz: 10.0
+  pos_noise_h_m: 0.0
+  pos_noise_v_m: 0.0
+  vel_noise_mps: 0.0
+  eph_m: 0.5
+  epv_m: 0.8
+  satellites: 16
+  fix_type: 3
+baro:
+  rate_hz: 50.0
+  alt_noise_m: 0.0
+  alt_bias_m: 0.0
+mag:
+  enabled: true
+  rate_hz: 50.0
+  declination_deg: 3.0
+  inclination_deg: 63.0
+  strength_gauss: 0.48
+  noise_gauss: 0.0
+  bias_gauss: [0.0, 0.0, 0.0]
+estimator:
+  att_window_s: 0.5
+  att_gain: 0.2
+  gyro_bias_gain: 0.05
+  mag_gain_per_s: 0.3
+  gps_pos_gain: 0.1
+  gps_vel_gain: 0.2
+  baro_gain: 0.05
