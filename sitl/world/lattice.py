@@ -91,4 +91,6 @@ def mesh(t: ElectricTower) -> M.Mesh:
                 for k in range(1, 5):  # insulator discs
                     c = tip - (k / 5.0) * arm.insulator_length_m * up
                     parts.append(M.frustum(c - 0.04 * up, c + 0.04 * up, 0.16, 0.16, INSULATOR_COLOR, segments=8))
-    return M.merge(parts)
+    out = M.merge(parts)
+    np.minimum(out.pos[:, 2], 0.0, out=out.pos[:, 2])  # leg feet: cut the members' corners at the ground
+    return out
