@@ -1,0 +1,5 @@
+"""``python -m companion <command>``: see :mod:`companion.cli`."""
+
+from companion.cli import main
+
+raise SystemExit(main())
