@@ -46,6 +46,9 @@ class _LinkState:
         self.link = link
         self.default_rates = dict(streams)
         self.streams: dict[str, _Stream] = {n: _Stream(1.0 / hz) for n, hz in streams.items() if hz > 0}
+        self.hb_interval_s = 1.0  # HEARTBEAT is a stream too (PX4): SET_MESSAGE_INTERVAL(0, ...) changes it
+        self.hb_next_t = 0.0
+        self.hb_wall = 0.0
 
     def set_interval(self, name: str, interval_us: float) -> bool:
         """MAV_CMD_SET_MESSAGE_INTERVAL semantics: -1 stop, 0 default rate, > 0 the interval."""
@@ -120,11 +123,12 @@ class MavlinkEndpoint:
             self.statustext(sev, text)
         t = snap.t_s
         wall = time.monotonic()
-        if t >= self._hb_next_t or wall - self._hb_wall >= 1.0:
-            self._hb_next_t = t + 1.0
-            self._hb_wall = wall
-            hb = self._heartbeat(snap)
-            for ls in self.links:
+        hb = None
+        for ls in self.links:
+            if t >= ls.hb_next_t or wall - ls.hb_wall >= 1.0:
+                ls.hb_next_t = t + ls.hb_interval_s
+                ls.hb_wall = wall
+                hb = hb or self._heartbeat(snap)
                 ls.link.send(hb)
         for ls in self.links:
             for name, st in ls.streams.items():
@@ -234,6 +238,9 @@ class MavlinkEndpoint:
                      snap: VehicleSnapshot) -> tuple[Outcome, Callable[[], None] | None]:
         c, p = req.command, req.params
         if c == MAV_CMD_SET_MESSAGE_INTERVAL:
+            if math.isfinite(p[0]) and int(p[0]) == 0 and math.isfinite(p[1]):  # HEARTBEAT (at least 1 Hz wall)
+                ls.hb_interval_s = 1.0 if p[1] <= 0 else min(max(p[1] * 1e-6, 0.02), 1.0)
+                return Outcome(MavResult.ACCEPTED), None
             if not math.isfinite(p[0]) or int(p[0]) not in BUILDER_IDS or not math.isfinite(p[1]):
                 return Outcome(MavResult.UNSUPPORTED, f"Message {p[0]!r} cannot be streamed"), None
             ls.set_interval(BUILDER_IDS[int(p[0])], p[1])
