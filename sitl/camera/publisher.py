@@ -1,7 +1,7 @@
 """Publish rendered camera frames and simulator truth on Zenoh at the camera rate (issue 3, item 4).
 
 The simulation calls :meth:`CameraPublisher.on_step` after every physics step. When a frame is due (every
-``1/rate_hz`` s of simulator time, the first at ``t = 0``), the pose of that step is captured and the frame's
+``1/rate_hz`` s of simulator time: at the first step at or after each multiple of the period), the pose of that step is captured and the frame's
 stamp is that step's time, so the image shows exactly the pose MAVLink reports for the same ``time_boot_ms``.
 Rendering, encoding and publishing run in a worker thread that owns the GL context; if the worker is still
 busy with the previous frame the new one is dropped (``frames_dropped``), as a real camera pipeline that falls
@@ -12,6 +12,7 @@ Messages: :mod:`sitl.camera.truth`.
 from __future__ import annotations
 
 import logging
+import math
 import queue
 import threading
 import time
@@ -51,7 +52,7 @@ class CameraPublisher:
         self.errors = 0
         self.last_error: str | None = None
         self.render_ms: deque[float] = deque(maxlen=500)
-        self._next_k = 0  # index of the next due frame: due at k * period
+        self._next_k = -1  # index of the next due frame (due at k * period); -1: not yet started
         self._seq = 0
         self._jobs: queue.Queue = queue.Queue(maxsize=1)
         self._idle = threading.Event()
@@ -81,6 +82,8 @@ class CameraPublisher:
     def on_step(self, t_s: float, state) -> None:
         """Cheap unless a frame is due at ``t_s``; then capture ``state.pos_ned_m``/``state.q_wxyz`` and hand
         the frame (stamp ``t_s``) to the worker."""
+        if self._next_k < 0:  # first call: the first slot at or after the current time
+            self._next_k = max(0, math.ceil(t_s * self.rate_hz - 1e-9))
         if t_s + 1e-9 < self._next_k * self.period_s or self._closed:
             return
         self._next_k = int((t_s + 1e-9) * self.rate_hz) + 1  # no bursts after a pause: skip missed slots

@@ -1,0 +1,176 @@
+"""Camera frames and truth over Zenoh on 127.0.0.1 (issue 3, items 4 and 8).
+
+Sessions use explicit tcp/127.0.0.1 endpoints with multicast scouting off, so nothing leaves the machine.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from configs.camera import load_camera
+from configs.schemas import validate_message
+from configs.world import load_world
+from sitl.camera import truth as TR
+from sitl.camera.publisher import CameraPublisher
+from sitl.camera.renderer import Renderer
+from sitl.dynamics.rotation import euler_from_quat, quat_from_euler
+from sitl.zenoh_link import loopback_pair
+
+pytestmark = pytest.mark.integration
+
+
+def free_port(kind: int = socket.SOCK_STREAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@dataclass
+class FakeState:
+    pos_ned_m: np.ndarray
+    q_wxyz: np.ndarray
+
+
+class Collector:
+    """Subscribes to image and truth of one vehicle; thread-safe lists of what arrived."""
+
+    def __init__(self, session, vid: str) -> None:
+        self.images: list[tuple[dict, bytes]] = []
+        self.truth: list[dict] = []
+        self.lock = threading.Lock()
+        self.subs = [session.declare_subscriber(TR.image_key(vid), self._img),
+                     session.declare_subscriber(TR.truth_key(vid), self._truth)]
+
+    def _img(self, s) -> None:
+        hdr = json.loads(s.attachment.to_bytes()) if s.attachment is not None else None
+        with self.lock:
+            self.images.append((hdr, s.payload.to_bytes()))
+
+    def _truth(self, s) -> None:
+        with self.lock:
+            self.truth.append(json.loads(s.payload.to_bytes()))
+
+    def wait(self, n_images: int, n_truth: int, timeout_s: float = 10.0) -> None:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout_s:
+            with self.lock:
+                if len(self.images) >= n_images and len(self.truth) >= n_truth:
+                    return
+            time.sleep(0.01)
+
+    def close(self) -> None:
+        for s in self.subs:
+            s.undeclare()
+
+
+@pytest.fixture
+def sessions():
+    a, b = loopback_pair(free_port())
+    time.sleep(0.3)  # let the two peers connect
+    yield a, b
+    a.close()
+    b.close()
+
+
+def _pose(t: float) -> FakeState:
+    pos = np.array([0.5 * t, 0.2 * t, -15.0 - 2.0 * t])
+    return FakeState(pos, quat_from_euler(0.02 * math.sin(t), 0.15, 0.1 * t))
+
+
+@pytest.mark.parametrize("encoding", ["bgr8", "jpeg"])
+def test_frames_at_rate_with_header_and_truth(sessions, encoding):
+    a, b = sessions
+    world, cam = load_world("paper"), load_camera("default")
+    col = Collector(b, "uavt")
+    time.sleep(0.2)
+    pub = CameraPublisher(world, cam, "uavt", 12.5, session=a, encoding=encoding, blocking=True)
+    dt = 1.0 / 400.0
+    try:
+        for k in range(1, 401):  # 1 s of simulator time at 400 Hz: frames due at 0.08 s multiples
+            t = k * dt
+            pub.on_step(t, _pose(t))
+        assert pub.wait_idle(20.0)
+        col.wait(12, 12)
+        time.sleep(0.3)  # anything extra would arrive now
+    finally:
+        pub.close()
+        col.close()
+    assert pub.frames_dropped == 0 and pub.errors == 0
+    assert len(col.images) == 12 and len(col.truth) == 12  # stamps 0.08 .. 0.96 (the first step is t = dt)
+    stamps = []
+    for i, (hdr, payload) in enumerate(sorted(col.images, key=lambda x: x[0]["seq"])):
+        validate_message(hdr)
+        assert hdr["seq"] == i and hdr["encoding"] == encoding
+        assert (hdr["width"], hdr["height"]) == (640, 480)
+        assert (hdr["fx"], hdr["fy"], hdr["cx"], hdr["cy"]) == pytest.approx((320.0, 320.0, 320.0, 240.0))
+        img = TR.decode_image(payload, hdr)
+        assert img.shape == (480, 640, 3)
+        stamps.append(hdr["stamp"])
+    stamps = np.array(stamps)
+    assert np.allclose(stamps, 0.08 * np.arange(1, 13), atol=1e-9)  # on the physics grid, 80 ms apart
+    truth = sorted(col.truth, key=lambda m: m["seq"])
+    for m, s in zip(truth, stamps):
+        validate_message(m)
+        assert m["stamp"] == s
+        want = _pose(s)
+        assert np.allclose(m["vehicle"]["pos_ned_m"], want.pos_ned_m, atol=1e-12)
+        assert np.allclose(m["vehicle"]["q_wxyz"], want.q_wxyz, atol=1e-12)
+        tgt = {t["name"]: t for t in m["targets"]}
+        assert tgt["wt1"]["height_m"] == pytest.approx(77.48) and tgt["et1"]["height_m"] == pytest.approx(31.88)
+        rotor = tgt["wt1"]["rotor"]
+        assert rotor["rotor_angle_rad"] == pytest.approx(world.turbines[0].rotor_angle_rad(s))
+    # the image is the render of the pose at the stamp: bit-exact for bgr8, close for JPEG
+    hdr, payload = sorted(col.images, key=lambda x: x[0]["seq"])[5]
+    with Renderer(world, cam) as r:
+        ref = r.render(_pose(hdr["stamp"]).pos_ned_m, _pose(hdr["stamp"]).q_wxyz, hdr["stamp"]).rgb[..., ::-1]
+    got = TR.decode_image(payload, hdr).astype(int)
+    if encoding == "bgr8":
+        assert np.array_equal(got, ref)
+    else:
+        assert np.abs(got - ref).mean() < 4.0
+    # the truth of that frame says where the targets are in it
+    lab = {t["name"]: t for t in truth[5]["targets"]}
+    assert lab["wt1"]["visible"] and lab["wt1"]["label"]["pixels"] > 50
+
+
+def test_non_blocking_publisher_drops_instead_of_stalling(sessions):
+    """Frames due faster than the renderer can go are dropped and counted; on_step stays cheap."""
+    a, _ = sessions
+    pub = CameraPublisher(load_world("paper"), load_camera("default"), "uavd", 60.0, session=a, blocking=False)
+    try:
+        worst = 0.0
+        for k in range(1, 241):  # 60 Hz due in simulator time, stepped with no wall pacing: far faster than renders
+            t0 = time.perf_counter()
+            pub.on_step(k / 400.0, _pose(k / 400.0))
+            worst = max(worst, time.perf_counter() - t0)
+        assert pub.wait_idle(10.0)
+    finally:
+        pub.close()
+    assert pub.frames_dropped > 0 and pub.frames_published >= 1
+    assert pub.frames_published + pub.frames_dropped == 36  # every due frame is accounted for
+    assert worst < 0.05
+
+
+def test_bad_publisher_settings_are_refused(sessions):
+    a, _ = sessions
+    world, cam = load_world("empty"), load_camera("default")
+    with pytest.raises(ValueError, match="encoding"):
+        CameraPublisher(world, cam, "uavx", 12.5, session=a, encoding="png")
+    with pytest.raises(ValueError, match="rate_hz"):
+        CameraPublisher(world, cam, "uavx", 0.0, session=a)
+
+
+def test_corrupted_frames_are_rejected_by_the_decoder():
+    hdr = {"width": 640, "height": 480, "encoding": "bgr8"}
+    with pytest.raises(ValueError, match="bytes"):
+        TR.decode_image(b"\x00" * 1000, hdr)
+    with pytest.raises(ValueError, match="JPEG"):
+        TR.decode_image(b"\xff\xd8garbage", dict(hdr, encoding="jpeg"))
