@@ -86,7 +86,7 @@ def create_fdm(root: str | Path, name: str, dt_s: float) -> jsbsim.FGFDMExec:
     validate_model(root, name)
     fdm = jsbsim.FGFDMExec(str(root))
     fdm.set_debug_level(0)
+    fdm.set_dt(dt_s)  # before load_model: filters (the motor lag) compute their coefficients from dt at load
     if not fdm.load_model(name):
         raise ModelLoadError(f"JSBSim model {name!r} in {root} did not load in the parent")
-    fdm.set_dt(dt_s)
     return fdm

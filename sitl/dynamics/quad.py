@@ -2,7 +2,8 @@
 
 Units are converted at exactly one boundary, :meth:`QuadDynamics._read` (JSBSim's ft, lbf, fps in; SI out) and
 the wind setter. Position is exact: JSBSim's ECEF position turned into NED about home by :mod:`sitl.geo`.
-Attitude comes from JSBSim's NED->body matrix ``Tl2b`` (no quaternion property exists).
+Attitude: the quaternion is built from JSBSim's Euler angles (JSBSim has no quaternion property, and its
+``get_Tl2b()`` returns a deprecated ``numpy.matrix``).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from configs.vehicle import VehicleConfig
 from configs.world import Home
 from sitl.dynamics.loader import create_fdm, write_root
 from sitl.dynamics.model_xml import MOTOR_COUNT
-from sitl.dynamics.rotation import dcm_to_quat, wrap_pi
+from sitl.dynamics.rotation import quat_from_euler, wrap_pi
 from sitl.geo import NedFrame, ecef_to_geodetic, normal_gravity_mps2
 
 FT_M = 0.3048
@@ -53,11 +54,17 @@ class QuadDynamics:
 
     The vehicle spawns at rest on its feet at home (CG at foot depth less the static sink above the ground), heading
     ``home.yaw_deg``, held down (``forces/hold-down``) until :meth:`set_hold_down` (False) releases it.
+    ``spawn_height_m`` > 0 starts it at rest with the feet that high above the ground instead (drop tests, air
+    starts), not held down (hold-down freezes the vehicle wherever it is).
     """
 
-    def __init__(self, vehicle: VehicleConfig, home: Home, dt_s: float = 1.0 / 400.0) -> None:
+    def __init__(self, vehicle: VehicleConfig, home: Home, dt_s: float = 1.0 / 400.0,
+                 spawn_height_m: float = 0.0) -> None:
         if not (1e-4 <= dt_s <= 0.02):
             raise ValueError(f"dt_s {dt_s!r} outside [1e-4, 0.02] s")
+        if not (0.0 <= spawn_height_m <= 10000.0):
+            raise ValueError(f"spawn_height_m {spawn_height_m!r} outside [0, 10000] m")
+        self.spawn_height_m = float(spawn_height_m)
         self.vehicle = vehicle
         self.home = home
         self.dt_s = float(dt_s)
@@ -81,8 +88,7 @@ class QuadDynamics:
                            ["cmd"] * 4 + ["ecef"] * 3 + ["rates"] * 3 + ["wind"] * 3 + ["hold-down"]):
             if n is None:
                 raise RuntimeError(f"JSBSim property for {path} missing in model {vehicle.name!r}")
-        self._propagate = self._fdm.get_propagate()
-        self._hold = True
+        self._hold = self.spawn_height_m == 0.0
         self._wind_ned_mps = np.zeros(3)
         self._apply_ic()
         self._state = self._read()
@@ -91,7 +97,10 @@ class QuadDynamics:
     def _apply_ic(self) -> None:
         f = self._fdm
         g = normal_gravity_mps2(self.home.lat_deg, self.home.alt_amsl_m)
-        agl_m = self.vehicle.foot_depth_m - self.vehicle.static_sink_m(g)  # feet compressed by the static sink
+        if self.spawn_height_m > 0.0:
+            agl_m = self.vehicle.foot_depth_m + self.spawn_height_m
+        else:
+            agl_m = self.vehicle.foot_depth_m - self.vehicle.static_sink_m(g)  # feet compressed by the static sink
         f["ic/lat-geod-deg"] = self.home.lat_deg
         f["ic/long-gc-deg"] = self.home.lon_deg
         f["ic/terrain-elevation-ft"] = self.home.alt_amsl_m / FT_M
@@ -157,14 +166,13 @@ class QuadDynamics:
     def _read(self) -> RigidBodyState:
         ecef_m = np.array([n.get_double_value() for n in self._n_ecef]) * FT_M
         lat, lon, alt = ecef_to_geodetic(ecef_m)
-        R_n2b = np.asarray(self._propagate.get_Tl2b())
         euler = np.array([n.get_double_value() for n in self._n_euler])
         euler[2] = wrap_pi(euler[2])
         return RigidBodyState(
             t_s=self._n_time.get_double_value(),
             pos_ned_m=self.ned.ecef_to_ned(ecef_m),
             vel_ned_mps=np.array([n.get_double_value() for n in self._n_vel]) * FT_M,
-            q_wxyz=dcm_to_quat(R_n2b.T),
+            q_wxyz=quat_from_euler(euler[0], euler[1], euler[2]),
             euler_rad=euler,
             rates_frd_radps=np.array([n.get_double_value() for n in self._n_rate]),
             specific_force_frd_mps2=np.array([n.get_double_value() for n in self._n_force])
