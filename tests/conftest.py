@@ -80,3 +80,21 @@ def sitl_factory(tmp_path: Path) -> Iterator:
         s.stop()
         if s.proc.returncode not in (0, -signal.SIGTERM):
             print(f"--- {s.log_path.name} (rc {s.proc.returncode}) ---\n{s.log()[-4000:]}")
+
+
+@pytest.fixture(scope="module")
+def module_sitl_factory(tmp_path_factory: pytest.TempPathFactory) -> Iterator:
+    """As :func:`sitl_factory`, shared by the tests of one module."""
+    started: list[SitlProcess] = []
+    tmp = tmp_path_factory.mktemp("sitl")
+
+    def make(*extra: str, speedup: float = 1.0, name: str = "sitl") -> SitlProcess:
+        s = start_sitl(tmp, *extra, speedup=speedup, name=f"{name}{len(started)}")
+        started.append(s)
+        return s
+
+    yield make
+    for s in started:
+        s.stop()
+        if s.proc.returncode not in (0, -signal.SIGTERM):
+            print(f"--- {s.log_path.name} (rc {s.proc.returncode}) ---\n{s.log()[-4000:]}")

@@ -5,8 +5,9 @@ Single-threaded: the simulation calls :meth:`MavlinkEndpoint.poll` from its loop
 here blocks. Stream rates and time stamps use the simulator clock; the heartbeat also goes out at least once per
 wall-clock second so that a slow simulation never looks disconnected.
 
-Commands are acknowledged to the sender (target ids = sender ids). A retransmission (same sender, command and
-params within :data:`DUPLICATE_WINDOW_S` wall seconds) gets the first ACK again without running twice.
+Commands are acknowledged to the sender (target ids = sender ids). A retransmission of an accepted command (same
+sender, command and params within :data:`DUPLICATE_WINDOW_S` wall seconds, or ``confirmation`` > 0) gets the first
+ACK again without running twice; a refused command is evaluated afresh.
 """
 
 from __future__ import annotations
@@ -213,7 +214,10 @@ class MavlinkEndpoint:
         key = (req.command, tuple(np.nan_to_num(req.params, nan=1.2345e-30)))  # NaN == NaN for duplicates
         wall = time.monotonic()
         last = self._last_cmd.get(src)
-        if last is not None and last[1] == key and wall - last[0] <= DUPLICATE_WINDOW_S:
+        if last is not None and last[1] == key and wall - last[0] <= DUPLICATE_WINDOW_S \
+                and (last[3] == MavResult.ACCEPTED or getattr(msg, "confirmation", 0) > 0):
+            # a retransmission of a command already run: the same ACK, not a second run. A refused command is
+            # evaluated again (its condition may have cleared), which is what a sender retrying it wants.
             self._ack(ls, req.command, last[3], src)
             return
         outcome, after = self._run_command(ls, req, src, snap)

@@ -122,14 +122,20 @@ class UdpLink:
                     return self._accept_unsigned and not bad or msg_id == mavlink.MAVLINK_MSG_ID_RADIO_STATUS
 
                 p.signing.allow_unsigned_callback = allow_unsigned
+            if len(self._parsers) > 4 * self.max_peers:  # garbage from many addresses must not grow memory
+                self._parsers.pop(next(iter(self._parsers)))
             self._parsers[addr] = p
-            if addr not in self.peers:
-                if len(self.peers) >= self.max_peers:
-                    self.peers.pop(1)
-                self.peers.append(addr)
-                if self.on_new_peer is not None:
-                    self.on_new_peer(addr)
         return p
+
+    def _learn(self, addr: tuple[str, int]) -> None:
+        """A peer that sent a valid frame gets our traffic too (pymavlink ``udpin`` style)."""
+        if addr in self.peers:
+            return
+        if len(self.peers) >= self.max_peers:
+            self.peers.pop(1)
+        self.peers.append(addr)
+        if self.on_new_peer is not None:
+            self.on_new_peer(addr)
 
     def recv(self, max_datagrams: int = 256) -> list[tuple[mavlink.MAVLink_message, tuple[str, int]]]:
         out: list[tuple[mavlink.MAVLink_message, tuple[str, int]]] = []
@@ -157,6 +163,7 @@ class UdpLink:
                     continue
                 if t == "UNKNOWN" or m.get_srcSystem() == 0:
                     continue
+                self._learn(addr)
                 out.append((m, addr))
         return out
 

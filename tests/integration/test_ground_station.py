@@ -1,0 +1,292 @@
+"""A pymavlink ground station against the SITL: parameter protocol, mode changes in the heartbeat, command
+ACKs (addressed, idempotent, refusals), REQUEST_MESSAGE, SET_MESSAGE_INTERVAL, PING, bad input, signing,
+shutdown on SIGTERM."""
+
+from __future__ import annotations
+
+import math
+import os
+import struct
+import time
+
+os.environ.setdefault("MAVLINK20", "1")
+
+import pytest  # noqa: E402
+import yaml  # noqa: E402
+from pymavlink import mavutil  # noqa: E402
+
+from tests.conftest import REPO  # noqa: E402
+
+pytestmark = pytest.mark.integration
+GCS_SYS, GCS_COMP = 255, 190
+NAN = float("nan")
+TABLE = yaml.safe_load((REPO / "configs/autopilot/px4.yaml").read_text())["params"]
+KEY = bytes(range(32))
+
+
+def connect(port: int, signing_key: bytes | None = None):
+    m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=GCS_SYS, source_component=GCS_COMP)
+    if signing_key is not None:
+        m.setup_signing(signing_key, sign_outgoing=True)
+    hb = m.wait_heartbeat(timeout=30)
+    assert hb is not None, "no heartbeat from the SITL within 30 s"
+    m.target_system, m.target_component = 1, 1
+    return m
+
+
+def recv(m, mtype: str, pred=lambda msg: True, timeout_s: float = 3.0):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        msg = m.recv_match(type=mtype, blocking=True, timeout=0.2)
+        if msg is not None and pred(msg):
+            return msg
+    return None
+
+
+def gather(m, types: list[str], duration_s: float = 1.0) -> list:
+    out = []
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < duration_s:
+        msg = m.recv_match(type=types, blocking=True, timeout=0.1)
+        if msg is not None:
+            out.append(msg)
+    return out
+
+
+def command(m, cmd: int, *params: float, confirmation: int = 0):
+    p = list(params) + [0.0] * (7 - len(params))
+    m.mav.command_long_send(1, 1, cmd, confirmation, *p)
+    return recv(m, "COMMAND_ACK", lambda a: a.command == cmd)
+
+
+def bytewise(v: float) -> int:
+    return struct.unpack("<i", struct.pack("<f", v))[0]
+
+
+@pytest.fixture(scope="module")
+def sitl(module_sitl_factory):
+    return module_sitl_factory(speedup=1.0)
+
+
+@pytest.fixture(scope="module")
+def gcs(sitl):
+    m = connect(sitl.port)
+    yield m
+    m.close()
+
+
+def test_full_parameter_list(gcs):
+    gcs.mav.param_request_list_send(1, 1)
+    got: dict[int, object] = {}
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 10.0:
+        msg = recv(gcs, "PARAM_VALUE", timeout_s=0.5)
+        if msg is None:
+            continue
+        got[msg.param_index] = msg
+        if len(got) == msg.param_count:
+            break
+    assert len(got) == len(TABLE)
+    assert sorted(got) == list(range(len(TABLE)))
+    names = {m.param_id: m for m in got.values()}
+    assert set(names) == set(TABLE)
+    for name, spec in TABLE.items():
+        msg = names[name]
+        if spec["type"] == "INT32":
+            assert msg.param_type == 6 and bytewise(msg.param_value) == int(spec["default"]), name
+        else:
+            assert msg.param_type == 9 and msg.param_value == pytest.approx(spec["default"], rel=1e-6), name
+    assert names["MIS_TAKEOFF_ALT"].param_value == pytest.approx(2.5)
+
+
+def test_param_set_and_read_back(gcs):
+    gcs.mav.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", 4.25, 9)
+    v = recv(gcs, "PARAM_VALUE", lambda p: p.param_id == "MIS_TAKEOFF_ALT")
+    assert v is not None and v.param_value == pytest.approx(4.25) and v.param_type == 9
+    gcs.mav.param_request_read_send(1, 1, b"MIS_TAKEOFF_ALT", -1)
+    v = recv(gcs, "PARAM_VALUE", lambda p: p.param_id == "MIS_TAKEOFF_ALT")
+    assert v.param_value == pytest.approx(4.25)
+    # INT32, PX4 bytewise, as MAVSDK sends it
+    wire = struct.unpack("<f", struct.pack("<i", 4))[0]
+    gcs.mav.param_set_send(1, 1, b"COM_OBL_RC_ACT", wire, 6)
+    v = recv(gcs, "PARAM_VALUE", lambda p: p.param_id == "COM_OBL_RC_ACT")
+    assert v.param_type == 6 and bytewise(v.param_value) == 4
+    # by index
+    idx = list(TABLE).index("COM_OBL_RC_ACT")
+    gcs.mav.param_request_read_send(1, 1, b"", idx)
+    v = recv(gcs, "PARAM_VALUE", lambda p: p.param_index == idx)
+    assert v.param_id == "COM_OBL_RC_ACT" and bytewise(v.param_value) == 4
+    # out of range: refused, the unchanged value comes back, with a STATUSTEXT
+    gcs.mav.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", 500.0, 9)
+    got = gather(gcs, ["PARAM_VALUE", "STATUSTEXT"])
+    values = [g.param_value for g in got if g.get_type() == "PARAM_VALUE" and g.param_id == "MIS_TAKEOFF_ALT"]
+    assert values and all(v == pytest.approx(4.25) for v in values)
+    assert any(g.get_type() == "STATUSTEXT" and "refused" in g.text for g in got)
+    # NaN: refused too
+    gcs.mav.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", NAN, 9)
+    v = recv(gcs, "PARAM_VALUE", lambda p: p.param_id == "MIS_TAKEOFF_ALT")
+    assert v.param_value == pytest.approx(4.25)
+
+
+def heartbeat_mode(m, custom_mode: int, timeout_s: float = 3.0):
+    return recv(m, "HEARTBEAT", lambda h: h.get_srcComponent() == 1 and h.custom_mode == custom_mode, timeout_s)
+
+
+def test_mode_changes_show_in_heartbeat(gcs):
+    ack = command(gcs, 176, 1, 3, 0)  # POSCTL
+    assert ack.result == 0 and ack.target_system == GCS_SYS and ack.target_component == GCS_COMP
+    hb = heartbeat_mode(gcs, 196608)
+    assert hb is not None and hb.base_mode & 1 and hb.autopilot == 12 and hb.type == 2
+    assert mavutil.interpret_px4_mode(hb.base_mode, hb.custom_mode) == "POSCTL"
+    ack = command(gcs, 176, 1, 4, 6)  # AUTO.LAND
+    assert ack.result == 0 and heartbeat_mode(gcs, 100925440) is not None
+    gcs.mav.set_mode_send(1, 1, 50593792)  # SET_MODE message: AUTO.LOITER
+    assert heartbeat_mode(gcs, 50593792) is not None
+    # OFFBOARD without a setpoint stream: refused, heartbeat unchanged, STATUSTEXT says why
+    ack = command(gcs, 176, 1, 6, 0)
+    assert ack.result == 1  # TEMPORARILY_REJECTED
+    assert recv(gcs, "STATUSTEXT", lambda s: "Offboard" in s.text) is not None
+    hb = recv(gcs, "HEARTBEAT", lambda h: h.get_srcComponent() == 1)
+    assert hb.custom_mode == 50593792
+    # with a stream running the switch is accepted
+    for _ in range(5):
+        gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, 2552, 0, 0, -2, 0, 0, 0, 0, 0, 0, 0, 0)
+        time.sleep(0.05)
+    ack = command(gcs, 176, 1, 6, 0)
+    assert ack.result == 0 and heartbeat_mode(gcs, 393216) is not None
+    # stream stops -> COM_OF_LOSS_T later a failsafe (disarmed: back to hold)
+    assert heartbeat_mode(gcs, 50593792, timeout_s=5.0) is not None
+    command(gcs, 176, 1, 4, 3)
+
+
+def test_command_acks_refusals_and_retransmission(gcs):
+    ack = command(gcs, 22, *([NAN] * 7))  # takeoff while disarmed
+    assert ack.result == 1 and ack.target_system == GCS_SYS
+    ack = command(gcs, 400, 7.0)  # arm with a nonsense param1
+    assert ack.result == 2  # DENIED
+    ack = command(gcs, 31999, 1.0)  # unknown command
+    assert ack.result == 3  # UNSUPPORTED
+    # a retransmission (same frame twice) gets the same ACK each time and runs once
+    a1 = command(gcs, 176, 1, 3, 0)
+    a2 = command(gcs, 176, 1, 3, 0)
+    assert a1.result == a2.result == 0
+    # commands for another system are not ours: no ACK
+    gcs.mav.command_long_send(42, 1, 176, 0, 1, 4, 3, 0, 0, 0, 0)
+    assert recv(gcs, "COMMAND_ACK", lambda a: a.command == 176, timeout_s=1.0) is None
+    command(gcs, 176, 1, 4, 3)
+
+
+def test_request_message_autopilot_version_and_home(gcs):
+    ack = command(gcs, 512, 148)
+    assert ack.result == 0
+    v = recv(gcs, "AUTOPILOT_VERSION")
+    assert v is not None
+    assert v.capabilities & 8192 and v.capabilities & 16 and v.capabilities & 8  # MAVLINK2, BYTEWISE, CMD_INT
+    assert v.capabilities & 64 and v.capabilities & 128  # SET_ATTITUDE_TARGET, SET_POSITION_TARGET_LOCAL_NED
+    assert v.flight_sw_version >> 24 == 1
+    ack = command(gcs, 520, 1)  # legacy request
+    assert ack.result == 0 and recv(gcs, "AUTOPILOT_VERSION") is not None
+    ack = command(gcs, 512, 242)
+    home = recv(gcs, "HOME_POSITION")
+    world = yaml.safe_load((REPO / "configs/worlds/empty.yaml").read_text())["home"]
+    assert home.latitude == round(world["lat_deg"] * 1e7) and home.longitude == round(world["lon_deg"] * 1e7)
+    assert home.altitude == round(world["alt_amsl_m"] * 1e3)
+    assert command(gcs, 512, 12345).result == 3
+
+
+def test_set_message_interval(gcs):
+    def rate(mtype: str, window_s: float = 2.0) -> float:
+        stamps = []
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < window_s:
+            m = gcs.recv_match(type=mtype, blocking=True, timeout=0.2)
+            if m is not None:
+                stamps.append(m.time_boot_ms)
+        if len(stamps) < 2:
+            return 0.0
+        return (len(stamps) - 1) / ((stamps[-1] - stamps[0]) * 1e-3)  # per second of simulator time
+
+    assert command(gcs, 511, 30, 200000).result == 0  # ATTITUDE at 5 Hz
+    gcs.recv_match(type="ATTITUDE", blocking=True, timeout=0.5)
+    assert rate("ATTITUDE") == pytest.approx(5.0, rel=0.15)
+    assert command(gcs, 511, 30, -1).result == 0  # stop
+    time.sleep(0.3)
+    while gcs.recv_match(type="ATTITUDE", blocking=False) is not None:
+        pass
+    assert recv(gcs, "ATTITUDE", timeout_s=1.0) is None
+    assert command(gcs, 511, 30, 0).result == 0  # back to the default (50 Hz on the onboard profile)
+    gcs.recv_match(type="ATTITUDE", blocking=True, timeout=0.5)
+    assert rate("ATTITUDE") == pytest.approx(50.0, rel=0.15)
+    assert command(gcs, 511, 99999, 1000).result == 3
+
+
+def test_ping_echo(gcs):
+    gcs.mav.ping_send(123456789, 77, 0, 0)
+    p = recv(gcs, "PING", lambda p: p.seq == 77)
+    assert p is not None and p.time_usec == 123456789
+    assert p.target_system == GCS_SYS and p.target_component == GCS_COMP
+
+
+def test_bad_input_never_crashes(sitl, gcs):
+    """Garbage, truncated and corrupted frames, unknown ids, NaN/absurd setpoints: ignored or refused."""
+    import socket
+
+    raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    addr = next(iter(gcs.clients))  # where the SITL's frames come from
+    good = gcs.mav.command_long_encode(1, 1, 176, 0, 1, 3, 0, 0, 0, 0, 0).pack(gcs.mav)
+    frames = [b"\x00" * 50, os.urandom(300), good[:7], good[:-2] + b"\x00\x00",  # bad CRC
+              b"\xfd\x09\x00\x00\x00\xff\xbe\x39\x30\x00" + b"\x01" * 11,  # unknown message id 12345
+              b"\xfd\xff" + os.urandom(40)]
+    for f in frames * 5:
+        raw.sendto(f, addr)
+    raw.close()
+    # NaN and absurd offboard setpoints are refused with a STATUSTEXT
+    gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, 2552, NAN, 0, -2, 0, 0, 0, 0, 0, 0, 0, 0)
+    assert recv(gcs, "STATUSTEXT", lambda s: "Offboard" in s.text and "non-finite" in s.text) is not None
+    gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, 2552, 1e7, 0, -2, 0, 0, 0, 0, 0, 0, 0, 0)
+    assert recv(gcs, "STATUSTEXT", lambda s: "Offboard" in s.text and "position" in s.text) is not None
+    gcs.mav.set_attitude_target_send(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 7.5)
+    assert recv(gcs, "STATUSTEXT", lambda s: "thrust" in s.text) is not None
+    # only refused setpoints arrived: OFFBOARD stays unavailable
+    assert command(gcs, 176, 1, 6, 0).result == 1
+    # still alive and answering
+    assert sitl.proc.poll() is None
+    assert command(gcs, 176, 1, 4, 3).result == 0
+    assert recv(gcs, "HEARTBEAT") is not None
+
+
+def test_signing(sitl_factory):
+    s = sitl_factory("--signing-key", KEY.hex(), name="signed")
+    m = connect(s.port, signing_key=KEY)
+    try:
+        hb = recv(m, "HEARTBEAT")
+        assert hb._signed and m.mav.signing.goodsig_count > 0  # the SITL signs what it sends
+        assert command(m, 176, 1, 3, 0).result == 0  # signed command
+        m.mav.signing.sign_outgoing = False
+        assert command(m, 176, 1, 4, 3).result == 0  # unsigned accepted by default
+        m.mav.signing.sign_outgoing = True
+        m.mav.signing.secret_key = bytes(32)  # wrong key: dropped, no ACK
+        m.mav.command_long_send(1, 1, 176, 0, 1, 3, 0, 0, 0, 0, 0)
+        assert recv(m, "COMMAND_ACK", lambda a: a.command == 176, timeout_s=1.5) is None
+    finally:
+        m.close()
+    s2 = sitl_factory("--signing-key", KEY.hex(), "--require-signing", name="strict")
+    m = connect(s2.port, signing_key=KEY)
+    try:
+        assert command(m, 176, 1, 3, 0).result == 0
+        m.mav.signing.sign_outgoing = False
+        m.mav.command_long_send(1, 1, 176, 0, 1, 4, 3, 0, 0, 0, 0)
+        assert recv(m, "COMMAND_ACK", lambda a: a.command == 176, timeout_s=1.5) is None
+    finally:
+        m.close()
+
+
+def test_sigterm_exits_within_2_s(sitl_factory):
+    s = sitl_factory(name="term")
+    m = connect(s.port)
+    m.close()
+    took = s.stop()
+    assert s.proc.returncode == 0, s.log()[-2000:]
+    assert took < 2.0
+    log = s.log()
+    assert "signal 15" in log and "stopped at t=" in log
