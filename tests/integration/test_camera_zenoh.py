@@ -174,3 +174,78 @@ def test_corrupted_frames_are_rejected_by_the_decoder():
         TR.decode_image(b"\x00" * 1000, hdr)
     with pytest.raises(ValueError, match="JPEG"):
         TR.decode_image(b"\xff\xd8garbage", dict(hdr, encoding="jpeg"))
+
+
+def test_frame_stamp_matches_mavlink_time_of_the_same_pose():
+    """The SITL with its camera: a frame's stamp and the MAVLink ``time_boot_ms`` at which LOCAL_POSITION_NED
+    reports the same pose agree within one physics step (ms rounding of ``time_boot_ms`` aside). The vehicle
+    climbs after a MAVLink takeoff so that the pose changes with time; perfect sensors (zero_noise)."""
+    from pymavlink import mavutil
+
+    from configs.sensors import load_sensors
+    from sitl.mavlink.link import LinkSpec
+    from sitl.sim import Simulation
+
+    mport = free_port(socket.SOCK_DGRAM)
+    mav = mavutil.mavlink_connection(f"udpin:127.0.0.1:{mport}", source_system=255, source_component=190)
+    world = load_world("paper")
+    sim = Simulation(world, sensors=load_sensors("zero_noise"), outs=[LinkSpec("127.0.0.1", mport)], seed=0,
+                     mavlink_hz=400.0)
+    a, b = loopback_pair(free_port())
+    col = Collector(b, "uavs")
+    pub = CameraPublisher(world, load_camera("default"), "uavs", None, session=a, blocking=True)
+    sim.add_step_hook(pub.on_step)
+    lpos: dict[int, tuple[float, float]] = {}
+    armed = took_off = False
+    t_wall = time.monotonic()
+    try:
+        while time.monotonic() - t_wall < 150.0 and sim.t_s < 16.0:
+            sim.run_for(0.02)
+            while (m := mav.recv_match(blocking=False)) is not None:
+                ty = m.get_type()
+                if ty == "LOCAL_POSITION_NED":
+                    lpos[int(m.time_boot_ms)] = (m.z, m.vz)
+                elif ty == "HEARTBEAT" and m.get_srcSystem() == 1:
+                    armed = bool(m.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            if sim.t_s > 3.0 and not armed and int(round(sim.t_s * 50)) % 25 == 0:
+                mav.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, 32, 2500, 0, 0, 0,
+                                          0, 0)  # LOCAL_POSITION_NED every physics step
+                mav.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+            if armed and not took_off:
+                mav.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, math.nan, math.nan,
+                                          math.nan, world.home.alt_amsl_m + 20.0)
+                took_off = True
+        assert pub.wait_idle(10.0)
+        time.sleep(0.3)
+    finally:
+        pub.close()
+        col.close()
+        a.close()
+        b.close()
+        sim.close()
+        mav.close()
+    assert took_off, "the SITL did not arm"
+    dt = sim.dt_s
+    deltas = []
+    with col.lock:
+        truth = list(col.truth)
+    for m in truth:
+        stamp, z = m["stamp"], m["vehicle"]["pos_ned_m"][2]
+        assert abs(stamp / dt - round(stamp / dt)) < 1e-6  # stamps lie on the physics grid
+        ms = int(round(stamp * 1e3))
+        near = [(k, lpos[k]) for k in range(ms - 20, ms + 21) if k in lpos]
+        vz = np.array([v[1] for _, v in near])
+        if len(near) < 10 or np.min(np.abs(vz)) < 1.0 or np.ptp(vz) > 0.04 * 1.0:
+            continue  # hovering or accelerating (> 1 m/s^2 over the 40 ms window): time not observable from z
+        ts = np.array([k for k, _ in near], float) * 1e-3
+        zs = np.array([v[0] for _, v in near])
+        # the MAVLink time at which the reported height equals the frame's height (monotonic climb: invert)
+        order = np.argsort(zs)
+        t_star = float(np.interp(z, zs[order], ts[order]))
+        deltas.append(t_star - stamp)
+    deltas = np.abs(np.array(deltas))
+    print("deltas ms", np.round(deltas * 1e3, 2))
+    assert len(deltas) >= 20, f"only {len(deltas)} frames during the climb"
+    tol = dt + 0.5e-3  # one physics step, plus the 1 ms resolution of time_boot_ms
+    assert np.median(deltas) <= tol, f"median |stamp - MAVLink time| = {np.median(deltas) * 1e3:.2f} ms"
+    assert np.quantile(deltas, 0.9) <= tol + 0.5e-3
