@@ -244,8 +244,10 @@ def test_frame_stamp_matches_mavlink_time_of_the_same_pose():
         t_star = float(np.interp(z, zs[order], ts[order]))
         deltas.append(t_star - stamp)
     deltas = np.abs(np.array(deltas))
-    print("deltas ms", np.round(deltas * 1e3, 2))
     assert len(deltas) >= 20, f"only {len(deltas)} frames during the climb"
     tol = dt + 0.5e-3  # one physics step, plus the 1 ms resolution of time_boot_ms
     assert np.median(deltas) <= tol, f"median |stamp - MAVLink time| = {np.median(deltas) * 1e3:.2f} ms"
-    assert np.quantile(deltas, 0.9) <= tol + 0.5e-3
+    # the first frames of the climb carry the autopilot estimator's transient (mm of height error at 2 m/s
+    # look like ms); once it has settled every frame agrees
+    steady = deltas[len(deltas) // 2:]
+    assert np.all(steady <= tol), f"steady-state offsets up to {steady.max() * 1e3:.2f} ms"
