@@ -37,6 +37,9 @@ class GeometricControlConfig(_Strict):
     kp_tnb: Vec3 = Field((4.0, 6.0, 6.0), description="position gains on tangent, normal, binormal (1/s^2)")
     kv_tnb: Vec3 = Field((3.5, 4.5, 4.5), description="velocity gains on tangent, normal, binormal (1/s)")
     ki: float = Field(0.5, ge=0.0, le=10.0, description="integral gain on the world position error (1/s^3)")
+    position_kp_tnb: Vec3 = Field((0.6, 0.6, 0.6), description="position output: t/n/b error -> velocity "
+                                  "feed-forward correction (1/s), on top of the autopilot's own position loop")
+    position_correction_max_mps: float = Field(1.0, ge=0.0, le=5.0)
     integral_limit_mps2: float = Field(1.5, ge=0.0, le=5.0)
     rates_ff: bool = True
     rate_ff_max_deg_s: float = Field(90.0, gt=0.0, le=720.0)
@@ -47,6 +50,7 @@ class GeometricControlConfig(_Strict):
     def _check(self) -> "GeometricControlConfig":
         _positive3(self.kp_tnb, "kp_tnb")
         _positive3(self.kv_tnb, "kv_tnb")
+        _positive3(self.position_kp_tnb, "position_kp_tnb", allow_zero=True)
         if not self.thrust_min < self.hover_thrust < self.thrust_max:
             raise ValueError(f"need thrust_min < hover_thrust < thrust_max, got {self.thrust_min}, "
                              f"{self.hover_thrust}, {self.thrust_max}")
@@ -68,11 +72,11 @@ class HoverThrustEstimatorConfig(_Strict):
 
 
 class HoverPidConfig(_Strict):
-    kp: Vec3 = Field((1.5, 1.5, 3.0), description="1/s^2, NED axes")
-    ki: Vec3 = Field((0.2, 0.2, 0.6), description="1/s^3")
-    kd: Vec3 = Field((2.2, 2.2, 3.2), description="1/s (on the measured velocity)")
+    kp: Vec3 = Field((3.0, 3.0, 6.0), description="1/s^2, NED axes")
+    ki: Vec3 = Field((0.3, 0.3, 0.4), description="1/s^3")
+    kd: Vec3 = Field((3.5, 3.5, 4.5), description="1/s (on the measured velocity)")
     integral_limit_mps2: Vec3 = (1.0, 1.0, 2.0)
-    integral_band_m: Vec3 = Field((0.3, 0.3, 0.2), description="integrate only while |error| is within this")
+    integral_band_m: Vec3 = Field((0.15, 0.15, 0.1), description="integrate only while |error| is within this")
     accel_limit_mps2: Vec3 = (3.0, 3.0, 4.0)
 
     @model_validator(mode="after")

@@ -138,7 +138,7 @@ class GeometricController:
         yaw_rate_max = math.radians(cfg.yaw_rate_max_deg_s)
         yawspeed = min(max(yawspeed_radps, -yaw_rate_max), yaw_rate_max)
         if self.mode is OutputMode.POSITION:
-            return self._position_output(ref, yaw_rad, yawspeed, flags, e_tnb)
+            return self._position_output(ref, yaw_rad, yawspeed, flags, e_tnb, tnb)
 
         R_d, thrust, f, lim_flags = attitude_thrust_setpoint(
             a_cmd, yaw_rad, quat_to_dcm(q_wxyz), self.hover_thrust, cfg.thrust_min, cfg.thrust_max, cfg.tilt_max_rad)
@@ -158,8 +158,14 @@ class GeometricController:
         )
 
     def _position_output(self, ref: Reference, yaw_rad: float, yawspeed: float, flags: ControlFlags,
-                         e_tnb: np.ndarray) -> ControlOutput:
-        """Reference p, v, a and yaw for the autopilot; the feed-forward acceleration is kept within the tilt limit."""
+                         e_tnb: np.ndarray, tnb: np.ndarray) -> ControlOutput:
+        """Reference p, v, a and yaw for the autopilot's own loops. Path following on top: the velocity
+        feed-forward gets ``-E^T K_c e_tnb`` (``position_kp_tnb``, at most ``position_correction_max_mps``); the
+        feed-forward acceleration is kept within the tilt limit."""
+        corr = -(tnb.T @ (np.asarray(self.cfg.position_kp_tnb) * e_tnb))
+        n_c = norm3(corr)
+        if n_c > self.cfg.position_correction_max_mps:
+            corr *= self.cfg.position_correction_max_mps / n_c
         acc = np.array(ref.acc_ned_mps2, dtype=float)
         a_xy_max = G_MPS2 * math.tan(self.cfg.tilt_max_rad)
         n_xy = math.hypot(acc[0], acc[1])
@@ -168,7 +174,7 @@ class GeometricController:
             flags |= ControlFlags.TILT_LIMITED
         return ControlOutput(
             mode=OutputMode.POSITION, pos_ned_m=np.array(ref.pos_ned_m, dtype=float),
-            vel_ned_mps=np.array(ref.vel_ned_mps, dtype=float), acc_ned_mps2=acc, yaw_rad=yaw_rad,
+            vel_ned_mps=np.asarray(ref.vel_ned_mps, dtype=float) + corr, acc_ned_mps2=acc, yaw_rad=yaw_rad,
             yawspeed_radps=yawspeed, flags=flags, err_tnb_m=e_tnb,
         )
 

@@ -12,6 +12,8 @@ control:
   kv_tnb: [3.5, 4.5, 4.5]     # velocity error gains on tangent, normal, binormal (1/s)
   ki: 0.5                     # integral of the world position error (1/s^3), anti-windup below
   integral_limit_mps2: 1.5
+  position_kp_tnb: [0.6, 0.6, 0.6]  # position output: velocity feed-forward correction from the t/n/b error (1/s)
+  position_correction_max_mps: 1.0
   rates_ff: true              # body-rate feed-forward from the reference jerk
   rate_ff_max_deg_s: 90.0
   yaw_rate_max_deg_s: 45.0    # PX4 MPC_YAWRAUTO_MAX
@@ -27,11 +29,11 @@ hover_thrust_estimator:       # 1-state Kalman filter on the hover thrust (in th
   min_thrust_for_update: 0.15
 
 hover_pid:                    # small deviations from hover (climb stage), NED axes
-  kp: [1.5, 1.5, 3.0]         # 1/s^2
-  ki: [0.2, 0.2, 0.6]         # 1/s^3
-  kd: [2.2, 2.2, 3.2]         # 1/s, on the measured velocity
+  kp: [3.0, 3.0, 6.0]         # 1/s^2
+  ki: [0.3, 0.3, 0.4]         # 1/s^3
+  kd: [3.5, 3.5, 4.5]         # 1/s, on the measured velocity
   integral_limit_mps2: [1.0, 1.0, 2.0]
-  integral_band_m: [0.3, 0.3, 0.2]  # integrate only near the setpoint (no overshoot from a wound-up step)
+  integral_band_m: [0.15, 0.15, 0.1]  # integrate only near the setpoint (no overshoot from a wound-up step)
   accel_limit_mps2: [3.0, 3.0, 4.0]
 
 planning:

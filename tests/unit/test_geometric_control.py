@@ -165,7 +165,8 @@ def test_nan_reference_holds_the_last_position():
     out2 = ctrl.step(np.array([1.5, 2, -3]), Z3, LEVEL, bad, float("nan"), 0.02)
     assert out1.flags & ControlFlags.NAN_REFERENCE and out2.is_fault
     np.testing.assert_allclose(out2.pos_ned_m, [1.0, 2, -3])
-    np.testing.assert_allclose(out2.vel_ned_mps, 0.0)
+    # zero reference velocity plus the path-following correction towards the hold point (0.5 m behind)
+    np.testing.assert_allclose(out2.vel_ned_mps, [-CFG.control.position_kp_tnb[0] * 0.5, 0, 0], atol=1e-12)
     assert out2.yaw_rad == pytest.approx(0.0)  # current heading when the desired yaw is NaN
     good = ctrl.step(np.array([1.5, 2, -3]), Z3, LEVEL, _hover_ref(), 0.0, 0.02)
     assert good.flags == ControlFlags.NONE
@@ -179,7 +180,14 @@ def test_position_output_passes_the_reference():
     out = ctrl.step(np.array([1.1, 2, -3]), Z3, LEVEL, ref, 0.3, 0.02, yawspeed_radps=0.1)
     assert out.mode is OutputMode.POSITION
     np.testing.assert_allclose(out.pos_ned_m, ref.pos_ned_m)
-    np.testing.assert_allclose(out.vel_ned_mps, ref.vel_ned_mps)
+    # velocity feed-forward + path-following correction: 0.1 m ahead along the tangent (north) -> -kc_t * 0.1
+    kc = CFG.control.position_kp_tnb
+    np.testing.assert_allclose(out.vel_ned_mps, ref.vel_ned_mps + np.array([-kc[0] * 0.1, 0, 0]), atol=1e-12)
+    tnb = frenet_frame(ref.vel_ned_mps, ref.acc_ned_mps2)
+    np.testing.assert_allclose(out.err_tnb_m, tnb @ np.array([0.1, 0, 0]), atol=1e-12)
+    # the correction is bounded
+    far = ctrl.step(np.array([50.0, 2, -3]), Z3, LEVEL, ref, 0.3, 0.02)
+    assert np.linalg.norm(far.vel_ned_mps - ref.vel_ned_mps) == pytest.approx(CFG.control.position_correction_max_mps)
     np.testing.assert_allclose(out.acc_ned_mps2, ref.acc_ned_mps2)
     assert out.yaw_rad == 0.3 and out.yawspeed_radps == pytest.approx(0.1)
     assert np.all(np.isnan(out.q_wxyz)) and math.isnan(out.thrust_norm)
