@@ -24,13 +24,14 @@ TABLE = yaml.safe_load((REPO / "configs/autopilot/px4.yaml").read_text())["param
 KEY = bytes(range(32))
 
 
-def connect(port: int, signing_key: bytes | None = None):
+def connect(port: int, signing_key: bytes | None = None, sysid: int = 1):
     m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=GCS_SYS, source_component=GCS_COMP)
     if signing_key is not None:
         m.setup_signing(signing_key, sign_outgoing=True)
     hb = m.wait_heartbeat(timeout=30)
     assert hb is not None, "no heartbeat from the SITL within 30 s"
-    m.target_system, m.target_component = 1, 1
+    assert hb.get_srcSystem() == sysid and hb.get_srcComponent() == 1
+    m.target_system, m.target_component = sysid, 1
     return m
 
 
@@ -55,7 +56,7 @@ def gather(m, types: list[str], duration_s: float = 1.0) -> list:
 
 def command(m, cmd: int, *params: float, confirmation: int = 0):
     p = list(params) + [0.0] * (7 - len(params))
-    m.mav.command_long_send(1, 1, cmd, confirmation, *p)
+    m.mav.command_long_send(m.target_system, 1, cmd, confirmation, *p)
     return recv(m, "COMMAND_ACK", lambda a: a.command == cmd)
 
 
@@ -290,3 +291,51 @@ def test_sigterm_exits_within_2_s(sitl_factory):
     assert took < 2.0
     log = s.log()
     assert "signal 15" in log and "stopped at t=" in log
+
+
+def wait_msg(m, mtype: str, pred, timeout_s: float, setpoint: tuple[float, float, float] | None = None):
+    """Wait for a message; meanwhile stream a position setpoint at 20 Hz (wall) if one is given."""
+    t0 = time.monotonic()
+    next_sp = 0.0
+    while time.monotonic() - t0 < timeout_s:
+        if setpoint is not None and time.monotonic() >= next_sp:
+            next_sp = time.monotonic() + 0.05
+            m.mav.set_position_target_local_ned_send(0, m.target_system, 1, 1, 2552, *setpoint,
+                                                     0, 0, 0, 0, 0, 0, 0, 0)
+        msg = m.recv_match(type=mtype, blocking=True, timeout=0.02)
+        if msg is not None and pred(msg):
+            return msg
+    return None
+
+
+def test_offboard_loss_in_flight_lands_per_com_obl_rc_act(sitl_factory):
+    """Take off, fly OFFBOARD on a pymavlink stream, stop the stream: COM_OF_LOSS_T later COM_OBL_RC_ACT = 4
+    (Land) shows in the heartbeat, the vehicle lands and auto-disarms. Also runs under --sysid 7."""
+    s = sitl_factory("--sysid", "7", "--param", "COM_OBL_RC_ACT=4", "--param", "COM_OF_LOSS_T=0.5",
+                     speedup=2.0, name="loss")
+    m = connect(s.port, sysid=7)
+    try:
+        assert wait_msg(m, "SYS_STATUS", lambda x: x.onboard_control_sensors_health & 0x10000000, 20.0)
+        assert command(m, 400, 1.0).result == 0
+        assert command(m, 22, *([NAN] * 7)).result == 0
+        assert wait_msg(m, "HEARTBEAT", lambda h: h.custom_mode == 50593792 and h.base_mode & 128, 20.0)
+        assert wait_msg(m, "LOCAL_POSITION_NED", lambda p: abs(p.z + 2.5) < 0.3, 5.0)
+        sp = (1.0, 0.0, -3.0)
+        wait_msg(m, "HEARTBEAT", lambda h: False, 0.5, setpoint=sp)  # stream first
+        m.mav.command_long_send(7, 1, 176, 0, 129, 6, 0, 0, 0, 0, 0)
+        assert wait_msg(m, "COMMAND_ACK", lambda a: a.command == 176, 2.0, setpoint=sp).result == 0
+        assert wait_msg(m, "HEARTBEAT", lambda h: h.custom_mode == 393216, 3.0, setpoint=sp)
+        near = wait_msg(m, "LOCAL_POSITION_NED", lambda p: math.dist((p.x, p.y, p.z), sp) < 0.3, 10.0, setpoint=sp)
+        assert near is not None, "offboard setpoint not reached"
+        t_stop = near.time_boot_ms
+        hb = wait_msg(m, "HEARTBEAT", lambda h: h.custom_mode != 393216, 5.0)
+        assert hb is not None and hb.custom_mode == 100925440  # AUTO.LAND
+        assert hb.system_status == 5  # CRITICAL: armed in failsafe
+        pos = wait_msg(m, "LOCAL_POSITION_NED", lambda p: True, 1.0)
+        assert pos.time_boot_ms - t_stop < 2000  # within COM_OF_LOSS_T (+ the stream's last period)
+        assert wait_msg(m, "EXTENDED_SYS_STATE", lambda e: e.landed_state == 1, 30.0)
+        assert wait_msg(m, "HEARTBEAT", lambda h: not h.base_mode & 128, 10.0), "not auto-disarmed"
+        pos = wait_msg(m, "LOCAL_POSITION_NED", lambda p: True, 1.0)
+        assert math.hypot(pos.x - 1.0, pos.y) < 1.0 and abs(pos.z) < 0.3  # landed where it lost the stream
+    finally:
+        m.close()
