@@ -232,3 +232,36 @@ def make_golden() -> None:  # pragma: no cover - run by hand: python -m tests.un
 
 if __name__ == "__main__":  # pragma: no cover
     make_golden()
+
+
+def test_randomized_worlds_are_valid_reproducible_and_in_range(cam):
+    from sitl.camera.randomize import camera_effects, load_randomize, sample_pose, sample_world
+
+    cfg = load_randomize("default")
+    tips, towers = [], []
+    for s in range(40):
+        w = sample_world(np.random.default_rng(s), cfg)
+        tips += [t.tip_height_m for t in w.turbines]
+        towers += [t.top_height_m for t in w.electric_towers]
+        assert w.targets, "every random world has a target"
+    assert 50.0 <= min(tips) and max(tips) <= 150.0 and max(tips) - min(tips) > 60.0
+    assert 20.0 <= min(towers) and max(towers) <= 60.0 and max(towers) - min(towers) > 20.0
+    a = sample_world(np.random.default_rng(7), cfg)
+    b = sample_world(np.random.default_rng(7), cfg)
+    assert a == b
+    # poses aimed at a target see it; camera effects add noise of the drawn size
+    rng = np.random.default_rng(3)
+    seen = 0
+    with Renderer(a, cam) as r:
+        for k in range(6):
+            w = sample_world(rng, cfg)
+            r.set_world(w)
+            tgt = w.targets[0]
+            pos, q, t_s = sample_pose(rng, w, tgt, cfg)
+            f = r.render(pos, q, t_s)
+            seen += any(lab.name == tgt.name for lab in f.labels)
+    assert seen >= 5
+    flat = np.full((100, 100, 3), 128, np.uint8)
+    noisy = camera_effects(flat, np.random.default_rng(0), cfg.model_copy(update={"noise_sigma_dn": (3.0, 3.0),
+                                                                                    "blur_sigma_px": (0.0, 0.0)}))
+    assert noisy.astype(float).std() == pytest.approx(3.0, rel=0.1)
