@@ -287,3 +287,45 @@ def test_preflight_auto_disarm():
         assert c.update(t, est(t), DT) is None  # idle on the ground
         t += DT
     assert not c.armed and t == pytest.approx(3.0, abs=0.01)
+
+
+# --- return to launch ----------------------------------------------------------------------------------------
+def test_rtl_climbs_returns_at_cruise_speed_descends_and_lands():
+    c, _, events = make(RTL_RETURN_ALT=12.0, RTL_DESCEND_ALT=6.0, MPC_XY_CRUISE=4.0, RTL_LAND_DELAY=0.5)
+    t = airborne(c)
+    t = fly_to(c, t, (20.0, -10.0, -3.0), steps=4)
+    assert cmd(c, t, 20) == MavResult.ACCEPTED and c.mode == FlightMode.AUTO_RTL
+    pos = np.array([20.0, -10.0, -3.0])
+    track, phases = [pos.copy()], []
+    for _ in range(int(60 / DT)):  # perfect tracking of the position setpoint
+        sp = c.update(t, est(t, tuple(pos)), DT, thrust_norm=0.5)
+        t += DT
+        phases.append(c.nav.phase.value)
+        if np.isfinite(sp.pos_ned_m).all():
+            pos = sp.pos_ned_m.copy()
+        else:  # landing: x/y held, descending at the commanded speed
+            pos = np.array([sp.pos_ned_m[0], sp.pos_ned_m[1], pos[2] + sp.vel_ned_mps[2] * DT])
+        track.append(pos.copy())
+        if pos[2] > -0.1:
+            break
+    order = list(dict.fromkeys(phases))
+    assert order == ["rtl_climb", "rtl_return", "rtl_descend", "rtl_loiter", "land"]
+    track = np.array(track)
+    assert track[:, 2].min() == pytest.approx(-12.0, abs=1e-6)  # RTL_RETURN_ALT
+    v = np.diff(track, axis=0) / DT
+    assert np.hypot(v[:, 0], v[:, 1]).max() <= 4.0 + 1e-6  # MPC_XY_CRUISE
+    assert -v[:, 2].max() <= 3.0 + 1e-6 and v[:, 2].max() <= 1.5 + 1e-6  # MPC_Z_VEL_MAX_UP / DN
+    i_loiter = phases.index("rtl_loiter")
+    assert track[i_loiter + 1, 2] == pytest.approx(-6.0, abs=0.01)  # RTL_DESCEND_ALT
+    assert (phases.index("land") - i_loiter) * DT == pytest.approx(0.5, abs=0.01)  # RTL_LAND_DELAY
+    assert np.hypot(*track[-1, :2]) < 1e-6  # over home
+    assert c.landed_state == LandedState.LANDING
+
+
+def test_rtl_above_return_alt_keeps_altitude():
+    c, _, _ = make(RTL_RETURN_ALT=5.0)
+    t = airborne(c)
+    t = fly_to(c, t, (10.0, 0.0, -20.0), steps=4)
+    c.return_to_launch(t)
+    sp = c.update(t, est(t, (10.0, 0.0, -20.0)), DT)
+    assert sp.pos_ned_m[2] == pytest.approx(-20.0)
