@@ -2,7 +2,7 @@
 
     python -m sitl run --world configs/worlds/empty.yaml [--speedup X] [--autopilot px4] [--no-camera]
         [--seed N] [--mavlink-out udp:HOST:PORT[:onboard|normal] ...] [--sysid N] [--param NAME=VALUE ...]
-        [--signing-key HEX64 [--require-signing]] [--sensors NAME]
+        [--signing-key HEX64 | --signing-key-file PATH [--require-signing]] [--sensors NAME]
 
 Default links are PX4 SITL's: API/companion link to udp:127.0.0.1:14540 (onboard profile) and ground station to
 udp:127.0.0.1:14550 (normal profile). Any ``--mavlink-out`` replaces both.
@@ -16,6 +16,7 @@ import signal
 import sys
 import threading
 import time
+from pathlib import Path
 
 log = logging.getLogger("sitl")
 
@@ -25,7 +26,7 @@ DEFAULT_OUTS = ["udp:127.0.0.1:14540:onboard", "udp:127.0.0.1:14550:normal"]
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--world", default="empty", help="world file (configs/worlds/NAME.yaml or a path)")
     p.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
-    p.add_argument("--autopilot", default="px4", help="autopilot personality (px4)")
+    p.add_argument("--autopilot", default="px4", help="autopilot personality: px4 or ardupilot")
     p.add_argument("--no-camera", action="store_true", help="do not start the camera publisher")
     p.add_argument("--seed", type=int, default=None, help="sensor noise seed (default: the world's seed)")
     p.add_argument("--mavlink-out", action="append", default=None, metavar="udp:HOST:PORT",
@@ -37,6 +38,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="set an autopilot parameter at boot, repeatable")
     p.add_argument("--signing-key", default=None, metavar="HEX64", help="MAVLink 2 signing key (32 bytes as hex)")
+    p.add_argument("--signing-key-file", default=None, metavar="PATH",
+                   help="file holding the signing key: 32 raw bytes or 64 hex digits")
     p.add_argument("--require-signing", action="store_true", help="with --signing-key: refuse unsigned frames")
     p.add_argument("--autopilot-hz", type=float, default=400.0, choices=[400.0, 250.0])
 
@@ -73,13 +76,16 @@ def main(args: argparse.Namespace) -> int:
         outs = [parse_link_url(u) for u in (args.mavlink_out or DEFAULT_OUTS)]
         params = _parse_params(args.param)
         key = bytes.fromhex(args.signing_key) if args.signing_key else None
+        if args.signing_key_file:
+            raw = Path(args.signing_key_file).read_bytes()
+            key = raw if len(raw) == 32 else bytes.fromhex(raw.decode("ascii", errors="replace").strip())
         if key is not None and len(key) != 32:
             raise ValueError("--signing-key must be 64 hex digits (32 bytes)")
         if not 0.01 <= args.speedup <= 1000.0:
             raise ValueError("--speedup must be within 0.01..1000")
         if not 1 <= args.sysid <= 250:
             raise ValueError("--sysid must be within 1..250")
-    except (ConfigError, ValueError) as exc:
+    except (ConfigError, ValueError, OSError) as exc:
         log.error("%s", exc)
         return 2
     seed = world.seed if args.seed is None else args.seed
@@ -111,8 +117,10 @@ def main(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, _stop)
     signal.signal(signal.SIGTERM, _stop)
     ports = sim.endpoint.local_ports if sim.endpoint else []
-    log.info("sitl: world %s, autopilot %s, sysid %d, speedup %g, links %s (local ports %s)", world.name,
+    log.info("world %s, autopilot %s, sysid %d, speedup %g, links %s (local ports %s)", world.name,
              args.autopilot, args.sysid, args.speedup, ", ".join(str(o) for o in outs), ports)
+    if key is not None:
+        log.info("MAVLink 2 signing on; unsigned frames %s", "refused" if args.require_signing else "accepted")
     t0 = time.monotonic()
     try:
         rtf = sim.run(stop, speedup=args.speedup)
@@ -126,6 +134,6 @@ def main(args: argparse.Namespace) -> int:
             except Exception as exc:
                 log.error("camera close: %s", exc)
         sim.close()
-    log.info("sitl: stopped at t=%.2f s sim after %.1f s wall (real-time factor %.2f)", sim.t_s,
+    log.info("stopped at t=%.2f s sim after %.1f s wall (real-time factor %.2f)", sim.t_s,
              time.monotonic() - t0, rtf)
     return 0
