@@ -264,6 +264,23 @@ def stop_sitl(proc: subprocess.Popen) -> int:
     return int(proc.returncode if proc.returncode is not None else -1)
 
 
+def connect_to_sitl(proc: subprocess.Popen, overrides: dict[str, Any], timeout_s: float) -> Vehicle:
+    """Connect a Vehicle to a starting SITL; fails at once (LinkError) if the SITL process exits."""
+    from mavlink_bridge import LinkError
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        v = Vehicle(**overrides)
+        try:
+            return v.connect(timeout_s=2.0)
+        except LinkError:
+            v.close()
+            if proc.poll() is not None:
+                raise LinkError(f"the SITL exited with {proc.returncode} before its first heartbeat") from None
+            if time.monotonic() > deadline:
+                raise
+
+
 def run_demo(world: str = "configs/worlds/empty.yaml", autopilot: str = "px4", plan: FlightPlan | None = None,
              tlog: str | None = None, sitl_log: str | None = None, signing_key_hex: str | None = None,
              log: Callable[[str], None] = lambda s: print(s, file=sys.stderr)) -> dict[str, Any]:
@@ -280,8 +297,7 @@ def run_demo(world: str = "configs/worlds/empty.yaml", autopilot: str = "px4", p
         overrides: dict[str, Any] = {"url": f"udpin:127.0.0.1:{port}", "tlog": tlog}
         if signing_key_hex:
             overrides["signing"] = {"key_hex": signing_key_hex, "incoming": "require"}
-        v = Vehicle(**overrides)
-        v.connect(timeout_s=60.0)
+        v = connect_to_sitl(proc, overrides, 60.0)
         log(f"connected: {v.autopilot}, mode {v.state.mode}")
         sm = fly_square(v, plan, log)
     except BridgeError as exc:

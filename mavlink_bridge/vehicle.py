@@ -427,7 +427,7 @@ class Vehicle:
         rates = dict(tel.rates_hz)
         rates.update(tel.px4 if d.name == "px4" else tel.ardupilot)
         self.unavailable_streams = []
-        fallback = False
+        accepted = 0
         for name, hz in rates.items():
             msg_id = getattr(mavlink, f"MAVLINK_MSG_ID_{name}", None)
             if msg_id is None:
@@ -435,14 +435,13 @@ class Vehicle:
                 continue
             try:
                 self.set_message_interval(int(msg_id), hz)
-            except CommandRefused:
+                accepted += 1
+            except CommandRefused:  # this message is not available ("IMU where streamed")
                 self.unavailable_streams.append(name)
-                fallback = True
             except CommandTimeout:  # an autopilot that does not answer this command: do not wait for each
                 self.unavailable_streams.extend(n for n in rates if n not in self.unavailable_streams)
-                fallback = True
                 break
-        if fallback and isinstance(d, ArduPilotDialect):
+        if accepted == 0 and isinstance(d, ArduPilotDialect):  # older ArduPilot: group rates
             assert self.conn is not None
             for group in _AP_STREAM_GROUPS:
                 self.conn.send(self.conn.mav.request_data_stream_encode(

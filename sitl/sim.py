@@ -84,7 +84,7 @@ class Simulation:
         self.sensor_cfg = sensors or load_sensors("default")
         self.personality = get_personality(personality) if isinstance(personality, str) else personality
         self._log = on_log or (lambda s: None)
-        self.params = ParamStore.from_file(self.personality.param_file)
+        self.params = self.personality.load_params()
         for name, value in (param_overrides or {}).items():
             self.params.set(name, value)
         self.params.on_change(self._on_param)
@@ -95,6 +95,7 @@ class Simulation:
         self.sensors = SensorSuite(self.sensor_cfg, seed=seed)
         self.estimator = Estimator(self.sensor_cfg, self.home)
         self.commander = Commander(self.personality.commander_settings(self.params), on_event=self._event)
+        self.personality.attach(self.commander)
         self.controller = MulticopterController(self.vehicle, self.params)
         self.battery = Battery()
         self.endpoint: MavlinkEndpoint | None = None

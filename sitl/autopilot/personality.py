@@ -134,6 +134,18 @@ class Personality(ABC):
         """Message name -> rate (Hz, simulator time) streamed without a request on a link of ``profile``
         (``"onboard"`` for the API/companion link, ``"normal"`` for a ground station)."""
 
+    def data_stream_messages(self, stream_id: int) -> tuple[str, ...]:
+        """REQUEST_DATA_STREAM group -> message names (ArduPilot); PX4 ignores the message: none."""
+        return ()
+
+    # --- wiring -------------------------------------------------------------------------------------------
+    def load_params(self) -> ParamStore:
+        """The parameter store of this personality (default: its table file)."""
+        return ParamStore.from_file(self.param_file)
+
+    def attach(self, commander: Commander) -> None:
+        """Called once with the simulation's commander (a personality may install its own semantics)."""
+
 
 PERSONALITIES: dict[str, Callable[[], Personality]] = {}
 
@@ -143,9 +155,11 @@ def register(name: str, factory: Callable[[], Personality]) -> None:
 
 
 def get_personality(name: str) -> Personality:
-    """The personality called ``name`` (``px4``; others once registered)."""
+    """The personality called ``name`` (``px4``, ``ardupilot``; others once registered)."""
     if name == "px4" and "px4" not in PERSONALITIES:
         import sitl.autopilot.px4  # noqa: F401  (registers itself)
+    if name == "ardupilot" and "ardupilot" not in PERSONALITIES:
+        import sitl.autopilot.ardupilot  # noqa: F401  (registers itself)
     try:
         return PERSONALITIES[name]()
     except KeyError:

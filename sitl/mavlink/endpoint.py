@@ -197,6 +197,11 @@ class MavlinkEndpoint:
                     self.statustext(SEV_CRITICAL, f"Unknown mode {msg.base_mode}/{msg.custom_mode}")
                 else:
                     self.commander.set_mode(snap.t_s, mode)
+        elif t == "REQUEST_DATA_STREAM":  # ArduPilot's group rates; PX4 personalities list no groups
+            if self._for_us(msg):
+                on = bool(msg.start_stop) and msg.req_message_rate > 0
+                for name in self.personality.data_stream_messages(int(msg.req_stream_id)):
+                    ls.set_interval(name, 1e6 / msg.req_message_rate if on else -1.0)
         elif t == "MISSION_REQUEST_LIST":
             if self._for_us(msg):  # no mission storage: an empty list, so ground stations stop asking
                 ls.link.send(ls.link.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0,
