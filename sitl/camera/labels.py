@@ -6,8 +6,8 @@ Boxes use the pixel convention of :mod:`sitl.camera.pinhole` (pixel ``i`` covers
 ``box_cxcywh_px = (u, v, w, h)`` the same box as centre and size (the paper's eq. 1).
 
 - ``truncated``: the object's projected geometry reaches outside the image (or behind the camera);
-- ``occluded``: fewer than ``occlusion_threshold`` of the pixels the object would cover alone inside the
-  image are visible (``visible_fraction`` < threshold), i.e. something nearer hides part of it;
+- ``occluded`` (targets only): fewer than ``occlusion_threshold`` of the pixels the target would cover alone
+  inside the image are visible (``visible_fraction`` < threshold), i.e. something nearer hides part of it;
 - ``top_px``: projection of the truth top point (turbine: upper blade tip at the 'Mercedes' orientation,
   straight above the hub; tower: the peak);
 - turbines: ``rotor_angle_rad = phase + omega*t``, ``blade_phase_rad`` = that angle wrapped to [0, 2 pi),
@@ -72,17 +72,6 @@ def xyxy_to_cxcywh(b: tuple[float, float, float, float]) -> tuple[float, float, 
     return (0.5 * (b[0] + b[2]), 0.5 * (b[1] + b[3]), b[2] - b[0], b[3] - b[1])
 
 
-def projected_box(points_ned_m: np.ndarray, pos, q, cam: CameraConfig) -> tuple[tuple | None, bool]:
-    """Box of the projected points (those in front of the near plane) and whether any lies behind it."""
-    uv, xc = pinhole.project_ned(points_ned_m, pos, q, cam)
-    front = xc > cam.near_m
-    if not np.any(front):
-        return None, True
-    p = uv[front]
-    return (float(p[:, 0].min()), float(p[:, 1].min()), float(p[:, 0].max()), float(p[:, 1].max())), \
-        bool(not np.all(front))
-
-
 def turbine_state(t: Turbine, t_s: float, pos, q, cam: CameraConfig) -> dict:
     """Rotor angle, blade phase and the hub and blade tips in pixels at ``t_s``."""
     psi = t.rotor_angle_rad(t_s)
@@ -114,46 +103,68 @@ SilhouetteFn = Callable[[np.ndarray, np.ndarray, float, int, tuple[int, int, int
 
 def make_labels(scene: Scene, cam: CameraConfig, pos: np.ndarray, q: np.ndarray, t_s: float,
                 instance: np.ndarray, silhouette: SilhouetteFn | None = None,
-                occlusion_threshold: float = 0.9) -> list[Label]:
-    """Labels for every instance visible in ``instance`` (H,W int32). ``silhouette(pos, q, t, id, box)`` counts
-    the pixels an instance covers alone inside ``box``; it is called only where another instance's pixels lie
-    inside the instance's projected box (without it, ``occluded`` is False and ``visible_fraction`` 1)."""
+                occlusion_threshold: float = 0.9, depth_m: np.ndarray | None = None) -> list[Label]:
+    """Labels for every instance visible in ``instance`` (H,W int32).
+
+    ``silhouette(pos, q, t, id, region)`` counts the pixels a target covers when drawn alone inside ``region``
+    (i0, j0, i1, j1 inclusive); it is called for targets only, and only where another instance's pixels lie
+    inside the target's projected box (nearer than the target's farthest vertex, if ``depth_m`` is given).
+    Without it, or for distractors, ``occluded`` is False and ``visible_fraction`` 1.
+    """
     W, H = cam.width, cam.height
     counts = np.bincount(instance.ravel(), minlength=len(scene.instances) + 1)
     out: list[Label] = []
     for inst_id in np.flatnonzero(counts[1:]) + 1:
         inst = scene.by_id(int(inst_id))
-        m = instance == inst_id
+        verts = inst.vertices_ned_m(t_s)
+        uv, xc = pinhole.project_ned(verts, pos, q, cam)
+        front = xc > cam.near_m
+        behind = not bool(np.all(front))
+        pbox = None
+        if np.any(front):
+            p = uv[front]
+            pbox = (float(p[:, 0].min()), float(p[:, 1].min()), float(p[:, 0].max()), float(p[:, 1].max()))
+        if pbox is None or behind:
+            region = (0, 0, W - 1, H - 1)
+        else:
+            region = (max(0, int(math.floor(pbox[0] + 0.5))), max(0, int(math.floor(pbox[1] + 0.5))),
+                      min(W - 1, int(math.ceil(pbox[2] - 0.5))), min(H - 1, int(math.ceil(pbox[3] - 0.5))))
+            if region[0] > region[2] or region[1] > region[3]:
+                region = (0, 0, W - 1, H - 1)
+        i0, j0, i1, j1 = region
+        sub = instance[j0:j1 + 1, i0:i1 + 1]
+        m = sub == inst_id
         bpx = mask_box(m)
-        if bpx is None:
-            continue
+        if bpx is None or np.count_nonzero(m) != counts[inst_id]:  # pixels outside the projection: use all
+            i0, j0, i1, j1 = region = (0, 0, W - 1, H - 1)
+            sub = instance
+            m = sub == inst_id
+            bpx = mask_box(m)
+            if bpx is None:
+                continue
+        bpx = (bpx[0] + i0, bpx[1] + j0, bpx[2] + i0, bpx[3] + j0)
         box = edges_from_pixels(bpx)
-        pbox, behind = projected_box(inst.vertices_ned_m(t_s), pos, q, cam)
         truncated = behind or pbox is None or (pbox[0] < -0.5 or pbox[1] < -0.5 or pbox[2] > W - 0.5
                                                or pbox[3] > H - 0.5)
         visible_fraction = 1.0
-        if silhouette is not None:
-            if pbox is None or behind:
-                region = (0, 0, W - 1, H - 1)
-            else:
-                region = (max(0, int(math.floor(pbox[0] + 0.5))), max(0, int(math.floor(pbox[1] + 0.5))),
-                          min(W - 1, int(math.ceil(pbox[2] - 0.5))), min(H - 1, int(math.ceil(pbox[3] - 0.5))))
-            i0, j0, i1, j1 = region
-            sub = instance[j0:j1 + 1, i0:i1 + 1]
-            if sub.size and np.any((sub != 0) & (sub != inst_id)):
+        if silhouette is not None and inst.is_target:
+            others = (sub != 0) & ~m
+            if depth_m is not None and np.any(others):
+                others &= depth_m[j0:j1 + 1, i0:i1 + 1] < float(np.max(xc))
+            if np.any(others):
                 alone = silhouette(pos, q, t_s, int(inst_id), region)
-                visible_fraction = min(1.0, float(np.count_nonzero(sub == inst_id)) / max(alone, 1))
+                visible_fraction = min(1.0, float(counts[inst_id]) / max(alone, 1))
         src = inst.source
         lab = Label(int(inst_id), inst.name, inst.cls, int(counts[inst_id]), box, xyxy_to_cxcywh(box), pbox,
                     bool(truncated), bool(visible_fraction < occlusion_threshold), visible_fraction, 0.0)
         if isinstance(src, (Turbine, ElectricTower)):
             top = np.array(src.top_ned_m)
-            uv, xc = pinhole.project_ned(top, pos, q, cam)
+            tuv, txc = pinhole.project_ned(top, pos, q, cam)
             lab.top_ned_m = tuple(float(c) for c in top)
-            lab.top_px = None if not xc[0] > 0 else (float(uv[0, 0]), float(uv[0, 1]))
-            lab.top_depth_m = float(xc[0])
-            lab.top_in_image = bool(lab.top_px is not None and -0.5 <= uv[0, 0] <= W - 0.5
-                                    and -0.5 <= uv[0, 1] <= H - 0.5)
+            lab.top_px = None if not txc[0] > 0 else (float(tuv[0, 0]), float(tuv[0, 1]))
+            lab.top_depth_m = float(txc[0])
+            lab.top_in_image = bool(lab.top_px is not None and -0.5 <= tuv[0, 0] <= W - 0.5
+                                    and -0.5 <= tuv[0, 1] <= H - 0.5)
             lab.height_m = float(src.height_m)
             ref = np.array(src.base_ned_m)
         else:

@@ -284,7 +284,8 @@ class Renderer:
         s["u_haze_sky"].value = min(1.0, w.haze.density_per_m * 300.0)
 
     # --- drawing ---
-    def _draw(self, pos_ned_m, q_wxyz, t_s: float, only: int | None = None) -> None:
+    def _draw(self, pos_ned_m, q_wxyz, t_s: float, only: int | None = None,
+              region: tuple[int, int, int, int] | None = None) -> None:
         import moderngl
 
         ctx = self.ctx
@@ -294,7 +295,14 @@ class Renderer:
         vp = _f4(VP)
         self.fbo.use()
         ctx.viewport = (0, 0, self.camera.width, self.camera.height)
-        self.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        if region is None:
+            ctx.scissor = None
+            self.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        else:  # silhouette passes touch only their region (clear and draw)
+            i0, j0, i1, j1 = region
+            vpr = (i0, j0, i1 - i0 + 1, j1 - j0 + 1)
+            self.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0, viewport=vpr)
+            ctx.scissor = vpr
         cam = tuple(float(c) for c in pos_ned_m)
         if only is None:
             ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
@@ -324,6 +332,7 @@ class Renderer:
                 continue
             p["u_model"].write(_f4(T.rotor_model_matrix(inst.source, t_s)))
             vao.render(moderngl.TRIANGLES)
+        ctx.scissor = None
 
     def render(self, pos_ned_m, q_wxyz, t_s: float = 0.0, with_labels: bool = True) -> Frame:
         """Render the world from the camera at ``pos_ned_m`` (NED, m), attitude ``q_wxyz`` (body->NED), at
@@ -348,12 +357,12 @@ class Renderer:
         frame = Frame(rgb, depth, inst, [], float(t_s))
         if with_labels:
             frame.labels = L.make_labels(self.scene, self.camera, pos, q, t_s, inst, self._silhouette_pixels,
-                                         self.occlusion_threshold)
+                                         self.occlusion_threshold, depth)
         return frame
 
     def _silhouette_pixels(self, pos, q, t_s: float, inst_id: int, box: tuple[int, int, int, int]) -> int:
         """Pixels instance ``inst_id`` covers inside ``box`` (i0, j0, i1, j1 inclusive) when drawn alone."""
-        self._draw(pos, q, t_s, only=inst_id)
+        self._draw(pos, q, t_s, only=inst_id, region=box)
         i0, j0, i1, j1 = box
         w, h = i1 - i0 + 1, j1 - j0 + 1
         buf = np.empty((h, w), np.int32)
