@@ -95,6 +95,7 @@ class Simulation:
         self.sensors = SensorSuite(self.sensor_cfg, seed=seed)
         self.estimator = Estimator(self.sensor_cfg, self.home)
         self.commander = Commander(self.personality.commander_settings(self.params), on_event=self._event)
+        self.commander.home_lla = (self.home.lat_deg, self.home.lon_deg, self.home.alt_amsl_m)
         self.personality.attach(self.commander)
         self.controller = MulticopterController(self.vehicle, self.params)
         self.battery = Battery()

@@ -201,6 +201,8 @@ class Commander:
         self._fence_breached = False
         self._thrust = 0.0
         self._last_sp: Setpoint | None = None
+        #: home (lat deg, lon deg, alt AMSL m): the local NED origin, for commands given in geodetic coordinates
+        self.home_lla: tuple[float, float, float] | None = None
 
     # --- configuration ------------------------------------------------------------------------------------
     def apply_settings(self, settings: CommanderSettings) -> None:
@@ -327,6 +329,24 @@ class Commander:
 
     def hold(self, t_s: float) -> Outcome:
         return self.set_mode(t_s, FlightMode.AUTO_LOITER)
+
+    def reposition(self, t_s: float, target_ned_m: np.ndarray, yaw_rad: float = float("nan"),
+                   speed_mps: float | None = None) -> Outcome:
+        """Fly to a point (local NED about home) and hold there, in AUTO.LOITER (PX4 DO_REPOSITION)."""
+        t = np.asarray(target_ned_m, float)
+        if t.shape != (3,) or not np.isfinite(t).all() or float(np.max(np.abs(t))) > 10_000.0:
+            return self._refuse(MavResult.DENIED, "Reposition denied: invalid target")
+        if not self.armed or not self.in_air or self._est is None:
+            return self._refuse(MavResult.TEMPORARILY_REJECTED, "Reposition denied: not flying")
+        s = self.settings
+        hor, ver = float(np.hypot(t[0], t[1])), -float(t[2])
+        if (s.geofence_max_hor_m > 0 and hor > s.geofence_max_hor_m) or \
+                (s.geofence_max_ver_m > 0 and ver > s.geofence_max_ver_m):
+            return self._refuse(MavResult.DENIED, "Reposition denied: target outside the geofence")
+        self.failsafe = None
+        self.nav.start_goto(self._est, t, yaw_rad, speed_mps)
+        self._set_mode_value(FlightMode.AUTO_LOITER, "reposition")
+        return ACCEPTED
 
     def terminate(self, t_s: float, reason: str = "flight termination") -> Outcome:
         """Motors off now, in air or not."""

@@ -5,6 +5,7 @@ Pure: the commander calls it with the estimate, the time step and its settings; 
 
 - takeoff (AUTO.TAKEOFF): climb at ``takeoff_speed`` to ``alt`` above home over the take-off point, then hold there;
 - hold (AUTO.LOITER, and the POSCTL/ALTCTL equivalents with centred sticks): hold a captured position and heading;
+- goto (DO_REPOSITION): fly to a point at the cruise speed, then hold there;
 - land (AUTO.LAND): hold x/y, descend at a speed that slows from ``z_vel_max_dn`` above ``land_alt1`` to
   ``land_speed`` below ``land_alt2`` (PX4 ``MPC_LAND_ALT1/2``);
 - return (AUTO.RTL): climb to ``max(current, rtl_return_alt)``, fly home at ``cruise_speed``, descend to
@@ -53,6 +54,7 @@ class NavPhase(Enum):
     RTL_RETURN = "rtl_return"
     RTL_DESCEND = "rtl_descend"
     RTL_LOITER = "rtl_loiter"
+    GOTO = "goto"
 
 
 def yaw_from_q(q_wxyz: np.ndarray) -> float:
@@ -115,6 +117,16 @@ class Navigator:
         self._yaw = yaw_from_q(est.q_wxyz)
         self._enter(NavPhase.HOLD, est.t_s)
 
+    def start_goto(self, est: EstimatedState, target_ned_m: np.ndarray, yaw_rad: float = float("nan"),
+                   speed_mps: float | None = None) -> None:
+        """Fly to ``target_ned_m`` (x/y at the cruise speed or ``speed_mps``, z at the vertical limits), then hold
+        there (PX4 DO_REPOSITION in AUTO.LOITER). ``yaw_rad`` NaN keeps the heading."""
+        self._carrot = np.asarray(est.pos_ned_m, float).copy()
+        self._target = np.asarray(target_ned_m, float).copy()
+        self._yaw = yaw_rad if math.isfinite(yaw_rad) else yaw_from_q(est.q_wxyz)
+        self._goto_speed = speed_mps if speed_mps is not None and speed_mps > 0 else self.settings.cruise_speed_mps
+        self._enter(NavPhase.GOTO, est.t_s)
+
     def start_land(self, est: EstimatedState) -> None:
         self._target = np.asarray(est.pos_ned_m, float).copy()
         self._yaw = yaw_from_q(est.q_wxyz)
@@ -148,6 +160,15 @@ class Navigator:
                                       yaw_rad=self._yaw)
         if self.phase == NavPhase.HOLD:
             return TrajectorySetpoint(pos_ned_m=self._target.copy(), yaw_rad=self._yaw)
+        if self.phase == NavPhase.GOTO:
+            xy = move_toward(self._carrot[:2], self._target[:2], self._goto_speed * dt_s)
+            dz = self._target[2] - self._carrot[2]
+            vz_max = s.z_vel_max_dn_mps if dz > 0 else s.z_vel_max_up_mps
+            z = self._carrot[2] + max(-vz_max * dt_s, min(vz_max * dt_s, dz))
+            self._carrot = np.array([xy[0], xy[1], z])
+            if np.allclose(self._carrot, self._target):
+                self._enter(NavPhase.HOLD, est.t_s)
+            return TrajectorySetpoint(pos_ned_m=self._carrot.copy(), yaw_rad=self._yaw)
         if self.phase == NavPhase.LAND:
             vz = land_descent_speed(-p[2], s)
             return TrajectorySetpoint(pos_ned_m=np.array([self._target[0], self._target[1], nan]),

@@ -29,6 +29,7 @@ from sitl.autopilot.offboard import Decoded, decode_attitude_target, decode_posi
 from sitl.autopilot.params import MAV_PARAM_TYPE_REAL32, ParamStore
 from sitl.autopilot.personality import (
     MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_DO_REPOSITION,
     MAV_CMD_DO_SET_MODE,
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
@@ -39,10 +40,12 @@ from sitl.autopilot.personality import (
     int_of_float_bits,
     register,
 )
+from sitl.geo import NedFrame
 
 MAV_AUTOPILOT_PX4 = 12
 MAV_CMD_NAV_LOITER_UNLIM = 17
 MAV_CMD_DO_FLIGHTTERMINATION = 185
+GLOBAL_RELATIVE_FRAMES = (3, 6)  # MAV_FRAME_GLOBAL_RELATIVE_ALT(_INT): altitude above home
 FORCE_MAGIC = 21196
 
 # base_mode flags (MAV_MODE_FLAG)
@@ -162,12 +165,38 @@ class Px4Personality(Personality):
             if math.isfinite(p[0]) and p[0] > 0.5:
                 return commander.terminate(t_s, "commanded")
             return Outcome(MavResult.ACCEPTED)
+        if c == MAV_CMD_DO_REPOSITION:
+            return self._reposition(cmd, commander, t_s)
         if c == MAV_CMD_DO_SET_MODE:
             mode = self.mode_from_do_set_mode(p[0], p[1], p[2])
             if mode is None:
                 return Outcome(MavResult.DENIED, f"Unknown mode {p[0]!r}/{p[1]!r}/{p[2]!r}")
             return commander.set_mode(t_s, mode)
         return None
+
+    def _reposition(self, cmd: CommandRequest, commander: Commander, t_s: float) -> Outcome:
+        """DO_REPOSITION: p1 ground speed (m/s, <= 0 default), p4 yaw (deg, NaN keep), x/y lat/lon (deg, 1e7 in
+        COMMAND_INT; NaN keep), z altitude (AMSL, or above home in the GLOBAL_RELATIVE frames; NaN keep)."""
+        p = cmd.params
+        est, home = commander._est, commander.home_lla
+        if est is None or home is None:
+            return Outcome(MavResult.TEMPORARILY_REJECTED, "Reposition denied: no position yet")
+        if cmd.is_int:  # int32 deg * 1e7; INT32_MAX (or both 0) = unset
+            unset = (p[4] == 0 and p[5] == 0) or p[4] >= 2**31 - 1 or p[5] >= 2**31 - 1
+            lat, lon = (est.lat_deg, est.lon_deg) if unset else (p[4] * 1e-7, p[5] * 1e-7)
+        else:
+            lat = p[4] if math.isfinite(p[4]) else est.lat_deg
+            lon = p[5] if math.isfinite(p[5]) else est.lon_deg
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            return Outcome(MavResult.DENIED, "Reposition denied: invalid coordinates")
+        if math.isfinite(p[6]):
+            alt_amsl = p[6] + home[2] if cmd.frame in GLOBAL_RELATIVE_FRAMES else p[6]
+        else:
+            alt_amsl = est.alt_amsl_m
+        target = NedFrame(*home).geodetic_to_ned(lat, lon, alt_amsl)
+        yaw = math.radians(p[3]) if math.isfinite(p[3]) else float("nan")
+        speed = p[0] if math.isfinite(p[0]) and p[0] > 0 else None
+        return commander.reposition(t_s, np.asarray(target, float), yaw, speed)
 
     # --- setpoints ----------------------------------------------------------------------------------------
     def decode_position_target_local_ned(self, msg: object, q_wxyz_now: np.ndarray) -> Decoded:

@@ -329,3 +329,45 @@ def test_rtl_above_return_alt_keeps_altitude():
     c.return_to_launch(t)
     sp = c.update(t, est(t, (10.0, 0.0, -20.0)), DT)
     assert sp.pos_ned_m[2] == pytest.approx(-20.0)
+
+
+# --- reposition (MAVSDK goto_location) -----------------------------------------------------------------------
+def test_do_reposition_command_int_flies_there_at_cruise_speed_and_holds():
+    from sitl.geo import NedFrame
+
+    c, _, _ = make(MPC_XY_CRUISE=4.0)
+    home = (47.0, 8.0, 488.0)
+    c.home_lla = home
+    t = airborne(c)
+    t = fly_to(c, t, (0.0, 0.0, -5.0), steps=4)
+    frame = NedFrame(*home)
+    lat, lon, alt = frame.ned_to_geodetic(np.array([30.0, -20.0, -8.0]))
+    req = CommandRequest(192, (-1.0, 1.0, 0.0, 90.0, float(round(lat * 1e7)), float(round(lon * 1e7)), alt),
+                         is_int=True, frame=0)  # MAV_FRAME_GLOBAL: AMSL
+    assert PX4.handle_command(req, c, t).result == MavResult.ACCEPTED
+    assert c.mode == FlightMode.AUTO_LOITER
+    pos, track = np.array([0.0, 0.0, -5.0]), []
+    for _ in range(int(20 / DT)):
+        sp = c.update(t, est(t, tuple(pos)), DT, thrust_norm=0.5)
+        t += DT
+        pos = sp.pos_ned_m.copy()
+        track.append(pos)
+    track = np.array(track)
+    np.testing.assert_allclose(track[-1], [30.0, -20.0, -8.0], atol=0.02)  # 1e-7 deg ~ 1 cm
+    v = np.diff(track, axis=0) / DT
+    assert np.hypot(v[:, 0], v[:, 1]).max() <= 4.0 + 1e-6
+    assert sp.yaw_rad == pytest.approx(math.radians(90.0))
+    assert c.nav.phase.value == "hold"
+
+
+def test_do_reposition_refusals():
+    c, _, _ = make(GF_MAX_HOR_DIST=50.0)
+    c.home_lla = (47.0, 8.0, 488.0)
+    c.update(0.0, est(0.0), DT)
+    rel = CommandRequest(192, (-1.0, 1.0, 0.0, NAN, NAN, NAN, 10.0), frame=3)  # COMMAND_LONG, keep lat/lon
+    assert PX4.handle_command(rel, c, 0.0).result == MavResult.TEMPORARILY_REJECTED  # on the ground
+    t = airborne(c)
+    far = CommandRequest(192, (-1.0, 1.0, 0.0, NAN, 47.001, 8.0, 10.0), frame=3)  # 111 m north
+    assert PX4.handle_command(far, c, t).result == MavResult.DENIED  # outside GF_MAX_HOR_DIST
+    assert PX4.handle_command(rel, c, t).result == MavResult.ACCEPTED
+    assert c.nav._target[2] == pytest.approx(-10.0)  # relative frame: 10 m above home
