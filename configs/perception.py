@@ -40,7 +40,11 @@ class EdgesConfig(_Strict):
 class MotionConfig(_Strict):
     """Frame-difference motion detection, eq. (7), and its rotating / still hysteresis."""
 
+    frame_gap: int = Field(ge=1, le=50)
     diff_threshold: int = Field(ge=1, le=254)
+    max_shift_px: float = Field(ge=0.0, le=50.0)
+    jitter_px: float = Field(ge=0.0, le=20.0)
+    min_blob_px: int = Field(ge=1, le=10000)
     open_ksize: int = Field(ge=1, le=15)
     close_ksize: int = Field(ge=1, le=31)
     on_fraction: float = Field(gt=0.0, lt=1.0)

@@ -138,7 +138,7 @@ class Tracker:
         """Drop the track."""
         self._reset_state()
 
-    def _seed(self, gray: np.ndarray, box: Box, keep_margins: bool = False) -> bool:
+    def _seed(self, gray: np.ndarray, box: Box) -> bool:
         """Masked Canny points inside ``box``; remembers how the box exceeds the points' extremes."""
         res = masked_canny(gray, box, self.edges_cfg)
         if len(res.points) < self.cfg.min_points:
@@ -147,12 +147,11 @@ class Tracker:
         self._seed_all = pts.copy()
         self._alive = np.arange(len(pts))
         self.points = pts.reshape(-1, 1, 2).copy()
-        if not keep_margins:
-            x0, y0, x1, y1 = self._extremes(pts)
-            u, v, w, h = box
-            ew, eh = max(x1 - x0, 1.0), max(y1 - y0, 1.0)
-            self._margins = np.clip(np.array([(x0 - (u - w / 2)) / ew, (y0 - (v - h / 2)) / eh,
-                                              ((u + w / 2) - x1) / ew, ((v + h / 2) - y1) / eh]), 0.0, 1.0)
+        x0, y0, x1, y1 = self._extremes(pts)
+        u, v, w, h = box
+        ew, eh = max(x1 - x0, 1.0), max(y1 - y0, 1.0)
+        self._margins = np.clip(np.array([(x0 - (u - w / 2)) / ew, (y0 - (v - h / 2)) / eh,
+                                          ((u + w / 2) - x1) / ew, ((v + h / 2) - y1) / eh]), 0.0, 1.0)
         return True
 
     @staticmethod
@@ -232,7 +231,9 @@ class Tracker:
         self.kalman.update(measured)
         self._coast = 0
         if len(self.points) < self.cfg.refresh_fraction * len(self._seed_all):
-            self._seed(gray, self.kalman.box, keep_margins=True)
+            # fresh Canny points in the measured box; the margins are re-fitted to that box so its extent carries
+            # over even where the object shows few edges (e.g. a lattice in front of textured ground)
+            self._seed(gray, measured)
         return self._state("tracking", measured, False)
 
     def _coast_or_lose(self) -> TrackState:

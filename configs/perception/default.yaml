@@ -3,8 +3,9 @@
 
 edges:                       # masked Canny (paper III.C, III.D)
   blur_ksize: 3              # Gaussian pre-blur kernel (odd, 1 = none)
-  low_threshold: null        # Canny hysteresis thresholds; null -> median-derived:
-  high_threshold: null       #   low = (1 - sigma) * median, high = (1 + sigma) * median of the crop
+  low_threshold: 20.0        # Canny hysteresis thresholds (grey-level gradient, L2); both null -> median-derived:
+  high_threshold: 60.0       #   low = (1 - sigma) * median, high = (1 + sigma) * median of the crop (weak on
+                             #   mostly-sky crops: only the edges against the sky survive)
   auto_sigma: 0.33
   min_high_threshold: 20.0   # floor of the median-derived high threshold (flat crops give no edges)
   max_points: 120            # LK seeds: edge points thinned on a grid to at most this many
@@ -12,9 +13,14 @@ edges:                       # masked Canny (paper III.C, III.D)
   top_tolerance_px: 2.0      # "uppermost" = within this many rows of the top edge point
 
 motion:                      # eq. (7) frame difference + hysteresis
-  diff_threshold: 18         # grey levels: |I_t - I_{t-1}| above this is motion
-  open_ksize: 3              # morphological opening (removes 1-px ghosts from camera jitter)
-  close_ksize: 5             # morphological closing (fills the moving blades)
+  frame_gap: 3               # difference with the frame this many frames earlier (1 = eq. 7 literally): slow or
+                             #   far blades move further while hover jitter does not grow
+  diff_threshold: 10         # grey levels: |I_t - I_{t-gap}| above this is motion (rendered blades vs haze: ~20-40)
+  max_shift_px: 3.0          # hover jitter compensation: phase-correlation shift of the box crop up to this (0 = off)
+  jitter_px: 2.5             # residual jitter: on edges motion needs diff > threshold + jitter_px*|grad I| (0 = off)
+  min_blob_px: 4             # 8-connected motion blobs smaller than this are specks (flickering aliased edges)
+  open_ksize: 1              # morphological opening (1 = none: it would erase far, 1-2 px wide blades)
+  close_ksize: 3             # morphological closing (fills the moving blades)
   on_fraction: 0.004         # share of the box that must move to count as a moving frame
   off_fraction: 0.0015       # below this share the frame counts as still
   on_frames: 3               # consecutive moving frames to switch to "rotating"

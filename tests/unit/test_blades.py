@@ -1,0 +1,89 @@
+"""Blade kinematics, eq. (8): fit from motion masks of a synthetic three-blade rotor and predict the tip."""
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from synthetic_frames import rotor_frame  # noqa: E402
+
+from companion.perception.blades import BladeFitter, BladeModel, fit_circle
+from companion.perception.motion import MotionDetector
+from configs.perception import load_perception
+
+CFG = load_perception()
+BG = np.clip(150 + np.random.default_rng(0).normal(0, 2, (480, 640)), 0, 255).astype(np.uint8)
+
+
+def _upper(tips):
+    return tips[np.argmin(tips[:, 1])]
+
+
+def _fit(hub, l_b, omega, beta0, n_frames, dt=0.08):
+    det, fitter = MotionDetector(CFG.motion), BladeFitter(CFG.blades)
+    box = (hub[0], hub[1] + 40, 2 * l_b + 30, 2 * l_b + 110)
+    for k in range(n_frames):
+        t = k * dt
+        img, _ = rotor_frame(BG, hub, l_b, beta0 + omega * t)
+        r = det.update(img, box, t)
+        if r.valid:
+            fitter.add(r.t0_s, r.t1_s, r.raw_mask)
+    return fitter.fit()
+
+
+@pytest.mark.parametrize("omega", [1.6, -1.1])
+def test_fit_recovers_eq8_parameters_and_predicts_tip_one_period_ahead(omega):
+    hub, l_b, beta0 = (300.3, 210.7), 90.0, 0.4
+    T = 2 * math.pi / abs(omega)
+    n = int(round(T / 0.08)) + 4  # a bit more than one revolution of data
+    m = _fit(hub, l_b, omega, beta0, n)
+    assert m is not None
+    assert m.x_bc == pytest.approx(hub[0], abs=1.0) and m.y_bc == pytest.approx(hub[1], abs=1.0)
+    assert m.l_b == pytest.approx(l_b, abs=2.0)
+    assert m.omega_radps == pytest.approx(omega, rel=0.005)
+    assert m.period_s == pytest.approx(T, rel=0.005)
+    t_end = (n - 1) * 0.08
+    for t in (t_end, t_end + m.period_s):
+        _, tips = rotor_frame(BG, hub, l_b, beta0 + omega * t)
+        assert np.linalg.norm(m.upper_tip(t) - _upper(tips)) <= 3.0
+
+
+def test_next_mercedes_time():
+    m = BladeModel(x_bc=300, y_bc=200, l_b=80, beta0_rad=0.3, t0_s=1.0, omega_radps=0.5, n_blades=3,
+                   rms_rad=0.0, n_samples=50)
+    t = m.next_mercedes_s(1.0)
+    # beta must reach 2 pi / 3 from 0.3 rad: (2.0944 - 0.3) / 0.5 s later
+    assert t == pytest.approx(1.0 + (2 * math.pi / 3 - 0.3) / 0.5)
+    np.testing.assert_allclose(m.upper_tip(t), [300.0, 120.0], atol=1e-9)  # a blade straight up
+    assert m.next_mercedes_s(t) == pytest.approx(t)
+    back = BladeModel(**{**m.__dict__, "omega_radps": -0.5})
+    assert back.next_mercedes_s(1.0) == pytest.approx(1.0 + 0.3 / 0.5)
+    still = BladeModel(**{**m.__dict__, "omega_radps": 0.0})
+    assert still.next_mercedes_s(1.0) == math.inf and still.period_s == math.inf
+
+
+def test_eq8_tip_convention():
+    m = BladeModel(x_bc=100, y_bc=100, l_b=50, beta0_rad=0.0, t0_s=0.0, omega_radps=1.0, n_blades=3,
+                   rms_rad=0.0, n_samples=10)
+    np.testing.assert_allclose(m.tip(0.0), [100, 50])
+    np.testing.assert_allclose(m.tip(math.pi / 2), [150, 100])  # clockwise on the image
+    assert abs(m.upper_beta(2 * math.pi / 3 + 0.1) - 0.1) < 1e-12  # the next blade is now the upper one
+
+
+def test_fit_circle_known_answer():
+    a = np.linspace(0, 2 * math.pi, 40, endpoint=False)
+    pts = np.column_stack([12.5 + 30 * np.cos(a), -4 + 30 * np.sin(a)])
+    np.testing.assert_allclose(fit_circle(pts), (12.5, -4.0, 30.0), atol=1e-9)
+
+
+def test_too_little_motion_gives_no_model():
+    assert _fit((300, 200), 90.0, 1.6, 0.0, 5) is None  # fewer than min_frames
+    assert _fit((300, 200), 90.0, 0.0, 0.0, 30) is None  # still: no motion at all
+    f = BladeFitter(CFG.blades)
+    f.add(0.0, 0.08, None)
+    f.add(0.1, 0.05, np.ones((480, 640), np.uint8))  # time going backwards
+    f.add(math.nan, 0.1, np.ones((480, 640), np.uint8))
+    assert f.n_frames == 0 and f.fit() is None
