@@ -26,42 +26,50 @@ G_MPS2 = 9.80665
 
 def limit_specific_force(
     f_ned: np.ndarray, hover_thrust: float, thrust_min: float, thrust_max: float, tilt_max_rad: float
-) -> tuple[np.ndarray, ControlFlags]:
-    """Clamp the specific force ``f`` (m/s^2, NED, upward = negative z) to the thrust range and the tilt limit."""
-    flags = ControlFlags.NONE
+) -> tuple[tuple[float, float, float], ControlFlags]:
+    """Clamp the specific force ``f`` (m/s^2, NED, upward = negative z) to the thrust range and the tilt limit.
+
+    Plain floats (the controllers call it every step); returns the limited force as a 3-tuple and the flags.
+    """
+    flags = 0
     c_min = G_MPS2 * thrust_min / hover_thrust
     c_max = G_MPS2 * thrust_max / hover_thrust
-    up = -float(f_ned[2])
+    fx, fy, up = float(f_ned[0]), float(f_ned[1]), -float(f_ned[2])
     if up < c_min:
-        up, flags = c_min, flags | ControlFlags.THRUST_LIMITED_LOW
+        up, flags = c_min, flags | ControlFlags.THRUST_LIMITED_LOW.value
     if up > c_max:
-        up, flags = c_max, flags | ControlFlags.THRUST_LIMITED_HIGH
-    fxy = np.array([f_ned[0], f_ned[1]], dtype=float)
-    nxy = math.hypot(fxy[0], fxy[1])
+        up, flags = c_max, flags | ControlFlags.THRUST_LIMITED_HIGH.value
+    nxy = math.hypot(fx, fy)
     max_xy = up * math.tan(tilt_max_rad)
     if nxy > max_xy:
-        fxy *= max_xy / nxy
-        nxy = max_xy
-        flags |= ControlFlags.TILT_LIMITED
+        k = max_xy / nxy
+        fx, fy, nxy = fx * k, fy * k, max_xy
+        flags |= ControlFlags.TILT_LIMITED.value
     room = math.sqrt(max(c_max * c_max - up * up, 0.0))
     if nxy > room:
-        fxy *= room / nxy
-        flags |= ControlFlags.THRUST_LIMITED_HIGH
-    return np.array([fxy[0], fxy[1], -up]), flags
+        k = room / nxy
+        fx, fy = fx * k, fy * k
+        flags |= ControlFlags.THRUST_LIMITED_HIGH.value
+    return (fx, fy, -up), ControlFlags(flags)
+
+
+def _rd_columns(f_ned, yaw_rad: float):
+    """Columns ``b1, b2, b3`` (3-tuples) of ``R_d`` for force ``f`` and heading ``yaw_rad`` (module doc)."""
+    nf = norm3(f_ned)
+    b3 = (-float(f_ned[0]) / nf, -float(f_ned[1]) / nf, -float(f_ned[2]) / nf)
+    cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
+    b2 = cross3(b3, (cy, sy, 0.0))
+    n2 = norm3(b2)
+    if n2 < 1e-6:  # thrust axis horizontal along the heading (cannot happen within a tilt limit < 90 deg)
+        b2 = (-sy, cy, 0.0)
+    else:
+        b2 = (b2[0] / n2, b2[1] / n2, b2[2] / n2)
+    return cross3(b2, b3), b2, b3
 
 
 def attitude_from_force(f_ned: np.ndarray, yaw_rad: float) -> np.ndarray:
     """Desired ``R_d`` (body->NED) whose ``-z`` axis points along ``f`` and whose heading is ``yaw_rad``."""
-    nf = norm3(f_ned)
-    b3 = (-float(f_ned[0]) / nf, -float(f_ned[1]) / nf, -float(f_ned[2]) / nf)
-    b1c = (math.cos(yaw_rad), math.sin(yaw_rad), 0.0)
-    b2 = cross3(b3, b1c)
-    n2 = norm3(b2)
-    if n2 < 1e-6:  # thrust axis horizontal along the heading (cannot happen within a tilt limit < 90 deg)
-        b2 = (-math.sin(yaw_rad), math.cos(yaw_rad), 0.0)
-    else:
-        b2 = (b2[0] / n2, b2[1] / n2, b2[2] / n2)
-    b1 = cross3(b2, b3)
+    b1, b2, b3 = _rd_columns(f_ned, yaw_rad)
     return np.array([[b1[0], b2[0], b3[0]], [b1[1], b2[1], b3[1]], [b1[2], b2[2], b3[2]]])
 
 
@@ -71,11 +79,12 @@ def feedforward_rates(R_d: np.ndarray, c_mps2: float, jerk_ned_mps3: np.ndarray,
     From ``f = -c b3`` and ``d/dt b3 = q b1 - p b2``: ``p = (j . b2)/c``, ``q = -(j . b1)/c``; yaw from the ZYX
     kinematics ``psi_dot = (q sin(phi) + r cos(phi))/cos(theta)``.
     """
-    b1, b2 = R_d[:, 0], R_d[:, 1]
-    p = float(jerk_ned_mps3 @ b2) / c_mps2
-    q = -float(jerk_ned_mps3 @ b1) / c_mps2
-    phi = math.atan2(R_d[2, 1], R_d[2, 2])
-    theta = -math.asin(max(-1.0, min(1.0, R_d[2, 0])))
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(R_d, dtype=float).tolist()
+    jx, jy, jz = (float(c) for c in jerk_ned_mps3)
+    p = (jx * r01 + jy * r11 + jz * r21) / c_mps2
+    q = -(jx * r00 + jy * r10 + jz * r20) / c_mps2
+    phi = math.atan2(r21, r22)
+    theta = -math.asin(max(-1.0, min(1.0, r20)))
     cphi = math.cos(phi)
     r = (yawspeed_radps * math.cos(theta) - q * math.sin(phi)) / cphi if abs(cphi) > 1e-3 else 0.0
     return np.array([p, q, r])
@@ -89,7 +98,7 @@ def attitude_thrust_setpoint(
     thrust_min: float,
     thrust_max: float,
     tilt_max_rad: float,
-) -> tuple[np.ndarray, float, np.ndarray, ControlFlags]:
+) -> tuple[np.ndarray, float, tuple[float, float, float], ControlFlags]:
     """The chain of the module doc: ``a_cmd`` -> limited ``f`` -> ``R_d`` and normalised thrust.
 
     Returns ``(R_d, thrust_norm, f_ned_limited, flags)``; the thrust is the limited force projected on the current

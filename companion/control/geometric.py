@@ -45,7 +45,7 @@ def _finite(*arrays) -> bool:
     """All entries finite (one reduction per array; a sum is non-finite if any entry is)."""
     total = 0.0
     for a in arrays:
-        total += float(a.sum()) if isinstance(a, np.ndarray) else float(np.sum(a))
+        total += sum(a.tolist()) if isinstance(a, np.ndarray) else float(np.sum(a))
     return math.isfinite(total)
 
 
@@ -89,19 +89,19 @@ class GeometricController:
         """One control step. ``specific_force_z_frd_mps2`` (accelerometer body z, m/s^2) feeds the hover-thrust
         estimate with the thrust commanded on the previous step (attitude mode only)."""
         cfg = self.cfg
-        flags = ControlFlags.NONE
+        flags = 0  # ControlFlags bits as a plain int until the output is built (IntFlag operations are slow)
         dt_ok = math.isfinite(dt_s) and dt_s > 0.0
         if not dt_ok:
-            flags |= ControlFlags.BAD_DT
+            flags |= ControlFlags.BAD_DT.value
         pos = np.asarray(pos_ned_m, dtype=float)
         vel = np.asarray(vel_ned_mps, dtype=float)
         q_wxyz = np.asarray(q_wxyz, dtype=float)
         if not _finite(pos, vel, q_wxyz) or float(q_wxyz @ q_wxyz) < 1e-6:
-            return self._fallback(yaw_rad, flags | ControlFlags.NAN_STATE)
+            return self._fallback(yaw_rad, ControlFlags(flags) | ControlFlags.NAN_STATE)
         self._last_pos = pos
         yaw_ok = math.isfinite(yaw_rad) and math.isfinite(yawspeed_radps)
         if not (_finite(ref.pos_ned_m, ref.vel_ned_mps, ref.acc_ned_mps2, ref.jerk_ned_mps3) and yaw_ok):
-            flags |= ControlFlags.NAN_REFERENCE
+            flags |= ControlFlags.NAN_REFERENCE.value
             if self._hold_pos is None:
                 self._hold_pos = pos.copy()
             z = np.zeros(3)
@@ -116,7 +116,7 @@ class GeometricController:
                 and dt_ok:
             self.hte.update(self._last_thrust, specific_force_z_frd_mps2, dt_s)
             if self.hte.clamped:
-                flags |= ControlFlags.HOVER_THRUST_CLAMPED
+                flags |= ControlFlags.HOVER_THRUST_CLAMPED.value
 
         tnb = frenet_frame(ref.vel_ned_mps, ref.acc_ned_mps2, self._tnb, cfg.frenet_min_speed_mps)
         self._tnb = tnb
@@ -132,29 +132,29 @@ class GeometricController:
             if n_i > cfg.integral_limit_mps2:  # anti-windup: clamp the integral's contribution
                 a_i *= cfg.integral_limit_mps2 / n_i
                 self.i_ned = a_i / cfg.ki
-                flags |= ControlFlags.INTEGRATOR_LIMITED
+                flags |= ControlFlags.INTEGRATOR_LIMITED.value
             a_cmd = a_cmd - a_i
 
         yaw_rate_max = math.radians(cfg.yaw_rate_max_deg_s)
         yawspeed = min(max(yawspeed_radps, -yaw_rate_max), yaw_rate_max)
         if self.mode is OutputMode.POSITION:
-            return self._position_output(ref, yaw_rad, yawspeed, flags, e_tnb, tnb)
+            return self._position_output(ref, yaw_rad, yawspeed, ControlFlags(flags), e_tnb, tnb)
 
         R_d, thrust, f, lim_flags = attitude_thrust_setpoint(
             a_cmd, yaw_rad, quat_to_dcm(q_wxyz), self.hover_thrust, cfg.thrust_min, cfg.thrust_max, cfg.tilt_max_rad)
-        flags |= lim_flags
+        flags |= lim_flags.value
         self._saturated = bool(lim_flags)
         self._last_thrust = thrust
         if cfg.rates_ff:
-            rates = feedforward_rates(R_d, norm3(f), ref.jerk_ned_mps3, yawspeed)
+            p, q, r = feedforward_rates(R_d, norm3(f), ref.jerk_ned_mps3, yawspeed).tolist()
             rmax = math.radians(cfg.rate_ff_max_deg_s)
-            rates = np.clip(rates, -rmax, rmax)
+            rates = np.array([min(max(p, -rmax), rmax), min(max(q, -rmax), rmax), min(max(r, -rmax), rmax)])
         else:
             rates = np.full(3, np.nan)
         return ControlOutput(
             mode=OutputMode.ATTITUDE, q_wxyz=dcm_to_quat(R_d), thrust_norm=thrust, rates_ff_frd_radps=rates,
             pos_ned_m=ref.pos_ned_m, vel_ned_mps=ref.vel_ned_mps, acc_ned_mps2=ref.acc_ned_mps2, yaw_rad=yaw_rad,
-            yawspeed_radps=yawspeed, flags=flags, err_tnb_m=e_tnb,
+            yawspeed_radps=yawspeed, flags=ControlFlags(flags), err_tnb_m=e_tnb,
         )
 
     def _position_output(self, ref: Reference, yaw_rad: float, yawspeed: float, flags: ControlFlags,

@@ -24,7 +24,9 @@ divided by a length scale; results are returned in eq. (14)'s physical form.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 import math
+import warnings
 
 import numpy as np
 import scipy.sparse as sp
@@ -129,14 +131,7 @@ def solve_min_accel(
     # multiplied by T_ref^3 for conditioning (does not change the minimiser). 0.5 x^T P x form -> factor 2.
     t_ref = float(np.mean(times))
     w = 2.0 * (t_ref / times) ** 3
-    k_idx = np.repeat(np.arange(n), 3)
-    ax = np.tile(np.arange(3), n)
-    base = 12 * k_idx + 4 * ax
-    wk = w[k_idx]
-    rows = np.concatenate([base + 2, base + 2, base + 3, base + 3])
-    cols = np.concatenate([base + 2, base + 3, base + 2, base + 3])
-    vals = np.concatenate([4.0 * wk, 6.0 * wk, 6.0 * wk, 12.0 * wk])
-    P = sp.csc_matrix((vals, (rows, cols)), shape=(nv, nv))
+    P = _cost_matrix(w, n)
     q = np.zeros(nv)
 
     A, b = _equalities(p, times, vs, vg, continuity, n)
@@ -145,8 +140,6 @@ def solve_min_accel(
     problem = Problem(P, q, G, h, A, b)
     kwargs = dict(eps_abs=opts.eps_abs, eps_rel=opts.eps_rel, max_iter=opts.max_iter, polish=opts.polish)
     kwargs.update(opts.extra)
-    import warnings
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         sol = solve_problem(problem, solver="osqp", **kwargs)
@@ -174,63 +167,88 @@ def _check_bounds(b: Bounds) -> None:
         raise PlanningError(PlanFault.BAD_INPUT, "samples_per_segment and xy_directions must be >= 2")
 
 
-def _equalities(p, times, vs, vg, continuity, n):
-    """Rows of ``A x = b``: positions at segment ends, boundary velocities, C1 (and C2) at via points.
+def _cost_matrix(w: np.ndarray, n: int) -> sp.csc_matrix:
+    """Block-diagonal ``P`` of eq. (17) built directly in CSC: per segment k and axis, columns c2 and c3 hold
+    ``w_k [4, 6]`` and ``w_k [6, 12]`` on rows c2, c3 (columns c0, c1 are empty)."""
+    wk = np.repeat(w, 3)  # (3n,) per block
+    base = 4 * np.arange(3 * n)  # block start column (12k + 4a)
+    indices = np.stack([base + 2, base + 3, base + 2, base + 3], axis=1).ravel()
+    data = (wk[:, None] * np.array([4.0, 6.0, 6.0, 12.0])[None, :]).ravel()
+    counts = np.tile([0, 0, 2, 2], 3 * n)
+    indptr = np.concatenate([[0], np.cumsum(counts)])
+    return sp.csc_matrix((data, indices, indptr), shape=(12 * n, 12 * n))
 
-    Built per axis as one template and placed with a Kronecker product (axes share the pattern).
-    """
+
+@lru_cache(maxsize=64)
+def _equality_pattern(n: int, continuity: int):
+    """Sparsity of ``A`` (depends on ``n`` and ``continuity`` only; memoised): COO rows/cols per axis template,
+    the constant values, the slots of the time-ratio entries, and the COO -> CSC permutation."""
     k = np.arange(n)
-    ones4 = np.ones(4)
-    # per-axis template over 4n columns (4k + i)
-    r_start = k  # r_k(0) = p_k
-    r_end = n + k  # r_k(1) = p_{k+1}
-    rows = [r_start, np.repeat(r_end, 4)]
+    rows = [k, np.repeat(n + k, 4)]  # r_k(0) = p_k ; r_k(1) = p_{k+1}
     cols = [4 * k, (4 * k[:, None] + np.arange(4)).ravel()]
-    vals = [np.ones(n), np.tile(ones4, n)]
+    vals = [np.ones(n), np.ones(4 * n)]
     r = 2 * n
-    rows += [np.array([r]), np.full(3, r + 1)]  # start velocity, goal velocity
+    rows += [np.array([r]), np.full(3, r + 1)]  # start velocity c1 = v0 T0 ; goal velocity c1 + 2c2 + 3c3 = vg T
     cols += [np.array([1]), 4 * (n - 1) + np.array([1, 2, 3])]
     vals += [np.ones(1), np.array([1.0, 2.0, 3.0])]
     r += 2
     kk = np.arange(1, n)
-    ratio = times[kk - 1] / times[kk] if n > 1 else np.zeros(0)
-    if n > 1:  # C1: r'_{k-1}(1)/T_{k-1} = r'_k(0)/T_k (times T_{k-1})
+    nconst = sum(len(v) for v in vals)
+    slots_c1 = slots_c2 = np.zeros(0, dtype=int)
+    if n > 1:  # C1: (c1 + 2c2 + 3c3)_{k-1} - (T_{k-1}/T_k) c1_k = 0
         rc1 = r + (kk - 1)
         rows += [np.repeat(rc1, 3), rc1]
         cols += [(4 * (kk[:, None] - 1) + np.array([1, 2, 3])).ravel(), 4 * kk + 1]
-        vals += [np.tile([1.0, 2.0, 3.0], n - 1), -ratio]
+        vals += [np.tile([1.0, 2.0, 3.0], n - 1), np.zeros(n - 1)]
+        slots_c1 = nconst + 3 * (n - 1) + np.arange(n - 1)
+        nconst += 4 * (n - 1)
         r += n - 1
-        if continuity == 2:  # C2: (2c2 + 6c3)_{k-1}/T_{k-1}^2 = 2 c2_k / T_k^2 (times T_{k-1}^2)
+        if continuity == 2:  # C2: (2c2 + 6c3)_{k-1} - 2 (T_{k-1}/T_k)^2 c2_k = 0
             rc2 = r + (kk - 1)
             rows += [np.repeat(rc2, 2), rc2]
             cols += [(4 * (kk[:, None] - 1) + np.array([2, 3])).ravel(), 4 * kk + 2]
-            vals += [np.tile([2.0, 6.0], n - 1), -2.0 * ratio**2]
+            vals += [np.tile([2.0, 6.0], n - 1), np.zeros(n - 1)]
+            slots_c2 = nconst + 2 * (n - 1) + np.arange(n - 1)
             r += n - 1
     rows_a, cols_a, vals_a = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
-    # place axis a: row offset a*r, column 12k + 4a + i  (template column 4k + i)
-    tk, ti = cols_a // 4, cols_a % 4
+    m = rows_a.shape[0]
+    # the three axes: row offset a*r, template column 4k + i -> 12k + 4a + i
     R = np.concatenate([rows_a + a * r for a in range(3)])
-    C = np.concatenate([12 * tk + 4 * a + ti for a in range(3)])
-    V = np.tile(vals_a, 3)
-    A = sp.csc_matrix((V, (R, C)), shape=(3 * r, 12 * n))
-    rhs = np.empty(3 * r)
-    for a in range(3):
-        rhs_a = np.zeros(r)
-        rhs_a[:n] = p[:-1, a]
-        rhs_a[n:2 * n] = p[1:, a]
-        rhs_a[2 * n] = vs[a] * times[0]
-        rhs_a[2 * n + 1] = vg[a] * times[-1]
-        rhs[a * r:(a + 1) * r] = rhs_a
-    return A, rhs
+    C = np.concatenate([12 * (cols_a // 4) + 4 * a + cols_a % 4 for a in range(3)])
+    perm = np.lexsort((R, C))  # CSC order: by column, then row
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(C, minlength=12 * n))])
+    return r, m, vals_a, slots_c1, slots_c2, R[perm], indptr, perm
 
 
-def _segment_template(b: Bounds) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Bound rows for one segment over its 12 columns (4*axis + i), their limits and their time power (1 or 2)."""
+def _equalities(p, times, vs, vg, continuity, n):
+    """``A x = b``: positions at segment ends, boundary velocities, C1 (and C2) at via points (module doc)."""
+    r, m, vals_a, slots_c1, slots_c2, indices, indptr, perm = _equality_pattern(n, continuity)
+    vals = vals_a.copy()
+    if n > 1:
+        ratio = times[:-1] / times[1:]
+        vals[slots_c1] = -ratio
+        if continuity == 2:
+            vals[slots_c2] = -2.0 * ratio**2
+    data = np.tile(vals, 3)[perm]
+    A = sp.csc_matrix((data, indices, indptr), shape=(3 * r, 12 * n))
+    rhs = np.zeros((3, r))
+    rhs[:, :n] = p[:-1].T
+    rhs[:, n:2 * n] = p[1:].T
+    rhs[:, 2 * n] = vs * times[0]
+    rhs[:, 2 * n + 1] = vg * times[-1]
+    return A, rhs.ravel()
+
+
+@lru_cache(maxsize=16)
+def _segment_template(b: Bounds):
+    """Bound rows for one segment over its 12 columns (4*axis + i), their limits, their time power (1 or 2), and
+    the block-diagonal CSC pattern pieces (memoised per ``Bounds``). Velocity samples exclude ``s = 0``: C1 makes it
+    the previous segment's ``s = 1`` (and the start velocity is checked before solving)."""
     m = b.xy_directions
     ang = np.pi * np.arange(m) / m
     dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)  # +-d covers 2m directions
     shrink = math.cos(math.pi / (2 * m))  # polygon inscribed in the circle of the limit
-    s_vel = np.linspace(0.0, 1.0, b.samples_per_segment)
+    s_vel = np.linspace(0.0, 1.0, b.samples_per_segment)[1:]
     s_acc = np.array([0.0, 1.0])
     # derivative rows in normalised coefficients: velocity*T = [0, 1, 2s, 3s^2]; acceleration*T^2 = [0, 0, 2, 6s]
     dv = np.stack([np.zeros_like(s_vel), np.ones_like(s_vel), 2.0 * s_vel, 3.0 * s_vel**2], axis=1)
@@ -251,21 +269,19 @@ def _segment_template(b: Bounds) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
                 rows.append(np.concatenate([np.zeros(8), srow])); lims.append(lim_dn); pows.append(power)
             if math.isfinite(lim_up):
                 rows.append(np.concatenate([np.zeros(8), -srow])); lims.append(lim_up); pows.append(power)
-    if not rows:
-        return np.zeros((0, 12)), np.zeros(0), np.zeros(0)
-    return np.array(rows), np.array(lims), np.array(pows)
+    tpl = np.array(rows) if rows else np.zeros((0, 12))
+    nz_r, nz_c = np.nonzero(tpl.T)  # nz_r: template column j, nz_c: template row (sorted by column)
+    counts = np.bincount(nz_r, minlength=12)
+    return tpl, np.array(lims), np.array(pows), tpl[nz_c, nz_r], nz_c, counts
 
 
 def _inequalities(times, b: Bounds, n: int, scale_m: float):
     """Rows of ``G x <= h`` for the polygon/vertical bounds at the sample points (see module doc)."""
-    tpl, lims, pows = _segment_template(b)
+    tpl, lims, pows, vals, nz_c, counts = _segment_template(b)
     if tpl.shape[0] == 0:
         return None, None
     # block-diagonal CSC built directly: column 12k + j holds template column j's nonzeros shifted by k*rows
     m_t = tpl.shape[0]
-    nz_r, nz_c = np.nonzero(tpl.T)  # nz_r: template column j, nz_c: template row (sorted by column)
-    counts = np.bincount(nz_r, minlength=12)
-    vals = tpl[nz_c, nz_r]
     offs = (np.arange(n) * m_t)[:, None]
     indices = (offs + nz_c[None, :]).ravel()
     data = np.tile(vals, n)
