@@ -38,6 +38,44 @@ def time_sim(sim: Simulation, sim_s: float) -> float:
     return sim_s / (time.perf_counter() - t0)
 
 
+def breakdown(sim_s: float) -> dict[str, float]:
+    """Mean microseconds per physics step spent in each stage (timing wrappers around the real calls)."""
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind(("127.0.0.1", 0))
+    sim = airborne([LinkSpec("127.0.0.1", sink.getsockname()[1], "onboard")], 400.0)
+    spent: dict[str, float] = {}
+
+    def wrap(obj: object, attr: str, label: str) -> None:
+        fn = getattr(obj, attr)
+
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[label] = spent.get(label, 0.0) + time.perf_counter() - t0
+
+        setattr(obj, attr, timed)
+
+    for obj, attr, label in ((sim.dynamics, "step", "JSBSim dynamics (QuadDynamics.step)"),
+                             (sim.sensors, "sample", "sensors (SensorSuite.sample)"),
+                             (sim.estimator, "update", "estimator (Estimator.update)"),
+                             (sim.commander, "update", "commander + navigator (Commander.update)"),
+                             (sim.controller, "update", "controller + mixer (MulticopterController.update)"),
+                             (sim, "poll_mavlink", "MAVLink endpoint (poll, onboard profile)")):
+        wrap(obj, attr, label)
+    steps0 = sim.steps
+    t0 = time.perf_counter()
+    sim.run_for(sim_s)
+    total = time.perf_counter() - t0
+    n = sim.steps - steps0
+    sim.close()
+    sink.close()
+    out = {k: 1e6 * v / n for k, v in spent.items()}
+    out["total per step"] = 1e6 * total / n
+    return out
+
+
 def physics_only(sim_s: float) -> float:
     sim = Simulation(load_world("empty"))
     dyn = sim.dynamics
@@ -86,6 +124,11 @@ def main() -> None:
         us = 1e6 / (rtf * 400.0)
         g = f">= {goal:g}x" if goal else ""
         print(f"| {name:<50} | {rtf:>11.1f} | {us:>9.1f} | {g:>6} |")
+    print(f"\nWhere a step's time goes (autopilot 400 Hz, one onboard MAVLink link, {a.sim_s:g} s simulated)\n")
+    print(f"| {'stage':<50} | {'us / step':>9} |")
+    print(f"|{'-' * 52}|{'-' * 11}|")
+    for name, us in breakdown(a.sim_s).items():
+        print(f"| {name:<50} | {us:>9.1f} |")
 
 
 if __name__ == "__main__":
