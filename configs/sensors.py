@@ -59,6 +59,7 @@ class EstimatorGains(_Strict):
     att_gain: float = Field(ge=0.0, le=1.0, description="share of the measured attitude error removed per window")
     gyro_bias_gain: float = Field(ge=0.0, le=1.0, description="gyro bias update per window (1/s per rad)")
     mag_gain_per_s: float = Field(ge=0.0, le=10.0, description="heading correction rate from the magnetometer")
+    mag_bias_gain_per_s2: float = Field(ge=0.0, le=1.0, description="yaw gyro bias update from the heading error")
     gps_pos_gain: float = Field(ge=0.0, le=1.0, description="share of the horizontal GPS position error per fix")
     gps_vel_gain: float = Field(ge=0.0, le=1.0, description="share of the GPS velocity error per fix")
     baro_gain: float = Field(ge=0.0, le=1.0, description="share of the baro height error per sample")

@@ -26,10 +26,11 @@ mag:                       # field about Zurich (declination 3 deg E, inclinatio
   noise_gauss: 0.003
   bias_gauss: [0.0, 0.0, 0.0]
 estimator:
-  att_window_s: 0.5
+  att_window_s: 1.0
   att_gain: 0.2
-  gyro_bias_gain: 0.05
+  gyro_bias_gain: 0.01
   mag_gain_per_s: 0.3
+  mag_bias_gain_per_s2: 0.02
   gps_pos_gain: 0.1
   gps_vel_gain: 0.2
   baro_gain: 0.05

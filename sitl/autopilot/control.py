@@ -125,31 +125,56 @@ class HoverThrustEstimator:
 
     Measurement: vertical acceleration (NED, m/s^2) = g * (1 - T_z / h), with T_z the vertical share of the
     collective (upward positive). Innovation gate ``HTE_ACC_GATE`` sigma; process noise ``HTE_HT_NOISE``.
+    To keep the thrust and the acceleration it causes consistent, the thrust setpoint is passed through the motor
+    lag, and both go through the same 2 Hz low-pass before the update; ``h`` moves at most 0.1 per second.
     """
 
-    def __init__(self, hover_thrust: float, process_noise: float, gate_sigma: float) -> None:
+    LP_HZ = 2.0
+    MAX_RATE_PER_S = 0.1
+
+    def __init__(self, hover_thrust: float, process_noise: float, gate_sigma: float, motor_tau_s: float) -> None:
         self.h = hover_thrust
         self.P = 0.1**2
         self.q_std = process_noise
         self.gate = gate_sigma
-        self.R = 1.0**2  # acceleration noise variance (m/s^2)^2, adapted from the innovations
+        self.R = 5.0  # acceleration noise variance (m/s^2)^2, adapted from the innovations
+        self.motor_tau_s = motor_tau_s
         self._min, self._max = 0.1, 0.9
+        self.restart()
+
+    def restart(self) -> None:
+        """Forget the filter memories (not ``h``): call when the vehicle (re)starts flying."""
+        self._t_motor: float | None = None
+        self._t_lp = 0.0
+        self._a_lp = 0.0
 
     def update(self, acc_down_mps2: float, thrust_up: float, dt_s: float) -> None:
-        if not (math.isfinite(acc_down_mps2) and math.isfinite(thrust_up)) or thrust_up <= 0.0:
+        if not (math.isfinite(acc_down_mps2) and math.isfinite(thrust_up)) or dt_s <= 0.0:
+            return
+        if self._t_motor is None:
+            self._t_motor = self._t_lp = thrust_up
+            self._a_lp = acc_down_mps2
+            return
+        self._t_motor += (thrust_up - self._t_motor) * min(1.0, dt_s / self.motor_tau_s)
+        k = dt_s / (dt_s + 1.0 / (2.0 * math.pi * self.LP_HZ))
+        self._t_lp += k * (self._t_motor - self._t_lp)
+        self._a_lp += k * (acc_down_mps2 - self._a_lp)
+        t_up, a = self._t_lp, self._a_lp
+        if t_up <= 0.05:
             return
         self.P += (self.q_std**2) * dt_s
-        pred = ONE_G * (1.0 - thrust_up / self.h)
-        H = ONE_G * thrust_up / (self.h * self.h)
+        pred = ONE_G * (1.0 - t_up / self.h)
+        H = ONE_G * t_up / (self.h * self.h)
         S = H * self.P * H + self.R
-        innov = acc_down_mps2 - pred
+        innov = a - pred
         if innov * innov > self.gate**2 * S:
             return
         K = self.P * H / S
-        self.h = min(max(self.h + K * innov, self._min), self._max)
+        step = max(-self.MAX_RATE_PER_S * dt_s, min(self.MAX_RATE_PER_S * dt_s, K * innov))
+        self.h = min(max(self.h + step, self._min), self._max)
         self.P = max((1.0 - K * H) * self.P, 1e-8)
-        # adapt R slowly to the observed innovation level (PX4 does the same with a low-pass)
-        self.R = min(max(0.999 * self.R + 0.001 * innov * innov, 0.01), 25.0)
+        # adapt R slowly to the observed innovation level (PX4 low-passes the innovation variance too)
+        self.R = min(max(0.999 * self.R + 0.001 * innov * innov, 0.05), 25.0)
 
 
 class MulticopterController:
@@ -161,7 +186,8 @@ class MulticopterController:
         self.mixer = QuadXMixer(vehicle)
         self._load_params()
         params.on_change(lambda _n, _v: self._load_params())
-        self.hte = HoverThrustEstimator(self.p["MPC_THR_HOVER"], self.p["HTE_HT_NOISE"], self.p["HTE_ACC_GATE"])
+        self.hte = HoverThrustEstimator(self.p["MPC_THR_HOVER"], self.p["HTE_HT_NOISE"], self.p["HTE_ACC_GATE"],
+                                        vehicle.motor_time_constant_s)
         self.in_air: bool | None = None  # None = decide from altitude gain since reset()
         self.reset()
 
@@ -206,6 +232,8 @@ class MulticopterController:
         self._sat_neg = np.zeros(3, dtype=bool)
         self._z_reset: float | None = None
         self._auto_in_air = False
+        if hasattr(self, "hte"):
+            self.hte.restart()
 
     def set_in_air(self, in_air: bool | None) -> None:
         """Tell the controller whether the vehicle flies (the commander's land detector); None = decide itself

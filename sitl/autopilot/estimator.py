@@ -10,10 +10,11 @@ What it is (deliberately simple, exact with perfect sensors):
     rotation between the two vectors (NED) is removed by the share ``att_gain`` and feeds the gyro bias. Unlike
     an accelerometer-levelling filter it is unbiased while the vehicle accelerates.
   - *magnetometer heading*: the horizontal angle between the body field rotated to NED and the known declination
-    is removed at ``mag_gain_per_s``.
+    is removed at ``mag_gain_per_s`` and feeds the gyro bias (``mag_bias_gain_per_s2``).
 - **Velocity / position**: NED integration of ``R f + g`` (WGS84 normal gravity at the home), corrected at each
   GPS fix (horizontal position share ``gps_pos_gain``, velocity share ``gps_vel_gain``) and at each baro sample
-  (height share ``baro_gain``; the baro is referred to the GPS height once, at the first fix, as PX4 does).
+  (height share ``baro_gain``; the baro is referred to the GPS height by the mean of the first 50 fixes,
+  then followed with a 50 s time constant).
 
 With ``configs/sensors/zero_noise.yaml`` it stays within about a millimetre and 0.01 deg of the truth.
 Frames: NED about home, body FRD, quaternion body->NED ``[w, x, y, z]``.
@@ -60,6 +61,9 @@ class Estimator:
         self._acc_ned_prev = np.zeros(3)
         self._pos_init = False
         self._baro_offset_m: float | None = None
+        self._baro_alt_last: float | None = None
+        self._baro_t_last = 0.0
+        self._baro_n = 0
         self._win_dv = np.zeros(3)
         self._win_t0: float | None = None
         self._win_v0 = np.zeros(3)
@@ -113,10 +117,10 @@ class Estimator:
             R = quat_to_dcm(self.q)
 
         # -- corrections ---------------------------------------------------------------------------------------
+        if frame.baro is not None:
+            self._baro_update(geopotential_to_geometric_m(frame.baro.pressure_alt_m), t_s)
         if frame.gps is not None and frame.gps.fix_type >= 3:
             self._gps_update(frame, t_s)
-        if frame.baro is not None:
-            self._baro_update(geopotential_to_geometric_m(frame.baro.pressure_alt_m))
         if frame.mag is not None:
             self._mag_update(frame.mag.field_frd_gauss, t_s)
         R = quat_to_dcm(self.q)
@@ -153,12 +157,26 @@ class Estimator:
             self._win_t0, self._win_v0, self._win_dv = t_s, v_gps.copy(), np.zeros(3)
         else:
             self.pos_ned_m[:2] += g.gps_pos_gain * (p_gps[:2] - self.pos_ned_m[:2])
+            self._refer_baro(gps.alt_amsl_m, t_s)
             self.vel_ned_mps += g.gps_vel_gain * (v_gps - self.vel_ned_mps)
             if self._win_t0 is not None and t_s - self._win_t0 >= g.att_window_s - 1e-9:
                 self._attitude_from_gps(v_gps - self._win_v0, t_s - self._win_t0)
                 self._win_t0, self._win_v0, self._win_dv = t_s, v_gps.copy(), np.zeros(3)
         lat, lon, alt = self.ned.ned_to_geodetic(self.pos_ned_m)
         self._anchor = (self.pos_ned_m.copy(), lat, lon, alt)
+
+    def _refer_baro(self, gps_alt_m: float, t_s: float) -> None:
+        """Baro offset to GPS height: the running mean of the first 50 fixes, then a 50 s low-pass."""
+        if self._baro_alt_last is None:
+            return
+        # the last baro sample brought forward to the fix's time with the estimated climb rate
+        baro_now = self._baro_alt_last - float(self.vel_ned_mps[2]) * (t_s - self._baro_t_last)
+        diff = baro_now - gps_alt_m
+        self._baro_n += 1
+        if self._baro_offset_m is None:
+            self._baro_offset_m = diff
+            return
+        self._baro_offset_m += max(1.0 / self._baro_n, 0.002) * (diff - self._baro_offset_m)
 
     def _attitude_from_gps(self, dv_gps: np.ndarray, window_s: float) -> None:
         """Rotate the attitude so that the IMU's predicted specific-force integral matches GPS's (NED)."""
@@ -175,11 +193,10 @@ class Estimator:
         R = quat_to_dcm(self.q)
         self.gyro_bias -= self.gains.gyro_bias_gain * (R.T @ e) / window_s
 
-    def _baro_update(self, baro_alt_m: float) -> None:
+    def _baro_update(self, baro_alt_m: float, t_s: float) -> None:
+        self._baro_alt_last = baro_alt_m
+        self._baro_t_last = t_s
         if self._baro_offset_m is None:
-            if not self._pos_init:
-                return
-            self._baro_offset_m = baro_alt_m - self._geodetic()["alt_amsl_m"]  # refer the baro to GPS height
             return
         alt = baro_alt_m - self._baro_offset_m
         d_baro = -(alt - self.home.alt_amsl_m) + self._curvature_drop_m()
@@ -202,6 +219,8 @@ class Estimator:
         k = min(1.0, self.gains.mag_gain_per_s * dt)
         self.q = quat_mul(quat_from_rotvec(np.array([0.0, 0.0, k * err])), self.q)
         self.q /= math.sqrt(float(self.q @ self.q))
+        # a persistent heading error is the yaw gyro's bias (NED z rotation error -> body axes)
+        self.gyro_bias -= self.gains.mag_bias_gain_per_s2 * dt * (quat_to_dcm(self.q).T @ np.array([0.0, 0.0, err]))
 
     def _geodetic(self) -> dict[str, float]:
         p_a, lat_a, lon_a, alt_a = self._anchor

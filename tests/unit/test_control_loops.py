@@ -1,0 +1,200 @@
+"""Closed loop: QuadDynamics + SensorSuite + Estimator + MulticopterController at 400 Hz in a plain loop.
+
+No real-time pacing and no MAVLink: each step samples the sensors from the JSBSim truth, updates the estimator,
+runs the controller and writes its motor commands into the next JSBSim step. Figures are checked against the
+simulator's truth.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+from configs.sensors import load_sensors
+from configs.vehicle import load_vehicle
+from configs.world import Home
+from sitl.autopilot.control import MulticopterController
+from sitl.autopilot.estimator import Estimator
+from sitl.autopilot.params import ParamStore
+from sitl.autopilot.types import AttitudeSetpoint, RatesSetpoint, Setpoint, TrajectorySetpoint
+from sitl.dynamics import QuadDynamics
+from sitl.dynamics.rotation import quat_conj, quat_from_euler, quat_mul, quat_to_rotvec
+from sitl.sensors import SensorSuite
+
+HOME = Home(lat_deg=47.397742, lon_deg=8.545594, alt_amsl_m=488.0, yaw_deg=0.0)
+DT = 1.0 / 400.0
+HOVER_Z = -3.0
+# log columns
+T, X, Y, Z, VX, VY, VZ, ROLL, PITCH, YAW, EPOS, EATT, TILT = range(13)
+
+
+class Loop:
+    """The vehicle stack without MAVLink, stepped as fast as it runs."""
+
+    def __init__(self, sensors: str = "zero_noise", params: dict[str, float] | None = None, seed: int = 0) -> None:
+        self.vehicle = load_vehicle("quadx")
+        self.dyn = QuadDynamics(self.vehicle, HOME, DT)
+        cfg = load_sensors(sensors)
+        self.sensors = SensorSuite(cfg, seed)
+        self.est = Estimator(cfg, HOME)
+        self.params = ParamStore.from_file("px4")
+        for k, v in (params or {}).items():
+            self.params.set(k, v)
+        self.ctl = MulticopterController(self.vehicle, self.params)
+        s = self.dyn.state()
+        self.e = self.est.update(self.sensors.sample(s), s.t_s)
+        self.dyn.set_hold_down(False)  # "armed"
+        self.ctl.reset()
+        self.last_out = None
+
+    def run(self, sp: Setpoint | None | Callable[[float], Setpoint | None], duration_s: float) -> np.ndarray:
+        n = int(round(duration_s / DT))
+        log = np.empty((n, 13))
+        for k in range(n):
+            s = self.dyn.state()
+            out = self.ctl.update(self.e, sp(s.t_s) if callable(sp) else sp, DT)
+            self.last_out = out
+            s = self.dyn.step(out.motor_cmd_norm)
+            self.e = self.est.update(self.sensors.sample(s), s.t_s)
+            att_err = float(np.linalg.norm(quat_to_rotvec(quat_mul(quat_conj(s.q_wxyz), self.e.q_wxyz))))
+            r, p = s.euler_rad[0], s.euler_rad[1]
+            log[k] = (s.t_s, *s.pos_ned_m, *s.vel_ned_mps, *s.euler_rad,
+                      float(np.abs(self.e.pos_ned_m - s.pos_ned_m).max()), att_err,
+                      math.acos(max(-1.0, min(1.0, math.cos(r) * math.cos(p)))))
+        return log
+
+    def take_off(self, z: float = HOVER_Z, duration_s: float = 8.0) -> np.ndarray:
+        return self.run(TrajectorySetpoint(pos_ned_m=np.array([0.0, 0.0, z]), yaw_rad=0.0), duration_s)
+
+
+def hold(x: float = 0.0, y: float = 0.0, z: float = HOVER_Z, yaw: float = 0.0) -> TrajectorySetpoint:
+    return TrajectorySetpoint(pos_ned_m=np.array([x, y, z]), yaw_rad=yaw)
+
+
+def test_takeoff_and_hover_holds_altitude_for_10s() -> None:
+    loop = Loop()
+    up = loop.take_off()
+    assert up[:, TILT].max() < math.radians(2.0)
+    log = loop.run(hold(), 10.0)
+    assert np.abs(log[:, Z] - HOVER_Z).max() < 0.1
+    assert np.hypot(log[:, X], log[:, Y]).max() < 0.05
+    # the estimator with perfect sensors: < 1 cm and < 0.1 deg from the truth over the whole flight
+    both = np.vstack([up, log])
+    assert both[:, EPOS].max() < 0.01
+    assert math.degrees(both[:, EATT].max()) < 0.1
+
+
+def test_altitude_step_1m_settles_within_3s() -> None:
+    loop = Loop()
+    loop.take_off()
+    log = loop.run(hold(z=HOVER_Z - 1.0), 6.0)
+    t = log[:, T] - log[0, T]
+    z_sp = HOVER_Z - 1.0
+    overshoot = max(0.0, z_sp - log[:, Z].min())  # above the target = more negative
+    assert overshoot < 0.1  # < 10 % of 1 m
+    assert np.abs(log[t >= 3.0, Z] - z_sp).max() < 0.05  # settled to 5 % from 3 s on
+    assert np.abs(log[:, Z] - z_sp)[0] > 0.9  # it really was a 1 m step
+
+
+def test_horizontal_5m_step_no_overshoot_and_tilt_limit() -> None:
+    loop = Loop()
+    loop.take_off()
+    log = loop.run(hold(x=5.0), 8.0)
+    tilt_max = math.radians(loop.params.get("MPC_TILTMAX_AIR"))
+    assert log[:, X].max() < 5.0 + 0.5  # overshoot < 10 %
+    assert log[:, TILT].max() <= tilt_max
+    assert log[:, TILT].max() > math.radians(15.0)  # a real manoeuvre, not a creep
+    assert abs(log[-1, X] - 5.0) < 0.05
+    assert np.abs(log[:, Y]).max() < 0.05 and np.abs(log[:, Z] - HOVER_Z).max() < 0.2
+    assert log[:, EPOS].max() < 0.01 and math.degrees(log[:, EATT].max()) < 0.1
+
+
+@pytest.mark.parametrize("vmax", [None, 4.0])
+def test_50m_step_honours_velocity_limit(vmax: float | None) -> None:
+    loop = Loop(params={"MPC_XY_VEL_MAX": vmax} if vmax else None)
+    loop.take_off()
+    limit = loop.params.get("MPC_XY_VEL_MAX")
+    log = loop.run(hold(x=30.0, y=40.0), 20.0 if vmax is None else 25.0)
+    speed = np.hypot(log[:, VX], log[:, VY])
+    assert speed.max() <= limit + 0.5
+    assert speed.max() > 0.8 * limit  # it did use the allowed speed
+    assert math.hypot(log[-1, X] - 30.0, log[-1, Y] - 40.0) < 0.3
+
+
+def test_attitude_setpoint_10deg_roll_within_half_a_second() -> None:
+    loop = Loop()
+    loop.take_off()
+    roll = math.radians(10.0)
+    thrust = loop.ctl.hover_thrust / math.cos(roll)
+    log = loop.run(AttitudeSetpoint(q_wxyz=quat_from_euler(roll, 0.0, 0.0), thrust_norm=thrust), 1.0)
+    t = log[:, T] - log[0, T]
+    i = int(np.argmax(np.abs(log[:, ROLL] - roll) < math.radians(1.0)))
+    assert abs(log[i, ROLL] - roll) < math.radians(1.0) and t[i] <= 0.5
+    assert np.abs(log[t >= 0.5, ROLL] - roll).max() < math.radians(1.5)
+    assert np.abs(log[:, PITCH]).max() < math.radians(1.0) and np.abs(log[:, YAW]).max() < math.radians(1.0)
+    assert loop.last_out is not None and loop.last_out.att_sp_q_wxyz is not None
+
+
+def test_rates_setpoint_and_yaw_setpoint() -> None:
+    loop = Loop()
+    loop.take_off()
+    log = loop.run(RatesSetpoint(rates_frd_radps=np.array([0.0, 0.0, 0.5]), thrust_norm=loop.ctl.hover_thrust), 3.0)
+    yaw_rate = np.gradient(np.unwrap(log[:, YAW]), DT)
+    assert abs(yaw_rate[-200:].mean() - 0.5) < 0.05
+    assert log[:, TILT].max() < math.radians(2.0)
+    # back to position control with a yaw setpoint of 90 deg
+    log = loop.run(hold(yaw=math.pi / 2), 5.0)
+    assert abs(log[-1, YAW] - math.pi / 2) < math.radians(2.0)
+    assert np.hypot(log[-1, X], log[-1, Y]) < 1.0
+
+
+def test_velocity_setpoint_and_heading_hold() -> None:
+    loop = Loop()
+    loop.take_off()
+    sp = TrajectorySetpoint(pos_ned_m=np.array([np.nan, np.nan, HOVER_Z]), vel_ned_mps=np.array([2.0, -1.0, np.nan]))
+    log = loop.run(sp, 5.0)
+    np.testing.assert_allclose(log[-400:, VX].mean(), 2.0, atol=0.1)  # PI tail of PX4's velocity loop: ~3 %
+    np.testing.assert_allclose(log[-400:, VY].mean(), -1.0, atol=0.05)
+    assert np.abs(log[:, Z] - HOVER_Z).max() < 0.15
+    # yaw unset: heading held (PX4's weak yaw loop lets the manoeuvre's coupling move it a little)
+    assert np.abs(log[:, YAW]).max() < math.radians(3.0)
+    assert abs(log[-1, YAW]) < math.radians(1.0)
+
+
+def test_bad_setpoints_stay_safe() -> None:
+    loop = Loop()
+    out = loop.ctl.update(loop.e, None, DT)
+    np.testing.assert_array_equal(out.motor_cmd_norm, 0.0)  # disarmed
+    loop.take_off()
+    bad = AttitudeSetpoint(q_wxyz=np.array([np.nan, 0.0, 0.0, 0.0]), thrust_norm=float("nan"))
+    log = loop.run(bad, 2.0)
+    assert log[:, TILT].max() < math.radians(3.0)  # levelled at hover thrust instead
+    assert np.abs(log[:, Z] - HOVER_Z).max() < 0.5
+    x0 = loop.dyn.state().pos_ned_m[0]
+    # inf / NaN = unset: x and z hold their velocity at zero, y goes to 1 m
+    log = loop.run(TrajectorySetpoint(pos_ned_m=np.array([np.inf, 1.0, np.nan])), 4.0)
+    assert np.all(np.isfinite(log)) and log[:, TILT].max() < math.radians(20.0)
+    assert np.abs(log[:, X] - x0).max() < 0.3 and abs(log[-1, Y] - 1.0) < 0.1
+    assert np.abs(log[:, Z] - HOVER_Z).max() < 0.5
+
+
+def test_hover_thrust_estimator_corrects_a_wrong_hover_param() -> None:
+    loop = Loop(params={"MPC_THR_HOVER": 0.6, "MPC_USE_HTE": 1})
+    loop.take_off(duration_s=10.0)
+    true_hover = loop.vehicle.hover_thrust_norm(loop.est.g_mps2)
+    assert abs(loop.ctl.hover_thrust - true_hover) < 0.02
+    log = loop.run(hold(), 5.0)
+    assert np.abs(log[:, Z] - HOVER_Z).max() < 0.1
+
+
+def test_noisy_sensors_still_hold_position() -> None:
+    loop = Loop(sensors="default", seed=4)
+    loop.take_off()
+    log = loop.run(hold(), 10.0)
+    assert np.abs(log[:, Z] - HOVER_Z).max() < 0.4
+    assert np.hypot(log[:, X], log[:, Y]).max() < 0.4
+    assert log[:, TILT].max() < math.radians(3.0)
+    assert math.degrees(log[:, EATT].max()) < 2.0
