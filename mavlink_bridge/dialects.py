@@ -49,6 +49,7 @@ class Dialect:
     hold_mode = ""
     return_mode = ""
     land_mode = ""
+    no_arm_modes: tuple[str, ...] = ()
     force_arm_value = 21196.0
     force_disarm_value = 21196.0
     unset = math.nan  # value of an unused COMMAND_LONG parameter
@@ -104,6 +105,7 @@ class Px4Dialect(Dialect):
     hold_mode = "AUTO.LOITER"
     return_mode = "AUTO.RTL"
     land_mode = "AUTO.LAND"
+    no_arm_modes = ("AUTO.MISSION", "AUTO.RTL", "AUTO.LAND")
     force_arm_value = 21196.0
     force_disarm_value = 21196.0
     unset = math.nan
@@ -174,6 +176,7 @@ class ArduPilotDialect(Dialect):
     hold_mode = "LOITER"
     return_mode = "RTL"
     land_mode = "LAND"
+    no_arm_modes = ("AUTO", "RTL", "LAND")
     force_arm_value = 2989.0
     force_disarm_value = 21196.0
     unset = 0.0

@@ -190,8 +190,16 @@ class Vehicle:
         return self._commands.command_long(command, self.dialect.params(*params), self.target, name)
 
     def arm(self, force: bool = False) -> CommandResult:
-        """Arm (only when asked). ``force`` skips the autopilot's checks (PX4 21196, ArduPilot 2989)."""
+        """Arm (only when asked). ``force`` skips the autopilot's checks (PX4 21196, ArduPilot 2989).
+
+        As MAVSDK: from a mission, return or land mode the vehicle is first switched to its hold mode (the
+        autopilots refuse to arm there, or would fly the old mode's task).
+        """
         d = self._d()
+        s = self.state
+        if not s.armed and s.mode in d.no_arm_modes:
+            self._send_mode(d.hold_mode)
+            self.wait_for(lambda st: st.mode == d.hold_mode, 3.0)
         return self.command_long(MAV_CMD_COMPONENT_ARM_DISARM, 1.0, d.force_arm_value if force else 0.0, name="ARM")
 
     def disarm(self, force: bool = False) -> CommandResult:
