@@ -126,7 +126,8 @@ class CameraPublisher:
                 except Exception as exc:  # never kill the simulation: count and report
                     self.errors += 1
                     self.last_error = f"{type(exc).__name__}: {exc}"
-                    log.error("camera frame %d failed: %s", job[1], self.last_error)
+                    if self.errors == 1 or self.errors % 100 == 0:  # persistent faults: no log flood
+                        log.error("camera frame %d failed (%d so far): %s", job[1], self.errors, self.last_error)
                 finally:
                     self._idle.set()
         finally:

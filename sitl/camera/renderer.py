@@ -349,6 +349,8 @@ class Renderer:
         W, H = self.camera.width, self.camera.height
         rgb = np.empty((H, W, 3), np.uint8)
         self.fbo.read_into(rgb, components=3, attachment=0)
+        if not rgb[::40, ::40].any():  # the sky alone is never black: a context that stopped drawing
+            raise RendererUnavailable(f"the renderer returned a black frame ({self.renderer_info})")
         inst = np.empty((H, W), np.int32)
         self.fbo.read_into(inst, components=1, attachment=1, dtype="i4")
         d = np.empty((H, W), np.float32)

@@ -251,3 +251,29 @@ def test_frame_stamp_matches_mavlink_time_of_the_same_pose():
     # look like ms); once it has settled every frame agrees
     steady = deltas[len(deltas) // 2:]
     assert np.all(steady <= tol), f"steady-state offsets up to {steady.max() * 1e3:.2f} ms"
+
+
+def test_publisher_without_egl_fails_before_flight(sessions, monkeypatch):
+    from sitl.camera.renderer import RendererUnavailable
+
+    a, _ = sessions
+    monkeypatch.setenv("GLCONTEXT_LINUX_LIBEGL", "/nonexistent/libEGL.so.1")
+    with pytest.raises(RendererUnavailable, match="libegl1 libgl1"):
+        CameraPublisher(load_world("paper"), load_camera("default"), "uave", 12.5, session=a)
+
+
+def test_bad_pose_counts_an_error_and_keeps_going(sessions):
+    a, b = sessions
+    col = Collector(b, "uavn")
+    time.sleep(0.2)
+    pub = CameraPublisher(load_world("paper"), load_camera("default"), "uavn", 12.5, session=a, blocking=True)
+    try:
+        pub.on_step(0.08, FakeState(np.array([0.0, math.nan, -10.0]), np.array([1.0, 0, 0, 0])))
+        pub.on_step(0.16, _pose(0.16))
+        assert pub.wait_idle(10.0)
+        col.wait(1, 1)
+    finally:
+        pub.close()
+        col.close()
+    assert pub.errors == 1 and "finite" in pub.last_error
+    assert pub.frames_published == 1 and [h["stamp"] for h, _ in col.images] == [0.16]
