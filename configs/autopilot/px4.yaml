@@ -13,7 +13,8 @@ params:
   COM_ARM_WO_GPS: {type: INT32, default: 0, min: 0, max: 1, description: Allow arming without GPS}
   COM_RC_IN_MODE: {type: INT32, default: 4, min: 0, max: 4, description: "Manual control input: 4 = none (SITL default: no RC)"}
   NAV_RCL_ACT: {type: INT32, default: 0, min: 0, max: 6, description: RC loss action (0 disabled; no RC in SITL)}
-  NAV_DLL_ACT: {type: INT32, default: 0, min: 0, max: 6, description: "GCS link loss action: 0 disabled, 1 Hold, 2 Return, 3 Land"}
+  NAV_DLL_ACT: {type: INT32, default: 0, min: 0, max: 6, description: "GCS data link loss action: 0 disabled, 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm"}
+  COM_DL_LOSS_T: {type: REAL32, default: 10.0, min: 5.0, max: 300.0, unit: s, description: GCS heartbeat loss timeout (simulator time)}
   MPC_XY_VEL_MAX: {type: REAL32, default: 12.0, min: 0.0, max: 20.0, unit: m/s, description: Maximum horizontal velocity}
   MPC_XY_CRUISE: {type: REAL32, default: 5.0, min: 3.0, max: 20.0, unit: m/s, description: Default horizontal velocity in auto modes}
   MPC_Z_VEL_MAX_UP: {type: REAL32, default: 3.0, min: 0.5, max: 8.0, unit: m/s, description: Maximum ascent velocity}

@@ -119,6 +119,8 @@ class CommanderSettings:
     offboard_loss_timeout_s: float = 1.0  # COM_OF_LOSS_T
     offboard_loss_action: FailsafeAction = FailsafeAction.POSCTL  # COM_OBL_RC_ACT
     offboard_stream_max_age_s: float = 0.5  # "fresh stream" for switching/arming: >= 2 Hz
+    datalink_loss_timeout_s: float = 10.0  # COM_DL_LOSS_T
+    datalink_loss_action: FailsafeAction = FailsafeAction.NONE  # NAV_DLL_ACT
     geofence_action: FailsafeAction = FailsafeAction.HOLD  # GF_ACTION
     geofence_max_hor_m: float = 0.0  # GF_MAX_HOR_DIST, 0 = off
     geofence_max_ver_m: float = 0.0  # GF_MAX_VER_DIST, 0 = off
@@ -201,6 +203,8 @@ class Commander:
         self._fence_breached = False
         self._thrust = 0.0
         self._last_sp: Setpoint | None = None
+        self._gcs_hb_t_s: float | None = None
+        self._datalink_lost = False
         #: home (lat deg, lon deg, alt AMSL m): the local NED origin, for commands given in geodetic coordinates
         self.home_lla: tuple[float, float, float] | None = None
 
@@ -353,6 +357,13 @@ class Commander:
         self._text(SEV_CRITICAL, f"Flight termination: {reason}")
         return self.disarm(t_s, force=True, reason=reason)
 
+    def gcs_heartbeat(self, t_s: float) -> None:
+        """A ground station's HEARTBEAT arrived (for the data link loss failsafe, NAV_DLL_ACT)."""
+        self._gcs_hb_t_s = t_s
+        if self._datalink_lost:
+            self._datalink_lost = False
+            self._event("data link regained")
+
     def external_setpoint(self, t_s: float, setpoint: Setpoint) -> None:
         """An accepted offboard setpoint: proof of life in any mode, applied only in OFFBOARD."""
         self.stream.on_setpoint(t_s, setpoint)
@@ -399,6 +410,13 @@ class Commander:
         s = self.settings
         if self.mode == FlightMode.OFFBOARD and not self.stream.alive(t_s, s.offboard_loss_timeout_s):
             self._failsafe(t_s, "offboard signal lost", s.offboard_loss_action)
+        if (s.datalink_loss_action != FailsafeAction.NONE and self._gcs_hb_t_s is not None
+                and not self._datalink_lost and t_s - self._gcs_hb_t_s > s.datalink_loss_timeout_s):
+            self._datalink_lost = True  # latched until a heartbeat comes back
+            if self.armed and self.in_air:
+                self._failsafe(t_s, "data link lost", s.datalink_loss_action)
+            else:
+                self._text(SEV_WARNING, "Data link lost")
         if not (self.armed and self.in_air):
             self._fence_breached = False
             return

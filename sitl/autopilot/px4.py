@@ -71,6 +71,8 @@ _BY_MAIN_SUB = {v: k for k, v in PX4_MODES.items()}
 OBL_ACTIONS = {0: FailsafeAction.POSCTL, 1: FailsafeAction.ALTCTL, 2: FailsafeAction.STABILIZED,
                3: FailsafeAction.RETURN, 4: FailsafeAction.LAND, 5: FailsafeAction.HOLD,
                6: FailsafeAction.TERMINATE, 7: FailsafeAction.DISARM}
+DLL_ACTIONS = {0: FailsafeAction.NONE, 1: FailsafeAction.HOLD, 2: FailsafeAction.RETURN, 3: FailsafeAction.LAND,
+               5: FailsafeAction.TERMINATE, 6: FailsafeAction.DISARM}
 GF_ACTIONS = {0: FailsafeAction.NONE, 1: FailsafeAction.WARN, 2: FailsafeAction.HOLD, 3: FailsafeAction.RETURN,
               4: FailsafeAction.TERMINATE, 5: FailsafeAction.LAND}
 
@@ -235,6 +237,8 @@ class Px4Personality(Personality):
             nav=nav,
             offboard_loss_timeout_s=g("COM_OF_LOSS_T"),
             offboard_loss_action=OBL_ACTIONS.get(params.get_int("COM_OBL_RC_ACT"), FailsafeAction.HOLD),
+            datalink_loss_timeout_s=g("COM_DL_LOSS_T"),
+            datalink_loss_action=DLL_ACTIONS.get(params.get_int("NAV_DLL_ACT"), FailsafeAction.HOLD),
             geofence_action=GF_ACTIONS.get(params.get_int("GF_ACTION"), FailsafeAction.HOLD),
             geofence_max_hor_m=g("GF_MAX_HOR_DIST"), geofence_max_ver_m=g("GF_MAX_VER_DIST"),
             disarm_land_s=g("COM_DISARM_LAND"), disarm_preflight_s=g("COM_DISARM_PRFLT"),

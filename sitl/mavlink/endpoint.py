@@ -186,6 +186,9 @@ class MavlinkEndpoint:
         elif t == "PARAM_SET":
             if self._for_us(msg):
                 self._param_set(msg)
+        elif t == "HEARTBEAT":
+            if msg.type == mavlink.MAV_TYPE_GCS:
+                self.commander.gcs_heartbeat(snap.t_s)
         elif t == "PING":
             if msg.target_system == 0 and msg.target_component == 0:
                 ls.link.send(ls.link.mav.ping_encode(msg.time_usec, msg.seq, msg.get_srcSystem(),

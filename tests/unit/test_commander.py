@@ -371,3 +371,28 @@ def test_do_reposition_refusals():
     assert PX4.handle_command(far, c, t).result == MavResult.DENIED  # outside GF_MAX_HOR_DIST
     assert PX4.handle_command(rel, c, t).result == MavResult.ACCEPTED
     assert c.nav._target[2] == pytest.approx(-10.0)  # relative frame: 10 m above home
+
+
+# --- data link loss (NAV_DLL_ACT) ----------------------------------------------------------------------------
+def test_datalink_loss_runs_nav_dll_act_and_needs_a_link_first():
+    c, _, events = make(NAV_DLL_ACT=3, COM_DL_LOSS_T=5.0)
+    t = airborne(c)
+    t = fly_to(c, t, (0.0, 0.0, -2.5), steps=int(8.0 / DT))  # no GCS ever seen: no failsafe
+    assert c.mode != FlightMode.AUTO_LAND and c.failsafe is None
+    c.gcs_heartbeat(t)
+    t0 = t
+    while c.mode != FlightMode.AUTO_LAND and t < t0 + 10.0:
+        c.update(t, est(t, (0.0, 0.0, -2.5)), DT, thrust_norm=0.5)
+        t += DT
+    assert c.mode == FlightMode.AUTO_LAND and c.failsafe == "data link lost"
+    assert t - t0 == pytest.approx(5.0, abs=0.01)
+    c.gcs_heartbeat(t)
+    assert any("data link regained" in e for e in events)
+
+
+def test_datalink_loss_disabled_by_default():
+    c, _, _ = make()
+    t = airborne(c)
+    c.gcs_heartbeat(t)
+    fly_to(c, t, (0.0, 0.0, -2.5), steps=int(15.0 / DT))
+    assert c.failsafe is None
