@@ -65,6 +65,7 @@ class HoverPid:
                        pid_cfg.integral_band_m)
         self.hte = hte
         self._last_thrust = float("nan")
+        self._hold: np.ndarray | None = None
 
     @property
     def hover_thrust(self) -> float:
@@ -72,6 +73,7 @@ class HoverPid:
 
     def reset(self) -> None:
         self.pid.reset()
+        self._hold = None
 
     def step(self, pos_ned_m: np.ndarray, vel_ned_mps: np.ndarray, q_wxyz: np.ndarray, pos_sp_ned_m: np.ndarray,
              yaw_sp_rad: float, dt_s: float, specific_force_z_frd_mps2: float | None = None) -> ControlOutput:
@@ -91,10 +93,14 @@ class HoverPid:
                                  flags=flags)
         R_now = quat_to_dcm(q)
         if not (math.isfinite(float(sp.sum())) and math.isfinite(yaw_sp_rad)):
-            flags |= ControlFlags.NAN_REFERENCE
-            sp = np.where(np.isfinite(sp), sp, pos)
+            flags |= ControlFlags.NAN_REFERENCE  # hold where the vehicle was when the setpoint went bad
+            if self._hold is None:
+                self._hold = np.where(np.isfinite(sp), sp, pos)
+            sp = self._hold
             if not math.isfinite(yaw_sp_rad):
                 yaw_sp_rad = math.atan2(R_now[1, 0], R_now[0, 0])
+        else:
+            self._hold = None
         if not (math.isfinite(dt_s) and dt_s > 0.0):
             flags |= ControlFlags.BAD_DT
         if self.mode is OutputMode.POSITION:

@@ -218,6 +218,11 @@ def test_hover_thrust_estimator_converges_and_rejects_outliers():
     assert make_hover_thrust_estimator(CFG) is not None
 
 
+def test_model_defaults_match_the_shipped_yaml():
+    """One set of defaults: configs/control/default.yaml and the pydantic model agree field by field."""
+    assert ControlConfigFile() == CFG
+
+
 def test_config_errors_name_the_key():
     with pytest.raises(ConfigError) as exc:
         validate(ControlConfigFile, {"control": {"output": "rates"}}, "x.yaml")

@@ -79,6 +79,8 @@ def test_hover_pid_bad_input():
     out = ctrl.step(np.array([1.0, 2, -3]), Z3, LEVEL, np.array([np.nan, 0, -3]), float("nan"), 0.02)
     assert out.flags & ControlFlags.NAN_REFERENCE
     np.testing.assert_allclose(out.pos_ned_m, [1.0, 0, -3])
+    out = ctrl.step(np.array([1.3, 2, -3]), Z3, LEVEL, np.array([np.nan, 0, -3]), float("nan"), 0.02)
+    np.testing.assert_allclose(out.pos_ned_m, [1.0, 0, -3])  # the hold point stays put
     pos_mode = HoverPid(CFG.hover_pid, CFG.control.model_copy(update={"output": "position"}))
     out = pos_mode.step(np.array([1.0, 2, -3]), Z3, LEVEL, np.array([1.0, 2, -4]), 0.0, 0.02)
     assert out.mode is OutputMode.POSITION
