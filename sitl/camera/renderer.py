@@ -106,7 +106,7 @@ void main() {
 _SKY_VS = """
 #version 330
 in vec2 in_xy;
-void main() { gl_Position = vec4(in_xy, 0.0, 1.0); }
+void main() { gl_Position = vec4(in_xy, 1.0, 1.0); }  // on the far plane
 """
 
 _SKY_FS = """
@@ -304,16 +304,9 @@ class Renderer:
             self.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0, viewport=vpr)
             ctx.scissor = vpr
         cam = tuple(float(c) for c in pos_ned_m)
-        if only is None:
-            ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
-            R = V[:3, :3].T  # camera -> NED
-            self._prog_sky["u_pix2ned"].write(_f4(R @ self._Kinv))
-            self._sky_vao.render(moderngl.TRIANGLES)
-            ctx.enable(moderngl.DEPTH_TEST)
-            self._prog_ground["u_viewproj"].write(vp)
-            self._prog_ground["u_cam"].value = cam
-            self._tex.use(0)
-            self._ground_vao.render(moderngl.TRIANGLES)
+        # objects first, then the ground, then the sky where nothing was drawn: early depth rejection saves the
+        # ground and sky shading of every covered pixel (the picture is the same in any order)
+        ctx.depth_func = "<"
         ctx.enable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         ctx.front_face = "cw"  # the clip matrix maps (y_c, z_c, x_c) to NDC: outward CCW faces appear CW
         p = self._prog_obj
@@ -332,6 +325,17 @@ class Renderer:
                 continue
             p["u_model"].write(_f4(T.rotor_model_matrix(inst.source, t_s)))
             vao.render(moderngl.TRIANGLES)
+        if only is None:
+            ctx.disable(moderngl.CULL_FACE)
+            self._prog_ground["u_viewproj"].write(vp)
+            self._prog_ground["u_cam"].value = cam
+            self._tex.use(0)
+            self._ground_vao.render(moderngl.TRIANGLES)
+            ctx.depth_func = "<="  # the sky lies on the far plane: only where the depth is still cleared
+            R = V[:3, :3].T  # camera -> NED
+            self._prog_sky["u_pix2ned"].write(_f4(R @ self._Kinv))
+            self._sky_vao.render(moderngl.TRIANGLES)
+            ctx.depth_func = "<"
         ctx.scissor = None
 
     def render(self, pos_ned_m, q_wxyz, t_s: float = 0.0, with_labels: bool = True) -> Frame:
