@@ -41,9 +41,14 @@ from sitl.autopilot.types import (
     Setpoint,
     TrajectorySetpoint,
 )
-from sitl.dynamics.rotation import dcm_to_quat, quat_conj, quat_mul, quat_to_dcm
+from sitl.dynamics.rotation import cross3, dcm_to_quat, quat_conj, quat_mul, quat_to_dcm
 
 ONE_G = 9.80665
+
+
+def _nan0(v: np.ndarray) -> np.ndarray:
+    """NaN -> 0 (cheaper than ``np.nan_to_num`` on small arrays)."""
+    return np.where(np.isnan(v), 0.0, v)
 
 
 def _finite3(v: np.ndarray | None) -> np.ndarray:
@@ -93,22 +98,22 @@ def bodyz_to_attitude(body_z: np.ndarray, yaw_rad: float) -> np.ndarray:
     n = math.sqrt(float(body_z @ body_z))
     bz = body_z / n if n > 1e-9 else np.array([0.0, 0.0, 1.0])
     y_c = np.array([-math.sin(yaw_rad), math.cos(yaw_rad), 0.0])
-    bx = np.cross(y_c, bz)
+    bx = cross3(y_c, bz)
     if bz[2] < 0.0:
         bx = -bx
     if abs(bz[2]) < 1e-6:
         bx = np.array([0.0, 0.0, 1.0])
     bx = bx / math.sqrt(float(bx @ bx))
-    by = np.cross(bz, bx)
+    by = cross3(bz, bx)
     return dcm_to_quat(np.column_stack([bx, by, bz]))
 
 
 def quat_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Shortest-arc quaternion rotating unit vector ``a`` onto ``b`` (PX4 ``Quatf(a, b)``)."""
-    cr = np.cross(a, b)
+    cr = cross3(a, b)
     d = float(a @ b)
     if d < -1.0 + 1e-6:  # opposite: rotate pi about any axis orthogonal to a
-        ax = np.cross(a, [1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.cross(a, [0.0, 1.0, 0.0])
+        ax = cross3(a, [1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else cross3(a, [0.0, 1.0, 0.0])
         ax /= np.linalg.norm(ax)
         return np.array([0.0, ax[0], ax[1], ax[2]])
     q = np.array([1.0 + d, cr[0], cr[1], cr[2]])
@@ -277,7 +282,7 @@ class MulticopterController:
             self._yaw_hold = None
         elif isinstance(sp, RatesSetpoint):
             rates_sp = _finite3(sp.rates_frd_radps)
-            rates_sp = np.clip(np.nan_to_num(rates_sp, nan=0.0), -self._rate_max, self._rate_max)
+            rates_sp = np.clip(_nan0(rates_sp), -self._rate_max, self._rate_max)
             thrust_norm = float(sp.thrust_norm) if math.isfinite(sp.thrust_norm) else self.hover_thrust
             self._yaw_hold = None
             return self._rates(est, rates_sp, min(max(thrust_norm, 0.0), 1.0), dt, None)
@@ -314,7 +319,7 @@ class MulticopterController:
         # an axis with neither position, velocity nor acceleration set: hold zero velocity there
         nothing = ~np.isfinite(vel_sp) & ~np.isfinite(acc_ff)
         vel_sp[nothing] = 0.0
-        vp = np.nan_to_num(vel_from_pos, nan=0.0)
+        vp = _nan0(vel_from_pos)
         if np.isfinite(vel_sp[0]) and np.isfinite(vel_sp[1]):
             vel_sp[:2] = constrain_xy(vp[:2], vel_sp[:2] - vp[:2], self.p["MPC_XY_VEL_MAX"])
         if np.isfinite(vel_sp[2]):
@@ -326,7 +331,7 @@ class MulticopterController:
         acc_from_vel = vel_err * self._vel_p + self._vel_int - acc_lp * self._vel_d
         acc_sp = np.where(np.isfinite(acc_ff), np.where(np.isfinite(acc_from_vel), acc_ff + acc_from_vel, acc_ff),
                           acc_from_vel)
-        acc_sp = np.nan_to_num(acc_sp, nan=0.0)
+        acc_sp = _nan0(acc_sp)
         thr_sp = self._acceleration(acc_sp)
         # vertical anti-windup
         if (thr_sp[2] >= -self._thr_min and vel_err[2] >= 0.0) or (thr_sp[2] <= -self._thr_max and vel_err[2] <= 0.0):
@@ -346,7 +351,7 @@ class MulticopterController:
         acc_xy = acc_sp[:2]
         acc_lim = acc_xy_produced if float(acc_xy @ acc_xy) > float(acc_xy_produced @ acc_xy_produced) else acc_xy
         vel_err[:2] = vel_err[:2] - arw_gain * (acc_xy - acc_lim)
-        vel_err = np.nan_to_num(vel_err, nan=0.0)
+        vel_err = _nan0(vel_err)
         self._vel_int += vel_err * self._vel_i * dt
         self._thr_sp = thr_sp
         # yaw

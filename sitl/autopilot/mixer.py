@@ -39,7 +39,8 @@ class QuadXMixer:
     def allocate(self, thrust_n: float, torque_frd_nm: np.ndarray) -> tuple[np.ndarray, bool]:
         """Per-rotor thrust (N, within 0..Tmax) for a collective and torques; returns (thrusts, saturated)."""
         tmax = self.thrust_max_n
-        tq = np.nan_to_num(np.asarray(torque_frd_nm, dtype=float), nan=0.0, posinf=0.0, neginf=0.0)
+        tq = np.asarray(torque_frd_nm, dtype=float)
+        tq = np.where(np.isfinite(tq), tq, 0.0)
         thrust_n = float(thrust_n) if math.isfinite(thrust_n) else 0.0
         sat = False
         c = min(max(thrust_n, 0.0), 4.0 * tmax) / 4.0

@@ -17,7 +17,7 @@ from configs.world import Home
 from sitl.dynamics.loader import create_fdm, write_root
 from sitl.dynamics.model_xml import MOTOR_COUNT
 from sitl.dynamics.rotation import quat_from_euler, wrap_pi
-from sitl.geo import NedFrame, ecef_to_geodetic, normal_gravity_mps2
+from sitl.geo import NedFrame, normal_gravity_mps2
 
 FT_M = 0.3048
 LBF_N = 4.4482216152605
@@ -79,6 +79,8 @@ class QuadDynamics:
         self._n_vel = [node(f"velocities/v-{a}-fps", False) for a in ("north", "east", "down")]
         self._n_rate = [node(f"velocities/{a}i-rad_sec", False) for a in "pqr"]
         self._n_force = [node(f"forces/fb{a}-total-lbs", False) for a in "xyz"]
+        self._n_geod = [node("position/lat-geod-deg", False), node("position/long-gc-deg", False),
+                        node("position/geod-alt-ft", False)]
         self._n_euler = [node(f"attitude/{a}-rad", False) for a in ("phi", "theta", "psi")]
         self._n_wow = [node(f"contact/unit[{i}]/WOW", False) for i in range(len(vehicle.foot_pos_frd_m))]
         self._n_wind = [node(f"atmosphere/wind-{a}-fps", False) for a in ("north", "east", "down")]
@@ -165,7 +167,7 @@ class QuadDynamics:
     # -- the unit boundary -----------------------------------------------------------------------------------
     def _read(self) -> RigidBodyState:
         ecef_m = np.array([n.get_double_value() for n in self._n_ecef]) * FT_M
-        lat, lon, alt = ecef_to_geodetic(ecef_m)
+        lat, lon, alt_ft = (n.get_double_value() for n in self._n_geod)  # JSBSim's own: within 0.1 mm of ECEF's
         euler = np.array([n.get_double_value() for n in self._n_euler])
         euler[2] = wrap_pi(euler[2])
         return RigidBodyState(
@@ -177,9 +179,9 @@ class QuadDynamics:
             rates_frd_radps=np.array([n.get_double_value() for n in self._n_rate]),
             specific_force_frd_mps2=np.array([n.get_double_value() for n in self._n_force])
             * (LBF_N / self.vehicle.mass_kg),
-            lat_deg=float(lat),
-            lon_deg=float(lon),
-            alt_amsl_m=float(alt),
+            lat_deg=lat,
+            lon_deg=lon,
+            alt_amsl_m=alt_ft * FT_M,
             on_ground=any(n.get_double_value() > 0.5 for n in self._n_wow),
             motor_out_norm=np.array([n.get_double_value() for n in self._n_out]),
         )
