@@ -22,11 +22,11 @@ import numpy as np
 from configs.sensors import SensorConfig, load_sensors
 from configs.vehicle import VehicleConfig, load_vehicle
 from configs.world import World
-from sitl.autopilot.commander import Commander, Health, LandedState
+from sitl.autopilot.commander import Commander, Health
 from sitl.autopilot.estimator import Estimator
 from sitl.autopilot.params import ParamStore
 from sitl.autopilot.personality import Personality, get_personality
-from sitl.autopilot.types import ControllerOutput, EstimatedState, RatesSetpoint, Setpoint, TrajectorySetpoint
+from sitl.autopilot.types import ControllerOutput, EstimatedState, Setpoint, TrajectorySetpoint
 from sitl.dynamics import QuadDynamics, RigidBodyState
 from sitl.mavlink.endpoint import MavlinkEndpoint
 from sitl.mavlink.link import LinkSpec
@@ -166,7 +166,12 @@ class Simulation:
         self.state = state = self.dynamics.step(self.output.motor_cmd_norm)
         self.steps += 1
         for hook in self._hooks:
-            hook(state.t_s, state)
+            try:
+                hook(state.t_s, state)
+            except Exception as exc:  # a failing hook (camera, logger) is dropped; the vehicle keeps flying
+                self._log(f"t={state.t_s:8.3f} step hook {getattr(hook, '__qualname__', hook)} failed and was "
+                          f"removed: {type(exc).__name__}: {exc}")
+                self.remove_step_hook(hook)
         return state
 
     def _autopilot(self, t: float, est: EstimatedState) -> None:
@@ -247,4 +252,4 @@ class Simulation:
             self.endpoint = None
 
 
-__all__ = ["Simulation", "Battery", "StepHook", "LandedState", "RatesSetpoint"]
+__all__ = ["Simulation", "Battery", "StepHook"]

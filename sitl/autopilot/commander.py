@@ -498,6 +498,9 @@ class Commander:
                 self._last_sp = None
                 return None
         sp = self._setpoint(t_s, est, dt_s)
+        if self.landed_state == LandedState.TAKEOFF and self.mode != FlightMode.AUTO_TAKEOFF:
+            self.landed_state = LandedState.IN_AIR  # takeoff completed this step
+            self._event("landed state TAKEOFF -> IN_AIR")
         self._last_sp = sp
         return sp
 

@@ -100,6 +100,7 @@ class MavlinkEndpoint:
         self._snap: VehicleSnapshot | None = None
         self.rx_count = 0
         self.setpoints_rejected = 0
+        self.build_errors = 0
 
     @property
     def local_ports(self) -> list[int]:
@@ -139,7 +140,13 @@ class MavlinkEndpoint:
 
     # --- outgoing helpers ---------------------------------------------------------------------------------
     def _send_built(self, ls: _LinkState, name: str, snap: VehicleSnapshot) -> None:
-        msg = BUILDERS[name](snap, ls.link.mav)
+        try:
+            msg = BUILDERS[name](snap, ls.link.mav)
+        except (ValueError, OverflowError, TypeError) as exc:  # e.g. a non-finite estimate: skip, say so once
+            self.build_errors += 1
+            if self.build_errors == 1 or self.build_errors % 1000 == 0:
+                self._log(f"mavlink: cannot build {name} ({self.build_errors} errors so far): {exc}")
+            return
         if msg is not None:
             ls.link.send(msg)
 

@@ -1,0 +1,79 @@
+"""The Simulation loop: step hooks, pacing to ``speedup``, hold-down only on the ground, bounded hooks."""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+
+import pytest
+
+os.environ.setdefault("JSBSIM_DEBUG", "0")
+
+from configs.sensors import load_sensors  # noqa: E402
+from configs.world import load_world  # noqa: E402
+from sitl.autopilot.commander import FlightMode, LandedState  # noqa: E402
+from sitl.sim import Simulation  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def sim():
+    logs: list[str] = []
+    s = Simulation(load_world("empty"), sensors=load_sensors("zero_noise"), on_log=logs.append)
+    s.logs = logs
+    yield s
+    s.close()
+
+
+def test_step_hooks_every_physics_step_and_a_failing_hook_is_dropped(sim):
+    seen: list[float] = []
+    calls = {"bad": 0}
+
+    def hook(t_s, state):
+        assert state.t_s == t_s
+        seen.append(t_s)
+
+    def bad(t_s, state):
+        calls["bad"] += 1
+        raise RuntimeError("boom")
+
+    sim.add_step_hook(hook)
+    sim.add_step_hook(bad)
+    t0 = sim.t_s
+    sim.run_for(0.5)
+    sim.remove_step_hook(hook)
+    assert len(seen) == 200  # 0.5 s at 400 Hz
+    assert seen[0] == pytest.approx(t0 + 0.0025) and seen[-1] == pytest.approx(t0 + 0.5)
+    assert all(b - a == pytest.approx(0.0025) for a, b in zip(seen, seen[1:]))
+    assert calls["bad"] == 1 and any("hook" in line and "removed" in line for line in sim.logs)
+
+
+def test_run_is_paced_to_the_speedup(sim):
+    stop = threading.Event()
+    t0 = time.monotonic()
+    rtf = sim.run(stop, speedup=4.0, max_sim_s=1.0)
+    wall = time.monotonic() - t0
+    assert wall >= 1.0 / 4.0 * 0.95  # never faster than asked
+    assert rtf <= 4.0 * 1.05
+    stop.set()
+    t_sim = sim.t_s
+    sim.run(stop, speedup=4.0)  # a set event: returns at once, no step taken
+    assert sim.t_s == t_sim
+
+
+def test_flight_termination_in_air_falls_and_is_held_down_only_on_the_ground(sim):
+    c = sim.commander
+    assert c.arm(sim.t_s).ok and c.takeoff(sim.t_s).ok
+    for _ in range(40):
+        sim.run_for(0.25)
+        if c.mode == FlightMode.AUTO_LOITER:
+            break
+    assert c.mode == FlightMode.AUTO_LOITER and sim.state.pos_ned_m[2] < -2.2
+    assert c.landed_state == LandedState.IN_AIR
+    assert c.terminate(sim.t_s).ok and not c.armed
+    z0 = sim.state.pos_ned_m[2]
+    sim.run_for(0.3)
+    assert sim.state.pos_ned_m[2] > z0 + 0.3  # falling: not pinned in mid-air
+    sim.run_for(2.0)
+    assert sim.state.on_ground and abs(sim.state.vel_ned_mps[2]) < 0.05
+    assert sim.dynamics.hold_down
