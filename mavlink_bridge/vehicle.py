@@ -275,7 +275,14 @@ class Vehicle:
 
     def set_param(self, name: str, value: float) -> float:
         """Write a parameter (its type read first) and return the value the autopilot confirmed."""
-        return self._p().set(name, value).value
+        out = self._p().set(name, value).value
+        d = self.dialect
+        if isinstance(d, ArduPilotDialect) and name in ("GUID_OPTIONS", "GUID_TIMEOUT"):
+            if name == "GUID_OPTIONS":
+                d.guid_options = int(out)
+            else:
+                d.guid_timeout_s = float(out)
+        return out
 
     def param(self, name: str) -> ParamValue:
         return self._p().get(name)

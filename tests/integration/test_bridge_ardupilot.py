@@ -1,0 +1,111 @@
+"""mavlink_bridge against the SITL's ArduPilot Copter personality: the same flight as PX4's (takeoff in GUIDED with
+param7 in metres, position square with one-shot targets, attitude hold with the climb-rate thrust), streams only
+on request, numeric parameter encoding, GUID_TIMEOUT expiry of velocity targets, GUID_OPTIONS bit 3."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from companion.demo import FlightPlan, fly_square
+from mavlink_bridge import AttitudeTarget, SetpointError, VelocityTarget
+from mavlink_bridge.connection import mavutil
+from mavlink_bridge.state import LandedState, quat_from_euler
+from tests.conftest import free_udp_port
+from tests.integration.test_bridge_px4 import connect
+
+pytestmark = [pytest.mark.integration, pytest.mark.timeout(240)]
+
+
+@pytest.fixture(scope="module")
+def ap(module_sitl_factory):
+    gcs_port = free_udp_port()
+    s = module_sitl_factory("--autopilot", "ardupilot", "--mavlink-out", f"udp:127.0.0.1:{gcs_port}:normal",
+                            name="ardupilot")
+    s.gcs_port = gcs_port
+    return s
+
+
+def test_streams_only_on_request_and_numeric_params(ap):
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ap.gcs_port}", source_system=255, source_component=190)
+    try:
+        hb = gcs.wait_heartbeat(timeout=60)
+        assert hb is not None and hb.autopilot == 3 and hb.type == 2
+        assert hb.custom_mode == 5  # LOITER before anything is asked
+        types = set()
+        t_end = time.monotonic() + 2.5
+        while time.monotonic() < t_end:
+            m = gcs.recv_match(blocking=True, timeout=0.2)
+            if m is not None:
+                types.add(m.get_type())
+        assert "ATTITUDE" not in types and "LOCAL_POSITION_NED" not in types and "HEARTBEAT" in types
+        gcs.mav.command_long_send(1, 1, 511, 0, 30, 1e5, 0, 0, 0, 0, 0)  # ATTITUDE at 10 Hz
+        gcs.mav.request_data_stream_send(1, 1, 6, 5, 1)  # POSITION group at 5 Hz
+        counts = {"ATTITUDE": 0, "LOCAL_POSITION_NED": 0}
+        time.sleep(0.3)
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 2.0:
+            m = gcs.recv_match(type=list(counts), blocking=True, timeout=0.2)
+            if m is not None:
+                counts[m.get_type()] += 1
+        assert 14 <= counts["ATTITUDE"] <= 26 and 6 <= counts["LOCAL_POSITION_NED"] <= 14
+        gcs.mav.param_request_read_send(1, 1, b"DISARM_DELAY", -1)
+        pv = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=3)
+        assert pv is not None and pv.param_type == 6 and pv.param_value == 10.0  # cast, not bytewise
+    finally:
+        gcs.close()
+
+
+def test_flight_square_attitude_hold_guided(ap):
+    v = connect(ap)
+    try:
+        assert v.autopilot == "ardupilot" and v.dialect.guid_options == 0
+        plan = FlightPlan(altitude_m=5.0, side_m=10.0, attitude_hold_s=2.0)
+        sm = fly_square(v, plan)
+    finally:
+        v.close()
+    assert sm.result == "ok", sm.error
+    for leg in sm.legs:
+        assert leg.samples > 50 and leg.hold_max_error_m < 0.5 and leg.time_s < 15.0
+    assert sm.rms_error_m < 0.35
+    assert sm.attitude_hold["max_tilt_deg"] < 3.0 and sm.attitude_hold["max_altitude_change_m"] < 1.0
+    assert sm.final_distance_to_home_m < 1.5
+    # one-shot position targets (+1 Hz re-send) during the square, 50 Hz only for the expiring attitude target
+    assert 90 < sm.setpoints_sent < 50 * plan.attitude_hold_s + 1.5 * sm.times_s["square"] + 15
+
+
+def test_guid_timeout_and_thrust_options(ap):
+    v = connect(ap)
+    try:
+        v.wait_for(lambda s: s.home is not None and not s.armed and s.landed_state == LandedState.ON_GROUND, 60)
+        assert v.set_param("GUID_TIMEOUT", 1.0) == pytest.approx(1.0)
+        v.arm()
+        v.takeoff(6.0)
+        s = v.wait_for(lambda s: -s.pos_ned_m[2] > 5.7 and abs(s.vel_ned_mps[2]) < 0.3, 40)
+        assert -s.pos_ned_m[2] == pytest.approx(6.0, abs=0.4)  # param7 in metres above home
+        assert s.mode == "GUIDED"
+        v.start_offboard(VelocityTarget([1.5, 0, 0], yaw_rad=0.0))
+        v.wait_for(lambda s: s.vel_ned_mps[0] > 1.3, 10)
+        v.stop_offboard(hold=False)  # no more updates: GUID_TIMEOUT runs
+        t0 = time.monotonic()
+        time.sleep(0.5)
+        assert v.state.vel_ned_mps[0] > 1.2  # still flying the velocity before the timeout
+        s = v.wait_for(lambda s: np.linalg.norm(s.vel_ned_mps) < 0.2, 8)
+        assert 0.9 < time.monotonic() - t0 < 5.0 and s.mode == "GUIDED"  # stopped, no failsafe
+        # thrust is a climb rate by default: the bridge refuses a normalised thrust, accepts after GUID_OPTIONS 8
+        q = quat_from_euler(0, 0, s.yaw_rad)
+        with pytest.raises(SetpointError, match="climb-rate"):
+            v.set_setpoint(AttitudeTarget(q, thrust_norm=0.46))
+        assert v.set_param("GUID_OPTIONS", 8) == 8
+        z0 = v.state.pos_ned_m[2]
+        v.start_offboard(AttitudeTarget(q, thrust_norm=float(v.get_param("MOT_THST_HOVER"))))
+        time.sleep(1.5)
+        assert abs(v.state.pos_ned_m[2] - z0) < 1.0 and math.degrees(abs(v.state.euler_rpy_rad[0])) < 3
+        v.land()
+        v.wait_for(lambda s: not s.armed, 60)
+        v.set_param("GUID_OPTIONS", 0)
+    finally:
+        v.close()
