@@ -196,6 +196,9 @@ class MavlinkEndpoint:
         elif t == "HEARTBEAT":
             if msg.type == mavlink.MAV_TYPE_GCS:
                 self.commander.gcs_heartbeat(snap.t_s)
+        elif t == "TIMESYNC":
+            if msg.tc1 == 0:  # a request: answer with our clock (simulator time, ns), as PX4 does
+                ls.link.send(ls.link.mav.timesync_encode(int(snap.t_s * 1e9), msg.ts1))
         elif t == "PING":
             if msg.target_system == 0 and msg.target_component == 0:
                 ls.link.send(ls.link.mav.ping_encode(msg.time_usec, msg.seq, msg.get_srcSystem(),

@@ -228,6 +228,14 @@ def test_ping_echo(gcs):
     assert p.target_system == GCS_SYS and p.target_component == GCS_COMP
 
 
+def test_timesync_answers_with_simulator_time(gcs):
+    hb_t = recv(gcs, "SYSTEM_TIME").time_boot_ms * 1e-3
+    gcs.mav.timesync_send(0, 987654321)
+    ts = recv(gcs, "TIMESYNC", lambda x: x.ts1 == 987654321)
+    assert ts is not None and ts.tc1 > 0
+    assert ts.tc1 * 1e-9 == pytest.approx(hb_t, abs=2.0)  # simulator clock, not the wall clock
+
+
 def test_bad_input_never_crashes(sitl, gcs):
     """Garbage, truncated and corrupted frames, unknown ids, NaN/absurd setpoints: ignored or refused."""
     import socket
