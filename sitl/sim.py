@@ -185,6 +185,7 @@ class Simulation:
         elif self.state.on_ground:
             self.dynamics.set_hold_down(True)
         self.setpoint = sp
+        self.controller.set_in_air(c.in_air)  # the land detector gates the hover-thrust estimator
         if sp is None or not c.armed:
             if c.armed:  # idle on the ground: reset the integrators, motors at idle
                 self.controller.reset()
