@@ -5,6 +5,14 @@ Single-threaded: the simulation calls :meth:`MavlinkEndpoint.poll` from its loop
 here blocks. Stream rates and time stamps use the simulator clock; the heartbeat also goes out at least once per
 wall-clock second so that a slow simulation never looks disconnected.
 
+Handled on every link: HEARTBEAT (ground stations' feed the data-link-loss failsafe), COMMAND_LONG / COMMAND_INT
+(flight commands via the personality; SET_MESSAGE_INTERVAL 511, REQUEST_MESSAGE 512 (AUTOPILOT_VERSION 148,
+HOME_POSITION 242, HEARTBEAT 0, any streamable message), REQUEST_AUTOPILOT_CAPABILITIES 520, GET_HOME_POSITION 410
+here; anything else UNSUPPORTED), SET_MODE, SET_POSITION_TARGET_LOCAL_NED, SET_ATTITUDE_TARGET, PARAM_REQUEST_LIST /
+PARAM_REQUEST_READ / PARAM_SET, PING (echoed to the sender), TIMESYNC (answered with the simulator clock),
+MISSION_REQUEST_LIST (an empty list: no mission storage), REQUEST_DATA_STREAM (personalities that have groups).
+Everything else, and frames addressed to another system or component, is ignored.
+
 Commands are acknowledged to the sender (target ids = sender ids). A retransmission of an accepted command (same
 sender, command and params within :data:`DUPLICATE_WINDOW_S` wall seconds, or ``confirmation`` > 0) gets the first
 ACK again without running twice; a refused command is evaluated afresh.
