@@ -41,7 +41,7 @@ from sitl.autopilot.types import (
     Setpoint,
     TrajectorySetpoint,
 )
-from sitl.dynamics.rotation import cross3, dcm_to_quat, quat_conj, quat_mul, quat_to_dcm
+from sitl.dynamics.rotation import cross3, dcm_to_quat, quat_to_dcm
 
 ONE_G = 9.80665
 
@@ -106,18 +106,6 @@ def bodyz_to_attitude(body_z: np.ndarray, yaw_rad: float) -> np.ndarray:
     bx = bx / math.sqrt(float(bx @ bx))
     by = cross3(bz, bx)
     return dcm_to_quat(np.column_stack([bx, by, bz]))
-
-
-def quat_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Shortest-arc quaternion rotating unit vector ``a`` onto ``b`` (PX4 ``Quatf(a, b)``)."""
-    cr = cross3(a, b)
-    d = float(a @ b)
-    if d < -1.0 + 1e-6:  # opposite: rotate pi about any axis orthogonal to a
-        ax = cross3(a, [1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else cross3(a, [0.0, 1.0, 0.0])
-        ax /= np.linalg.norm(ax)
-        return np.array([0.0, ax[0], ax[1], ax[2]])
-    q = np.array([1.0 + d, cr[0], cr[1], cr[2]])
-    return q / math.sqrt(float(q @ q))
 
 
 def yaw_from_quat(q: np.ndarray) -> float:
@@ -218,6 +206,12 @@ class MulticopterController:
         self._rate_i = np.array([p["MC_ROLLRATE_I"], p["MC_PITCHRATE_I"], p["MC_YAWRATE_I"]])
         self._rate_d = np.array([p["MC_ROLLRATE_D"], p["MC_PITCHRATE_D"], p["MC_YAWRATE_D"]])
         self._rate_int_lim = np.array([p["MC_RR_INT_LIM"], p["MC_PR_INT_LIM"], p["MC_YR_INT_LIM"]])
+        self._att_p_f = [float(v) for v in self._att_p]
+        self._rate_max_f = [float(v) for v in self._rate_max]
+        self._rate_p_f = [float(v) for v in self._rate_p]
+        self._rate_i_f = [float(v) for v in self._rate_i]
+        self._rate_d_f = [float(v) for v in self._rate_d]
+        self._rate_int_lim_f = [float(v) for v in self._rate_int_lim]
         self._tilt_max = math.radians(p["MPC_TILTMAX_AIR"])
         self._thr_min = p["MPC_THR_MIN"]
         self._thr_max = max(p["MPC_THR_MAX"], p["MPC_THR_MIN"])
@@ -228,13 +222,13 @@ class MulticopterController:
     def reset(self) -> None:
         """Clear integrators, filters and held setpoints (call on arming and on mode changes)."""
         self._vel_int = np.zeros(3)
-        self._rate_int = np.zeros(3)
-        self._rates_prev: np.ndarray | None = None
-        self._ang_acc = np.zeros(3)
+        self._rate_int_f = [0.0, 0.0, 0.0]
+        self._rates_prev: list[float] | None = None
+        self._ang_acc_f = [0.0, 0.0, 0.0]
         self._acc_lp: np.ndarray | None = None
         self._yaw_hold: float | None = None
-        self._sat_pos = np.zeros(3, dtype=bool)
-        self._sat_neg = np.zeros(3, dtype=bool)
+        self._sat_pos_f = [False, False, False]
+        self._sat_neg_f = [False, False, False]
         self._z_reset: float | None = None
         self._auto_in_air = False
         if hasattr(self, "hte"):
@@ -282,7 +276,7 @@ class MulticopterController:
             self._yaw_hold = None
         elif isinstance(sp, RatesSetpoint):
             rates_sp = _finite3(sp.rates_frd_radps)
-            rates_sp = np.clip(_nan0(rates_sp), -self._rate_max, self._rate_max)
+            rates_sp = np.minimum(np.maximum(_nan0(rates_sp), -self._rate_max), self._rate_max)
             thrust_norm = float(sp.thrust_norm) if math.isfinite(sp.thrust_norm) else self.hover_thrust
             self._yaw_hold = None
             return self._rates(est, rates_sp, min(max(thrust_norm, 0.0), 1.0), dt, None)
@@ -320,8 +314,13 @@ class MulticopterController:
         nothing = ~np.isfinite(vel_sp) & ~np.isfinite(acc_ff)
         vel_sp[nothing] = 0.0
         vp = _nan0(vel_from_pos)
+        vmax = self.p["MPC_XY_VEL_MAX"]
         if np.isfinite(vel_sp[0]) and np.isfinite(vel_sp[1]):
-            vel_sp[:2] = constrain_xy(vp[:2], vel_sp[:2] - vp[:2], self.p["MPC_XY_VEL_MAX"])
+            vel_sp[:2] = constrain_xy(vp[:2], vel_sp[:2] - vp[:2], vmax)
+        else:  # one horizontal axis under velocity control, the other under acceleration control
+            for i in (0, 1):
+                if np.isfinite(vel_sp[i]):
+                    vel_sp[i] = min(max(vel_sp[i], -vmax), vmax)
         if np.isfinite(vel_sp[2]):
             vel_sp[2] = min(max(vel_sp[2], -self.p["MPC_Z_VEL_MAX_UP"]), self.p["MPC_Z_VEL_MAX_DN"])
         # velocity PID -> acceleration setpoint
@@ -385,62 +384,95 @@ class MulticopterController:
 
     # -- attitude (mc_att_control) -----------------------------------------------------------------------------
     def _attitude(self, q: np.ndarray, q_sp: np.ndarray, yawspeed_ff: float) -> np.ndarray:
-        """PX4 ``AttitudeControl::update``: body rate setpoint (rad/s) from the quaternion error."""
-        gain = self._att_p.copy()
-        rp_gain = 0.5 * (gain[0] + gain[1])
-        yaw_w = min(max(gain[2] / rp_gain, 0.0), 1.0) if rp_gain > 1e-6 else 0.0
-        gain[2] = rp_gain
-        q = q / math.sqrt(float(q @ q))
-        qd = q_sp / math.sqrt(float(q_sp @ q_sp))
-        R, Rd = quat_to_dcm(q), quat_to_dcm(qd)
-        e_z, e_z_d = R[:, 2], Rd[:, 2]
-        qd_red = quat_between(e_z, e_z_d)
-        if abs(qd_red[1]) > 1.0 - 1e-5 or abs(qd_red[2]) > 1.0 - 1e-5:
-            qd_red = qd
+        """PX4 ``AttitudeControl::update``: body rate setpoint (rad/s) from the quaternion error.
+
+        Roll/pitch first: the reduced attitude turns the body z axis onto the desired one; the yaw part of the
+        remaining rotation is scaled by ``yaw_w = MC_YAW_P / mean(MC_ROLL_P, MC_PITCH_P)``; the error's vector
+        part (2 sin(angle/2) * axis) times the gains is the rate setpoint, plus yaw-rate feed-forward.
+        Plain floats: this runs every step.
+        """
+        g_r, g_p, g_y = self._att_p_f
+        rp_gain = 0.5 * (g_r + g_p)
+        yaw_w = min(max(g_y / rp_gain, 0.0), 1.0) if rp_gain > 1e-6 else 0.0
+        n = math.sqrt(float(q @ q))
+        w, x, y, z = (float(c) / n for c in q)
+        n = math.sqrt(float(q_sp @ q_sp))
+        dw, dx, dy, dz = (float(c) / n for c in q_sp)
+        # body z axes in NED (third column of R)
+        ez = (2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y))
+        ezd = (2 * (dx * dz + dw * dy), 2 * (dy * dz - dw * dx), 1 - 2 * (dx * dx + dy * dy))
+        # shortest arc ez -> ezd
+        cx = ez[1] * ezd[2] - ez[2] * ezd[1]
+        cy = ez[2] * ezd[0] - ez[0] * ezd[2]
+        cz = ez[0] * ezd[1] - ez[1] * ezd[0]
+        d = ez[0] * ezd[0] + ez[1] * ezd[1] + ez[2] * ezd[2]
+        r0, r1, r2, r3 = 1.0 + d, cx, cy, cz
+        nr = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2 + r3 * r3)
+        if d < -1.0 + 1e-6 or nr < 1e-9 or abs(r1 / nr) > 1.0 - 1e-5 or abs(r2 / nr) > 1.0 - 1e-5:
+            red = (dw, dx, dy, dz)  # thrust reversal corner case: full attitude control
         else:
-            qd_red = quat_mul(qd_red, q)
-        q_mix = quat_mul(quat_conj(qd_red), qd)
-        if q_mix[0] < 0.0:
-            q_mix = -q_mix
-        w0 = min(max(q_mix[0], -1.0), 1.0)
-        w3 = min(max(q_mix[3], -1.0), 1.0)
-        qd = quat_mul(qd_red, np.array([math.cos(yaw_w * math.acos(w0)), 0.0, 0.0, math.sin(yaw_w * math.asin(w3))]))
-        qe = quat_mul(quat_conj(q), qd)
-        if qe[0] < 0.0:
-            qe = -qe
-        rate_sp = 2.0 * qe[1:] * gain
+            red = _qmul((r0 / nr, r1 / nr, r2 / nr, r3 / nr), (w, x, y, z))
+        mix = _qmul((red[0], -red[1], -red[2], -red[3]), (dw, dx, dy, dz))
+        if mix[0] < 0.0:
+            mix = (-mix[0], -mix[1], -mix[2], -mix[3])
+        m0 = min(max(mix[0], -1.0), 1.0)
+        m3 = min(max(mix[3], -1.0), 1.0)
+        qd = _qmul(red, (math.cos(yaw_w * math.acos(m0)), 0.0, 0.0, math.sin(yaw_w * math.asin(m3))))
+        qe = _qmul((w, -x, -y, -z), qd)
+        sgn = 2.0 if qe[0] >= 0.0 else -2.0
+        rate = [sgn * qe[1] * rp_gain, sgn * qe[2] * rp_gain, sgn * qe[3] * rp_gain]
         if math.isfinite(yawspeed_ff):
-            rate_sp = rate_sp + R[2, :] * yawspeed_ff  # world z axis in body frame = (R^T e_z)
-        return np.clip(rate_sp, -self._rate_max, self._rate_max)
+            # world z axis in body axes = third row of R
+            rate[0] += 2 * (x * z - w * y) * yawspeed_ff
+            rate[1] += 2 * (y * z + w * x) * yawspeed_ff
+            rate[2] += (1 - 2 * (x * x + y * y)) * yawspeed_ff
+        lim = self._rate_max_f
+        return np.array([min(max(rate[i], -lim[i]), lim[i]) for i in range(3)])
 
     # -- rates (mc_rate_control) and allocation ----------------------------------------------------------------
     def _rates(self, est: EstimatedState, rates_sp: np.ndarray, thrust_norm: float, dt: float,
                q_sp: np.ndarray | None) -> ControllerOutput:
-        rates = np.asarray(est.rates_frd_radps, dtype=float)
-        if self._rates_prev is not None:
-            raw = (rates - self._rates_prev) / dt
-            fc = self.p["IMU_DGYRO_CUTOFF"]
-            a = 1.0 if fc <= 0.0 else dt / (dt + 1.0 / (2.0 * math.pi * fc))
-            self._ang_acc = self._ang_acc + a * (raw - self._ang_acc)
-        self._rates_prev = rates.copy()
-        err = rates_sp - rates
-        torque = self._rate_p * err + self._rate_int - self._rate_d * self._ang_acc
-        # integrator: PX4 reduces the I action for large errors, and freezes it against saturation
-        i_factor = np.clip(1.0 - (err / math.radians(400.0)) ** 2, 0.0, 1.0)
-        inc = i_factor * self._rate_i * err * dt
-        inc = np.where((self._sat_pos & (inc > 0.0)) | (self._sat_neg & (inc < 0.0)), 0.0, inc)
-        self._rate_int = np.clip(self._rate_int + inc, -self._rate_int_lim, self._rate_int_lim)
-        torque = np.clip(torque, -1.0, 1.0)
+        """PX4 ``RateControl::update``: PID on the body rates, I with anti-windup; then the mixer."""
+        rates = [float(v) for v in est.rates_frd_radps]
+        prev = self._rates_prev
+        fc = self.p["IMU_DGYRO_CUTOFF"]
+        a = 1.0 if fc <= 0.0 else dt / (dt + 1.0 / (2.0 * math.pi * fc))
+        torque = [0.0, 0.0, 0.0]
+        inv400 = 1.0 / math.radians(400.0)
+        for i in range(3):
+            if prev is not None:
+                self._ang_acc_f[i] += a * ((rates[i] - prev[i]) / dt - self._ang_acc_f[i])
+            err = float(rates_sp[i]) - rates[i]
+            tq = self._rate_p_f[i] * err + self._rate_int_f[i] - self._rate_d_f[i] * self._ang_acc_f[i]
+            # PX4 reduces the I action for large errors, and freezes it against saturation
+            inc = max(1.0 - (err * inv400) ** 2, 0.0) * self._rate_i_f[i] * err * dt
+            if (self._sat_pos_f[i] and inc > 0.0) or (self._sat_neg_f[i] and inc < 0.0):
+                inc = 0.0
+            lim = self._rate_int_lim_f[i]
+            self._rate_int_f[i] = min(max(self._rate_int_f[i] + inc, -lim), lim)
+            torque[i] = min(max(tq, -1.0), 1.0)
+        self._rates_prev = rates
         thrust_norm = min(max(thrust_norm, 0.0), 1.0)
         cmd, sat = self.mixer.mix_normalised(thrust_norm, torque)
         # which torque directions did the mixer not deliver in full: block the integrator there next step
         if sat:
             t = np.square(cmd) * self.mixer.thrust_max_n
             got = (self.mixer.B @ t)[1:] / self.mixer.torque_max_nm
-            short = np.abs(got) + 1e-6 < np.abs(torque)
-            self._sat_pos = short & (torque > 0.0)
-            self._sat_neg = short & (torque < 0.0)
+            for i in range(3):
+                short = abs(float(got[i])) + 1e-6 < abs(torque[i])
+                self._sat_pos_f[i] = short and torque[i] > 0.0
+                self._sat_neg_f[i] = short and torque[i] < 0.0
         else:
-            self._sat_pos[:] = False
-            self._sat_neg[:] = False
+            self._sat_pos_f = [False, False, False]
+            self._sat_neg_f = [False, False, False]
         return ControllerOutput(motor_cmd_norm=cmd, thrust_norm=thrust_norm, saturated=sat, att_sp_q_wxyz=q_sp)
+
+
+def _qmul(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> tuple[float, ...]:
+    """Hamilton product of two quaternions given as float tuples."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw)

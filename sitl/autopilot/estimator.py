@@ -16,7 +16,8 @@ What it is (deliberately simple, exact with perfect sensors):
   (height share ``baro_gain``; the baro is referred to the GPS height by the mean of the first 50 fixes,
   then followed with a 50 s time constant).
 
-With ``configs/sensors/zero_noise.yaml`` it stays within about a millimetre and 0.01 deg of the truth.
+With ``configs/sensors/zero_noise.yaml`` it stays within a few millimetres and 0.01 deg of the truth (bench:
+1.7 mm, 0.004 deg through a 5 m position step).
 Frames: NED about home, body FRD, quaternion body->NED ``[w, x, y, z]``.
 """
 

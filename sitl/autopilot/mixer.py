@@ -35,26 +35,30 @@ class QuadXMixer:
             half * 4.0 * vehicle.yaw_torque_coeff_m,
         ])
         self.collective_max_n = 4.0 * self.thrust_max_n
+        self._cols_lm = [(float(self.B_inv[i, 1]), float(self.B_inv[i, 2])) for i in range(4)]
+        self._col_n = [float(self.B_inv[i, 3]) for i in range(4)]
 
     def allocate(self, thrust_n: float, torque_frd_nm: np.ndarray) -> tuple[np.ndarray, bool]:
         """Per-rotor thrust (N, within 0..Tmax) for a collective and torques; returns (thrusts, saturated)."""
         tmax = self.thrust_max_n
-        tq = np.asarray(torque_frd_nm, dtype=float)
-        tq = np.where(np.isfinite(tq), tq, 0.0)
+        tx, ty, tz = (float(v) if math.isfinite(v) else 0.0 for v in torque_frd_nm)
         thrust_n = float(thrust_n) if math.isfinite(thrust_n) else 0.0
         sat = False
         c = min(max(thrust_n, 0.0), 4.0 * tmax) / 4.0
-        d_rp = self.B_inv[:, 1] * tq[0] + self.B_inv[:, 2] * tq[1]
-        spread = float(d_rp.max() - d_rp.min())
+        d_rp = [bl * tx + bm * ty for bl, bm in self._cols_lm]
+        lo_d, hi_d = min(d_rp), max(d_rp)
+        spread = hi_d - lo_d
         if spread > tmax:
-            d_rp *= tmax / spread
+            k = tmax / spread
+            d_rp = [d * k for d in d_rp]
+            lo_d, hi_d = lo_d * k, hi_d * k
             sat = True
-        lo, hi = -float(d_rp.min()), tmax - float(d_rp.max())
+        lo, hi = -lo_d, tmax - hi_d
         if c < lo or c > hi:
             c = min(max(c, lo), hi)
             sat = True
-        base = c + d_rp
-        d_y = self.B_inv[:, 3] * tq[2]
+        base = [c + d for d in d_rp]
+        d_y = [bn * tz for bn in self._col_n]
         s = 1.0
         for b, dy in zip(base, d_y):
             if dy > 1e-12:
@@ -64,12 +68,13 @@ class QuadXMixer:
         s = max(s, 0.0)
         if s < 1.0:
             sat = True
-        t = np.clip(base + s * d_y, 0.0, tmax)
+        t = np.array([min(max(b + s * dy, 0.0), tmax) for b, dy in zip(base, d_y)])
         return t, sat
 
     def motor_commands(self, rotor_thrust_n: np.ndarray) -> np.ndarray:
         """Motor command 0..1 that yields each thrust in steady state: sqrt(t / Tmax)."""
-        return np.sqrt(np.clip(np.asarray(rotor_thrust_n, dtype=float) / self.thrust_max_n, 0.0, 1.0))
+        tm = self.thrust_max_n
+        return np.array([math.sqrt(min(max(float(t) / tm, 0.0), 1.0)) if t == t else 0.0 for t in rotor_thrust_n])
 
     def mix_normalised(self, thrust_norm: float, torque_norm: np.ndarray) -> tuple[np.ndarray, bool]:
         """PX4-normalised inputs (collective 0..1 of 4*Tmax, torques in [-1, 1]) -> (motor commands, saturated)."""

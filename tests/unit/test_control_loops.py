@@ -164,6 +164,17 @@ def test_velocity_setpoint_and_heading_hold() -> None:
     assert abs(log[-1, YAW]) < math.radians(1.0)
 
 
+def test_acceleration_only_setpoint() -> None:
+    loop = Loop()
+    loop.take_off()
+    sp = TrajectorySetpoint(pos_ned_m=np.array([np.nan, np.nan, HOVER_Z]), acc_ned_mps2=np.array([1.0, 0.0, np.nan]))
+    log = loop.run(sp, 3.0)
+    t = log[:, T] - log[0, T]
+    acc = np.polyfit(t[t > 1.0], log[t > 1.0, VX], 1)[0]  # slope of the north speed
+    assert abs(acc - 1.0) < 0.1
+    assert np.abs(log[:, VY]).max() < 0.1 and np.abs(log[:, Z] - HOVER_Z).max() < 0.15
+
+
 def test_bad_setpoints_stay_safe() -> None:
     loop = Loop()
     out = loop.ctl.update(loop.e, None, DT)
