@@ -126,12 +126,11 @@ class QuadDynamics:
     # -- API -------------------------------------------------------------------------------------------------
     def step(self, motor_cmd_norm: np.ndarray) -> RigidBodyState:
         """Apply four motor commands (clipped to 0..1, NaN -> 0) for one ``dt_s`` and return the new state."""
-        cmd = np.asarray(motor_cmd_norm, dtype=float).reshape(-1)
-        if cmd.shape != (MOTOR_COUNT,):
-            raise ValueError(f"motor_cmd_norm must have {MOTOR_COUNT} values, got shape {cmd.shape}")
-        cmd = np.clip(np.nan_to_num(cmd, nan=0.0, posinf=1.0, neginf=0.0), 0.0, 1.0)
-        for n, c in zip(self._n_cmd, cmd):
-            n.set_double_value(float(c))
+        if len(motor_cmd_norm) != MOTOR_COUNT:
+            raise ValueError(f"motor_cmd_norm must have {MOTOR_COUNT} values, got {len(motor_cmd_norm)}")
+        for n, c in zip(self._n_cmd, motor_cmd_norm):
+            c = float(c)
+            n.set_double_value(c if 0.0 <= c <= 1.0 else (1.0 if c > 1.0 else 0.0))  # NaN and < 0 -> 0
         if not self._fdm.run():
             raise RuntimeError("JSBSim run() failed")
         self._state = self._read()
