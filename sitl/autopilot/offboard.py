@@ -11,6 +11,7 @@ away.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -134,6 +135,49 @@ def decode_position_target_local_ned(
         return Decoded(None, "invalid: no position, velocity or acceleration")
     return Decoded(TrajectorySetpoint(pos_ned_m=p, vel_ned_mps=v, acc_ned_mps2=a,
                                       yaw_rad=yaw_sp, yawspeed_radps=yaw_rate_sp))
+
+
+FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_GLOBAL_TERRAIN_ALT_INT = 5, 6, 11
+
+
+def decode_position_target_global_int(
+    type_mask: int,
+    coordinate_frame: int,
+    lat_int: int,
+    lon_int: int,
+    alt_m: float,
+    vel: tuple[float, float, float],
+    acc: tuple[float, float, float],
+    yaw: float,
+    yaw_rate: float,
+    q_wxyz_now: np.ndarray,
+    geodetic_to_ned: Callable[[float, float, float], np.ndarray],
+    home_alt_amsl_m: float,
+    bounds: SetpointBounds = DEFAULT_BOUNDS,
+) -> Decoded:
+    """SET_POSITION_TARGET_GLOBAL_INT -> :class:`TrajectorySetpoint` (MAVSDK ``set_position_global``).
+
+    Position (lat/lon 1e7 deg, altitude m: AMSL in GLOBAL_INT, above home in GLOBAL_RELATIVE_ALT_INT and, the world
+    being flat, in GLOBAL_TERRAIN_ALT_INT) is converted to local NED about home with ``geodetic_to_ned(lat, lon,
+    alt_amsl)``; it must be given whole (all three bits clear) or not at all. Velocity, acceleration and yaw follow
+    :func:`decode_position_target_local_ned` in LOCAL_NED.
+    """
+    mask = int(type_mask)
+    if coordinate_frame not in (FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT, FRAME_GLOBAL_TERRAIN_ALT_INT):
+        return Decoded(None, f"coordinate frame {coordinate_frame} unsupported")
+    pos_bits = mask & (PT_X | PT_Y | PT_Z)
+    if pos_bits not in (0, PT_X | PT_Y | PT_Z):
+        return Decoded(None, "global position must be given whole")
+    if pos_bits == 0:
+        lat, lon = lat_int * 1e-7, lon_int * 1e-7
+        if not (math.isfinite(alt_m) and -90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            return Decoded(None, "invalid global position")
+        alt_amsl = alt_m if coordinate_frame == FRAME_GLOBAL_INT else alt_m + home_alt_amsl_m
+        pos = tuple(float(c) for c in geodetic_to_ned(lat, lon, alt_amsl))
+    else:
+        pos = (0.0, 0.0, 0.0)
+    return decode_position_target_local_ned(mask, FRAME_LOCAL_NED, pos, vel, acc, yaw, yaw_rate, q_wxyz_now,
+                                            bounds)
 
 
 def decode_attitude_target(

@@ -111,6 +111,11 @@ class Personality(ABC):
     def decode_attitude_target(self, msg: object) -> Decoded:
         """SET_ATTITUDE_TARGET message (pymavlink object) -> setpoint."""
 
+    def decode_position_target_global_int(self, msg: object, q_wxyz_now: np.ndarray,
+                                          home_lla: tuple[float, float, float]) -> Decoded:
+        """SET_POSITION_TARGET_GLOBAL_INT message -> setpoint (default: unsupported)."""
+        return Decoded(None, "SET_POSITION_TARGET_GLOBAL_INT unsupported")
+
     def accepts_setpoints_in(self, mode: FlightMode) -> bool:
         """Whether external setpoints count at all in ``mode`` (PX4: any mode; ArduPilot: guided modes only)."""
         return True

@@ -25,7 +25,12 @@ from sitl.autopilot.commander import (
     Outcome,
 )
 from sitl.autopilot.navigator import NavSettings
-from sitl.autopilot.offboard import Decoded, decode_attitude_target, decode_position_target_local_ned
+from sitl.autopilot.offboard import (
+    Decoded,
+    decode_attitude_target,
+    decode_position_target_global_int,
+    decode_position_target_local_ned,
+)
 from sitl.autopilot.params import MAV_PARAM_TYPE_REAL32, ParamStore
 from sitl.autopilot.personality import (
     MAV_CMD_COMPONENT_ARM_DISARM,
@@ -206,6 +211,13 @@ class Px4Personality(Personality):
         return decode_position_target_local_ned(
             m.type_mask, m.coordinate_frame, (m.x, m.y, m.z), (m.vx, m.vy, m.vz), (m.afx, m.afy, m.afz),
             m.yaw, m.yaw_rate, q_wxyz_now)
+
+    def decode_position_target_global_int(self, msg: object, q_wxyz_now: np.ndarray,
+                                          home_lla: tuple[float, float, float]) -> Decoded:
+        m = msg
+        return decode_position_target_global_int(
+            m.type_mask, m.coordinate_frame, m.lat_int, m.lon_int, m.alt, (m.vx, m.vy, m.vz), (m.afx, m.afy, m.afz),
+            m.yaw, m.yaw_rate, q_wxyz_now, NedFrame(*home_lla).geodetic_to_ned, home_lla[2])
 
     def decode_attitude_target(self, msg: object) -> Decoded:
         m = msg

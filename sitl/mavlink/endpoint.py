@@ -8,7 +8,7 @@ wall-clock second so that a slow simulation never looks disconnected.
 Handled on every link: HEARTBEAT (ground stations' feed the data-link-loss failsafe), COMMAND_LONG / COMMAND_INT
 (flight commands via the personality; SET_MESSAGE_INTERVAL 511, REQUEST_MESSAGE 512 (AUTOPILOT_VERSION 148,
 HOME_POSITION 242, HEARTBEAT 0, any streamable message), REQUEST_AUTOPILOT_CAPABILITIES 520, GET_HOME_POSITION 410
-here; anything else UNSUPPORTED), SET_MODE, SET_POSITION_TARGET_LOCAL_NED, SET_ATTITUDE_TARGET, PARAM_REQUEST_LIST /
+here; anything else UNSUPPORTED), SET_MODE, SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT, SET_ATTITUDE_TARGET, PARAM_REQUEST_LIST /
 PARAM_REQUEST_READ / PARAM_SET, PING (echoed to the sender), TIMESYNC (answered with the simulator clock),
 MISSION_REQUEST_LIST (an empty list: no mission storage), REQUEST_DATA_STREAM (personalities that have groups).
 Everything else, and frames addressed to another system or component, is ignored.
@@ -188,7 +188,7 @@ class MavlinkEndpoint:
         if t in ("COMMAND_LONG", "COMMAND_INT"):
             if self._for_us(msg):
                 self._command(ls, msg, snap)
-        elif t == "SET_POSITION_TARGET_LOCAL_NED" or t == "SET_ATTITUDE_TARGET":
+        elif t in ("SET_POSITION_TARGET_LOCAL_NED", "SET_ATTITUDE_TARGET", "SET_POSITION_TARGET_GLOBAL_INT"):
             if self._for_us(msg):
                 self._setpoint(msg, snap)
         elif t == "PARAM_REQUEST_LIST":
@@ -307,8 +307,12 @@ class MavlinkEndpoint:
             return
         if not self.personality.accepts_setpoints_in(self.commander.mode):
             return
-        if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+        mtype = msg.get_type()
+        if mtype == "SET_POSITION_TARGET_LOCAL_NED":
             dec = self.personality.decode_position_target_local_ned(msg, snap.est.q_wxyz)
+        elif mtype == "SET_POSITION_TARGET_GLOBAL_INT":
+            home = (snap.home_lat_deg, snap.home_lon_deg, snap.home_alt_amsl_m)
+            dec = self.personality.decode_position_target_global_int(msg, snap.est.q_wxyz, home)
         else:
             dec = self.personality.decode_attitude_target(msg)
         if dec.setpoint is None:

@@ -228,6 +228,17 @@ def test_ping_echo(gcs):
     assert p.target_system == GCS_SYS and p.target_component == GCS_COMP
 
 
+def test_global_int_setpoints_are_proof_of_life(gcs):
+    world = yaml.safe_load((REPO / "configs/worlds/empty.yaml").read_text())["home"]
+    lat, lon = round(world["lat_deg"] * 1e7), round(world["lon_deg"] * 1e7)
+    for _ in range(5):
+        gcs.mav.set_position_target_global_int_send(0, 1, 1, 6, 2552, lat, lon, 3.0, 0, 0, 0, 0, 0, 0, 0, 0)
+        time.sleep(0.05)
+    ack = command(gcs, 176, 1, 6, 0)
+    assert ack.result == 0 and heartbeat_mode(gcs, 393216) is not None
+    assert command(gcs, 176, 1, 4, 3).result == 0
+
+
 def test_timesync_answers_with_simulator_time(gcs):
     hb_t = recv(gcs, "SYSTEM_TIME").time_boot_ms * 1e-3
     gcs.mav.timesync_send(0, 987654321)

@@ -157,3 +157,27 @@ def test_proof_of_life():
     s.on_setpoint(10.0, sp)
     assert s.alive(10.9, 1.0) and s.alive(11.0, 1.0) and not s.alive(11.01, 1.0)
     assert s.count == 1 and s.setpoint is sp
+
+
+def test_global_int_position_converted_about_home():
+    from sitl.autopilot.offboard import decode_position_target_global_int
+    from sitl.geo import NedFrame
+
+    home = NedFrame(47.397742, 8.545594, 488.0)
+    lat, lon, alt = home.ned_to_geodetic(np.array([12.0, -7.0, -5.0]))
+    li, lo = round(lat * 1e7), round(lon * 1e7)
+    d = decode_position_target_global_int(2552, 5, li, lo, alt, VEL, ACC, 0.3, 0.0, Q_LEVEL,
+                                          home.geodetic_to_ned, 488.0)
+    np.testing.assert_allclose(d.setpoint.pos_ned_m, [12.0, -7.0, -5.0], atol=0.02)  # 1e-7 deg ~ 1 cm
+    rel = decode_position_target_global_int(2552, 6, li, lo, 5.0, VEL, ACC, 0.3, 0.0, Q_LEVEL,
+                                            home.geodetic_to_ned, 488.0)  # 5 m above home
+    assert rel.setpoint.pos_ned_m[2] == pytest.approx(-5.0, abs=0.02)
+    assert decode_position_target_global_int(2552 | 1, 5, li, lo, alt, VEL, ACC, 0, 0, Q_LEVEL,
+                                             home.geodetic_to_ned, 488.0).setpoint is None  # partial position
+    assert decode_position_target_global_int(2552, 1, li, lo, alt, VEL, ACC, 0, 0, Q_LEVEL,
+                                             home.geodetic_to_ned, 488.0).setpoint is None  # not a global frame
+    assert decode_position_target_global_int(2552, 5, li, lo, float("nan"), VEL, ACC, 0, 0, Q_LEVEL,
+                                             home.geodetic_to_ned, 488.0).setpoint is None
+    v = decode_position_target_global_int(2503, 5, 0, 0, 0.0, VEL, ACC, 0, 0, Q_LEVEL, home.geodetic_to_ned, 488.0)
+    np.testing.assert_allclose(v.setpoint.vel_ned_mps, VEL)  # velocity only: position unset
+    assert np.isnan(v.setpoint.pos_ned_m).all()
