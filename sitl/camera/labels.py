@@ -113,6 +113,8 @@ def make_labels(scene: Scene, cam: CameraConfig, pos: np.ndarray, q: np.ndarray,
     """
     W, H = cam.width, cam.height
     counts = np.bincount(instance.ravel(), minlength=len(scene.instances) + 1)
+    # conductors hide a few pixels at most and touch every tower they hang from: never a reason to re-render
+    occluder = np.array([False] + [i.cls != "conductor" for i in scene.instances])
     out: list[Label] = []
     for inst_id in np.flatnonzero(counts[1:]) + 1:
         inst = scene.by_id(int(inst_id))
@@ -148,7 +150,7 @@ def make_labels(scene: Scene, cam: CameraConfig, pos: np.ndarray, q: np.ndarray,
                                                or pbox[3] > H - 0.5)
         visible_fraction = 1.0
         if silhouette is not None and inst.is_target:
-            others = (sub != 0) & ~m
+            others = occluder[sub] & ~m
             if depth_m is not None and np.any(others):
                 others &= depth_m[j0:j1 + 1, i0:i1 + 1] < float(np.max(xc))
             if np.any(others):

@@ -135,7 +135,7 @@ class CameraPublisher:
 
     def _publish(self, renderer: Renderer, stamp: float, seq: int, pos: np.ndarray, q: np.ndarray) -> None:
         t0 = time.perf_counter()
-        frame = renderer.render(pos, q, stamp, with_labels=self.publish_truth)
+        frame = renderer.render(pos, q, stamp, with_labels=self.publish_truth, with_depth=False)
         self.render_ms.append((time.perf_counter() - t0) * 1e3)
         payload = TR.encode_image(frame.rgb, self.encoding, self.jpeg_quality)
         header = TR.dumps(TR.image_header(stamp, seq, self.camera, self.encoding))

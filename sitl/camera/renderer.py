@@ -37,11 +37,11 @@ APT_HINT = ("install the system packages libegl1 libgl1 (Debian/Ubuntu: "
 
 @dataclass
 class Frame:
-    """One rendered frame: ``rgb`` (H,W,3) uint8 RGB, ``depth_m`` (H,W) float32 ``x_c`` (inf = sky),
-    ``instance`` (H,W) int32 (0 = ground/sky), ``labels`` per visible instance, ``t_s`` the render time."""
+    """One rendered frame: ``rgb`` (H,W,3) uint8 RGB; ``depth_m`` (H,W) float32 ``x_c`` in m (inf = sky; None
+    if not read back); ``instance`` (H,W) int32 (0 = ground/sky); ``labels`` per visible instance; ``t_s``."""
 
     rgb: np.ndarray
-    depth_m: np.ndarray
+    depth_m: np.ndarray | None
     instance: np.ndarray
     labels: list[L.Label] = field(default_factory=list)
     t_s: float = 0.0
@@ -338,9 +338,11 @@ class Renderer:
             ctx.depth_func = "<"
         ctx.scissor = None
 
-    def render(self, pos_ned_m, q_wxyz, t_s: float = 0.0, with_labels: bool = True) -> Frame:
+    def render(self, pos_ned_m, q_wxyz, t_s: float = 0.0, with_labels: bool = True,
+               with_depth: bool = True) -> Frame:
         """Render the world from the camera at ``pos_ned_m`` (NED, m), attitude ``q_wxyz`` (body->NED), at
-        simulator time ``t_s`` (s since boot; sets the rotor angles). Returns a :class:`Frame`."""
+        simulator time ``t_s`` (s since boot; sets the rotor angles). Returns a :class:`Frame`.
+        ``with_depth=False`` skips the depth read-back (``Frame.depth_m`` is then None; saves ~1.5 ms)."""
         pos = np.asarray(pos_ned_m, float)
         q = np.asarray(q_wxyz, float)
         if pos.shape != (3,) or q.shape != (4,) or not (np.all(np.isfinite(pos)) and np.all(np.isfinite(q))):
@@ -357,9 +359,11 @@ class Renderer:
             raise RendererUnavailable(f"the renderer returned a black frame ({self.renderer_info})")
         inst = np.empty((H, W), np.int32)
         self.fbo.read_into(inst, components=1, attachment=1, dtype="i4")
-        d = np.empty((H, W), np.float32)
-        self.fbo.read_into(d, components=1, attachment=-1, dtype="f4")
-        depth = pinhole.depth_from_window(d, self.camera, out=d)
+        depth = None
+        if with_depth:
+            d = np.empty((H, W), np.float32)
+            self.fbo.read_into(d, components=1, attachment=-1, dtype="f4")
+            depth = pinhole.depth_from_window(d, self.camera, out=d)
         frame = Frame(rgb, depth, inst, [], float(t_s))
         if with_labels:
             frame.labels = L.make_labels(self.scene, self.camera, pos, q, t_s, inst, self._silhouette_pixels,
