@@ -515,9 +515,9 @@ class Commander:
                 self.nav.start_hold(est, at_ned_m=self.nav._target.copy())
                 self._set_mode_value(FlightMode.AUTO_LOITER, "takeoff complete")
             return sp
-        if on_ground and m != FlightMode.AUTO_RTL:
+        if on_ground:
             self._hold_on_ground(est)
-            return None  # idle on the ground until a takeoff
+            return None  # idle on the ground until a takeoff (PX4: auto modes do not lift off by themselves)
         if m == FlightMode.STABILIZED:
             yaw = yaw_from_q(est.q_wxyz)
             q = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
@@ -526,8 +526,6 @@ class Commander:
             sp = self.nav.update(est, dt_s)
             nan = float("nan")
             return replace(sp, pos_ned_m=np.array([nan, nan, sp.pos_ned_m[2]]), vel_ned_mps=np.array([0.0, 0.0, nan]))
-        if m == FlightMode.AUTO_RTL and on_ground:
-            return None
         return self.nav.update(est, dt_s)
 
     def _hold_on_ground(self, est: EstimatedState) -> None:
