@@ -47,6 +47,10 @@ class SetpointConfig(BaseModel):
     rate_hz: float = Field(ge=2.0, le=500.0, description="stream rate (PX4 needs >= 2 Hz)")
     offboard_prestream_s: float = Field(ge=0.0, le=10.0, description="stream this long before asking for OFFBOARD")
     ardupilot_position_resend_hz: float = Field(ge=0.0, le=50.0, description="re-send of one-shot GUIDED positions")
+    gil_switch_interval_ms: float | None = Field(
+        None, ge=0.1, le=10.0,
+        description="sys.setswitchinterval for the process (null = leave Python's 5 ms): how long the stream "
+                    "thread may wait for a busy Python thread to hand over the interpreter")
     limits: LimitsConfig
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import collections
 import math
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -110,6 +111,8 @@ class Vehicle:
         self._commands = CommandSender(self.conn, (cfg.source_system, cfg.source_component), c.timeout_s,
                                        c.retries, c.in_progress_timeout_s)
         self._params = ParamClient(self.conn, self.dialect, self.target, cfg.param.timeout_s, cfg.param.retries)
+        if cfg.setpoint.gil_switch_interval_ms is not None:  # process-wide: documented in the config
+            sys.setswitchinterval(cfg.setpoint.gil_switch_interval_ms * 1e-3)
         self._streamer = SetpointStreamer(self._send_setpoint, cfg.setpoint.rate_hz, self.dialect.resend_period_s)
         self._monitor = threading.Thread(target=self._monitor_loop, name="mavlink-monitor", daemon=True)
         self._monitor.start()

@@ -20,6 +20,7 @@ setpoint:
   rate_hz: 50.0                 # the stream thread's rate
   offboard_prestream_s: 1.0     # PX4: stream this long before switching to OFFBOARD
   ardupilot_position_resend_hz: 1.0   # GUIDED position targets are one-shot: send on change, re-send this often
+  gil_switch_interval_ms: 1.0   # process-wide sys.setswitchinterval: a busy Python thread yields within 1 ms
   limits:
     max_distance_m: 1000.0
     max_speed_mps: 20.0
