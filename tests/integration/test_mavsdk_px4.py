@@ -15,7 +15,6 @@ import time
 
 import pytest
 
-mavsdk = pytest.importorskip("mavsdk")
 from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk.plugins.action import Action  # noqa: E402
 from mavsdk.plugins.offboard import Attitude, Offboard, PositionNedYaw  # noqa: E402
