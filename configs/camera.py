@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
 from configs.loader import load_model
 
@@ -25,16 +25,28 @@ class CameraConfig(BaseModel):
     near_m: float = Field(0.5, gt=0.0, le=10.0)
     far_m: float = Field(3000.0, gt=10.0, le=50000.0)
 
+    @field_validator("cx", "cy")
+    @classmethod
+    def _inside(cls, v: float | None, info: ValidationInfo) -> float | None:
+        size = info.data.get("width" if info.field_name == "cx" else "height")
+        if v is not None and size is not None and not (0.0 <= v <= size):
+            raise ValueError(f"the principal point must lie inside the image: 0 <= {info.field_name} <= {size}")
+        return v
+
+    @field_validator("far_m")
+    @classmethod
+    def _far(cls, v: float, info: ValidationInfo) -> float:
+        near = info.data.get("near_m")
+        if near is not None and v <= near:
+            raise ValueError(f"far_m must exceed near_m = {near}")
+        return v
+
     @model_validator(mode="after")
-    def _check(self) -> "CameraConfig":
+    def _defaults(self) -> "CameraConfig":
         if self.cx is None:
             self.cx = self.width / 2.0
         if self.cy is None:
             self.cy = self.height / 2.0
-        if not (0.0 <= self.cx <= self.width and 0.0 <= self.cy <= self.height):
-            raise ValueError("principal point must lie inside the image")
-        if self.far_m <= self.near_m:
-            raise ValueError("far_m must exceed near_m")
         return self
 
     @property

@@ -206,7 +206,8 @@ def test_bad_pose_is_refused(paper_renderer):
         paper_renderer.render(np.array([0.0, 0.0, -10.0]), np.array([0.0, 0.0, 0.0, 0.0]), 0.0)
 
 
-@pytest.mark.parametrize("key,value", [("hfov_deg", 175.0), ("width", 8), ("cx", 900.0), ("rate_hz", 0.0)])
+@pytest.mark.parametrize("key,value", [("hfov_deg", 175.0), ("width", 8), ("cx", 900.0), ("rate_hz", 0.0),
+                                       ("far_m", 0.2)])
 def test_camera_settings_out_of_range_name_the_key(tmp_path, key, value):
     data = {"width": 640, "height": 480, "hfov_deg": 90.0, key: value}
     p = tmp_path / "cam.yaml"
@@ -214,7 +215,7 @@ def test_camera_settings_out_of_range_name_the_key(tmp_path, key, value):
     with pytest.raises(ConfigError) as ei:
         load_model(CameraConfig, p)
     assert str(p) in str(ei.value)
-    assert key in str(ei.value) or "principal point" in str(ei.value)
+    assert f": {key}: " in str(ei.value)
 
 
 def make_golden() -> None:  # pragma: no cover - run by hand: python -m tests.unit.test_renderer
