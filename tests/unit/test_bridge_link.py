@@ -355,3 +355,45 @@ def test_serial_url_on_a_pty():
         v.close()
         os.close(master)
         os.close(slave)
+
+
+def test_malformed_frames_are_dropped_not_fatal(link):
+    v, fake = link
+    port = int(v.config.url.rsplit(":", 1)[1])
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        rng = np.random.default_rng(1)
+        good = fake.m.mav.heartbeat_encode(2, 12, 1, 0, 3).pack(fake.m.mav)
+        for i in range(200):
+            junk = bytes(rng.integers(0, 256, int(rng.integers(1, 300)), dtype=np.uint8))
+            if i % 3 == 0:  # a real frame with a flipped byte (bad CRC), and a truncated one
+                junk = good[:10] + bytes([good[10] ^ 0xFF]) + good[11:]
+            elif i % 3 == 1:
+                junk = b"\xfd" + junk
+            s.sendto(junk, ("127.0.0.1", port))
+    finally:
+        s.close()
+    time.sleep(0.5)
+    assert v.conn.stats.rx_bad > 10
+    assert v.get_param("MIS_TAKEOFF_ALT") == pytest.approx(2.5)  # the link still works
+    assert v.state.mode == "AUTO.LOITER"
+
+
+def test_tcp_link_reconnects_after_the_peer_restarts():
+    s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    fake = FakeAutopilot(f"tcpin:127.0.0.1:{port}")
+    v = Vehicle(url=f"tcp:127.0.0.1:{port}")
+    try:
+        v.connect(timeout_s=5.0)
+        assert v.link_ok
+        fake.close()  # the autopilot goes away
+        assert wait_until(lambda: not v.link_ok, 5.0)
+        fake = FakeAutopilot(f"tcpin:127.0.0.1:{port}")  # and comes back on the same port
+        assert wait_until(lambda: v.link_ok, 15.0)
+        assert any(e.kind == "link_restored" for e in v.events)
+    finally:
+        v.close()
+        fake.close()
