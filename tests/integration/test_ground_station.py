@@ -358,3 +358,22 @@ def test_offboard_loss_in_flight_lands_per_com_obl_rc_act(sitl_factory):
         assert math.hypot(pos.x - 1.0, pos.y) < 1.0 and abs(pos.z) < 0.3  # landed where it lost the stream
     finally:
         m.close()
+
+
+def test_geofence_altitude_breach_in_flight_lands(sitl_factory):
+    """GF_MAX_VER_DIST = 4 m, GF_ACTION = 5 (Land), takeoff to 6 m: the breach near 4 m switches to AUTO.LAND."""
+    s = sitl_factory("--param", "GF_MAX_VER_DIST=4", "--param", "GF_ACTION=5", "--param", "MIS_TAKEOFF_ALT=6",
+                     speedup=2.0, name="fence")
+    m = connect(s.port)
+    try:
+        assert wait_msg(m, "SYS_STATUS", lambda x: x.onboard_control_sensors_health & 0x10000000, 20.0)
+        assert command(m, 400, 1.0).result == 0
+        assert command(m, 22, *([NAN] * 7)).result == 0
+        hb = wait_msg(m, "HEARTBEAT", lambda h: h.custom_mode != 33816576, 20.0)  # leaves AUTO.TAKEOFF
+        assert hb is not None and hb.custom_mode == 100925440, "geofence did not switch to AUTO.LAND"
+        pos = wait_msg(m, "GLOBAL_POSITION_INT", lambda p: True, 1.0)
+        assert 3.8 < pos.relative_alt * 1e-3 < 5.0  # breached just above 4 m, never reached 6 m
+        assert wait_msg(m, "EXTENDED_SYS_STATE", lambda e: e.landed_state == 1, 30.0)
+        assert wait_msg(m, "HEARTBEAT", lambda h: not h.base_mode & 128, 10.0), "not auto-disarmed"
+    finally:
+        m.close()
