@@ -182,6 +182,8 @@ class MulticopterController:
         self.hte = HoverThrustEstimator(self.p["MPC_THR_HOVER"], self.p["HTE_HT_NOISE"], self.p["HTE_ACC_GATE"],
                                         vehicle.motor_time_constant_s)
         self.in_air: bool | None = None  # None = decide from altitude gain since reset()
+        self.invalid_estimates = 0  # updates refused because the estimate had non-finite values
+        self._last_out: ControllerOutput | None = None
         self.reset()
 
     def _load_params(self) -> None:
@@ -248,10 +250,19 @@ class MulticopterController:
         """One control step: the motor commands for this estimate and setpoint (see the module docstring)."""
         if sp is None:
             self._rates_prev = None
+            self._last_out = None
             return ControllerOutput(motor_cmd_norm=np.zeros(4), thrust_norm=0.0, saturated=False)
         dt = float(dt_s) if math.isfinite(dt_s) and dt_s > 0.0 else 1e-3
         dt = min(dt, 0.1)
         q = np.asarray(est.q_wxyz, dtype=float)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(est.rates_frd_radps))
+                and np.all(np.isfinite(est.pos_ned_m)) and np.all(np.isfinite(est.vel_ned_mps))
+                and np.all(np.isfinite(est.accel_frd_mps2)) and float(q @ q) > 0.5):
+            # no usable estimate: repeat the last commands (the commander's failsafe decides what next)
+            self.invalid_estimates += 1
+            last = self._last_out
+            cmd = last.motor_cmd_norm if last is not None else np.zeros(4)
+            return ControllerOutput(motor_cmd_norm=cmd, thrust_norm=last.thrust_norm if last else 0.0, saturated=True)
         R = quat_to_dcm(q)
         acc_ned = R @ np.asarray(est.accel_frd_mps2, dtype=float) + np.array([0.0, 0.0, ONE_G])
         self._filter_acc(acc_ned, dt)
@@ -279,11 +290,14 @@ class MulticopterController:
             rates_sp = np.minimum(np.maximum(_nan0(rates_sp), -self._rate_max), self._rate_max)
             thrust_norm = float(sp.thrust_norm) if math.isfinite(sp.thrust_norm) else self.hover_thrust
             self._yaw_hold = None
-            return self._rates(est, rates_sp, min(max(thrust_norm, 0.0), 1.0), dt, None)
+            self._last_out = self._rates(est, rates_sp, min(max(thrust_norm, 0.0), 1.0), dt, None)
+            return self._last_out
         else:
             raise TypeError(f"unsupported setpoint type {type(sp).__name__}")
         rates_sp = self._attitude(q, q_sp, yawspeed_ff)
-        return self._rates(est, rates_sp, thrust_norm, dt, q_sp)
+        out = self._rates(est, rates_sp, thrust_norm, dt, q_sp)
+        self._last_out = out
+        return out
 
     # -- position / velocity / acceleration (mc_pos_control) --------------------------------------------------
     def _filter_acc(self, acc_ned: np.ndarray, dt: float) -> None:

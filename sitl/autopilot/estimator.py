@@ -35,8 +35,19 @@ from sitl.geo import EARTH_RATE_RADPS, NedFrame, normal_gravity_mps2, radii_of_c
 from sitl.sensors import SensorFrame, earth_field_ned_gauss, geopotential_to_geometric_m
 
 
+def _finite(v: np.ndarray, n: int, limit: float) -> bool:
+    """``v`` has ``n`` finite components, each within +-``limit``."""
+    try:
+        return len(v) == n and all(math.isfinite(c) and abs(c) <= limit for c in v)
+    except TypeError:
+        return False
+
+
 class Estimator:
     """Complementary attitude / position filter; :meth:`update` once per sensor frame (every simulation step)."""
+
+    GPS_GATE_M = 15.0  # a fix this far from the estimate is a glitch ...
+    GPS_RESET_AFTER = 20  # ... unless this many in a row (2 s at 10 Hz) say so: then reset to GPS
 
     def __init__(self, cfg: SensorConfig, home: Home) -> None:
         self.cfg = cfg
@@ -71,6 +82,9 @@ class Estimator:
         self._t_mag: float | None = None
         self._anchor = (np.zeros(3), self.home.lat_deg, self.home.lon_deg, self.home.alt_amsl_m)
         self._last: EstimatedState | None = None
+        self._f_prev = np.zeros(3)
+        self._gps_rejects = 0
+        self.faults = {"imu": 0, "gps": 0, "baro": 0, "mag": 0, "time": 0}
 
     # ------------------------------------------------------------------------------------------------------
     def _init_attitude(self, frame: SensorFrame) -> None:
@@ -96,14 +110,26 @@ class Estimator:
         return R.T @ w_ned
 
     def update(self, frame: SensorFrame, t_s: float) -> EstimatedState:
-        g = self.gains
+        """Fuse one sensor frame taken at ``t_s``; returns the estimate.
+
+        Unusable samples (non-finite, implausible, GPS/baro jumps beyond the gates) are skipped and counted in
+        :attr:`faults` (``imu``, ``gps``, ``baro``, ``mag``, ``time``); an IMU dropout reuses the last good sample.
+        """
+        t_s = float(t_s)
+        if not math.isfinite(t_s) or (self._t_s is not None and t_s < self._t_s):
+            self.faults["time"] += 1
+            t_s = self._t_s if self._t_s is not None else 0.0
+        imu_ok = _finite(frame.imu.accel_frd_mps2, 3, 400.0) and _finite(frame.imu.gyro_frd_radps, 3, 50.0)
+        if not imu_ok:
+            self.faults["imu"] += 1
         R = quat_to_dcm(self.q)
         if self._t_s is None:
-            self._init_attitude(frame)
+            if imu_ok:
+                self._init_attitude(frame)
             R = quat_to_dcm(self.q)
             dt = 0.0
         else:
-            dt = max(0.0, t_s - self._t_s)
+            dt = min(max(0.0, t_s - self._t_s), 0.1)
         self._t_s = t_s
 
         # -- propagation with the previous sample (the one that drove the simulator over this step) ----------
@@ -119,15 +145,31 @@ class Estimator:
 
         # -- corrections ---------------------------------------------------------------------------------------
         if frame.baro is not None:
-            self._baro_update(geopotential_to_geometric_m(frame.baro.pressure_alt_m), t_s)
+            if math.isfinite(frame.baro.pressure_alt_m) and -1000.0 < frame.baro.pressure_alt_m < 20000.0:
+                self._baro_update(geopotential_to_geometric_m(frame.baro.pressure_alt_m), t_s)
+            else:
+                self.faults["baro"] += 1
         if frame.gps is not None and frame.gps.fix_type >= 3:
-            self._gps_update(frame, t_s)
+            gps = frame.gps
+            if (math.isfinite(gps.lat_deg) and math.isfinite(gps.lon_deg) and math.isfinite(gps.alt_amsl_m)
+                    and abs(gps.lat_deg) <= 90.0 and abs(gps.lon_deg) <= 180.0 and _finite(gps.vel_ned_mps, 3, 200.0)):
+                self._gps_update(frame, t_s)
+            else:
+                self.faults["gps"] += 1
         if frame.mag is not None:
-            self._mag_update(frame.mag.field_frd_gauss, t_s)
+            if _finite(frame.mag.field_frd_gauss, 3, 10.0):
+                self._mag_update(frame.mag.field_frd_gauss, t_s)
+            else:
+                self.faults["mag"] += 1
         R = quat_to_dcm(self.q)
 
-        f = frame.imu.accel_frd_mps2
-        self._gyro_prev = np.array(frame.imu.gyro_frd_radps, dtype=float)
+        if imu_ok:
+            self._gyro_prev = np.array(frame.imu.gyro_frd_radps, dtype=float)
+            self._f_prev = np.array(frame.imu.accel_frd_mps2, dtype=float)
+        elif self._gyro_prev is None:
+            self._gyro_prev = np.zeros(3)
+            self._f_prev = -self._g_ned.copy()
+        f = self._f_prev
         self._acc_ned_prev = R @ f + self._g_ned
         self._last = EstimatedState(
             t_s=t_s,
@@ -135,7 +177,7 @@ class Estimator:
             vel_ned_mps=self.vel_ned_mps.copy(),
             q_wxyz=self.q.copy(),
             rates_frd_radps=self._gyro_prev - self.gyro_bias,
-            accel_frd_mps2=np.array(f, dtype=float),
+            accel_frd_mps2=f.copy(),
             **self._geodetic(),
         )
         return self._last
@@ -157,6 +199,16 @@ class Estimator:
             self._pos_init = True
             self._win_t0, self._win_v0, self._win_dv = t_s, v_gps.copy(), np.zeros(3)
         else:
+            jump = float(np.linalg.norm(p_gps - self.pos_ned_m))
+            if jump > self.GPS_GATE_M and self._gps_rejects < self.GPS_RESET_AFTER:
+                self._gps_rejects += 1
+                self.faults["gps"] += 1
+                return
+            if jump > self.GPS_GATE_M:  # GPS consistently elsewhere: trust it again (PX4 resets likewise)
+                self.pos_ned_m = p_gps.copy()
+                self.vel_ned_mps = v_gps.copy()
+                self._win_t0, self._win_v0, self._win_dv = t_s, v_gps.copy(), np.zeros(3)
+            self._gps_rejects = 0
             self.pos_ned_m[:2] += g.gps_pos_gain * (p_gps[:2] - self.pos_ned_m[:2])
             self._refer_baro(gps.alt_amsl_m, t_s)
             self.vel_ned_mps += g.gps_vel_gain * (v_gps - self.vel_ned_mps)

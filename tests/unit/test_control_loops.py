@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -190,6 +191,38 @@ def test_bad_setpoints_stay_safe() -> None:
     assert np.all(np.isfinite(log)) and log[:, TILT].max() < math.radians(20.0)
     assert np.abs(log[:, X] - x0).max() < 0.3 and abs(log[-1, Y] - 1.0) < 0.1
     assert np.abs(log[:, Z] - HOVER_Z).max() < 0.5
+
+
+def test_corrupted_sensor_samples_are_skipped() -> None:
+    loop = Loop()
+    loop.take_off()
+    real = loop.sensors.sample
+    count = [0]
+
+    def corrupt(state):  # every 40th IMU sample NaN, a 100 m GPS glitch for 0.5 s, baro NaN at times
+        f = real(state)
+        count[0] += 1
+        imu, gps, baro = f.imu, f.gps, f.baro
+        if count[0] % 40 == 0:
+            imu = replace(imu, accel_frd_mps2=np.full(3, np.nan), gyro_frd_radps=np.array([np.inf, 0.0, 0.0]))
+        if gps is not None and 1.0 < state.t_s - t0 < 1.5:
+            gps = replace(gps, lat_deg=gps.lat_deg + 0.001)
+        if baro is not None and count[0] % 7 == 0:
+            baro = replace(baro, pressure_alt_m=float("nan"))
+        return replace(f, imu=imu, gps=gps, baro=baro)
+
+    t0 = loop.dyn.state().t_s
+    loop.sensors.sample = corrupt
+    log = loop.run(hold(), 5.0)
+    assert np.abs(log[:, Z] - HOVER_Z).max() < 0.1 and np.hypot(log[:, X], log[:, Y]).max() < 0.1
+    assert log[:, EPOS].max() < 0.05
+    faults = loop.est.faults
+    assert faults["imu"] == 50 and faults["gps"] == 5 and faults["baro"] > 0
+    # a non-finite estimate: the controller repeats its last commands instead of emitting NaN
+    bad = replace(loop.e, q_wxyz=np.full(4, np.nan))
+    out = loop.ctl.update(bad, hold(), DT)
+    assert np.all(np.isfinite(out.motor_cmd_norm)) and loop.ctl.invalid_estimates == 1
+    np.testing.assert_array_equal(out.motor_cmd_norm, loop.last_out.motor_cmd_norm)
 
 
 def test_hover_thrust_estimator_corrects_a_wrong_hover_param() -> None:
