@@ -102,7 +102,8 @@ def main() -> int:
     ap.add_argument("--skip-sitl", action="store_true")
     a = ap.parse_args()
     import moderngl  # noqa: F401
-    print(f"cores: {os.cpu_count()}, LP_NUM_THREADS={a.threads if a.threads is not None else os.environ.get('LP_NUM_THREADS', 'default')}")
+    lp = a.threads if a.threads is not None else os.environ.get("LP_NUM_THREADS", "default")
+    print(f"cores: {os.cpu_count()}, load average {os.getloadavg()[0]:.1f}, LP_NUM_THREADS={lp}")
     print("\nRender, 640x480, RGB + depth + instance read back (ms per frame)")
     print(f"{'world':<12} {'labels':<7} {'triangles':>9} {'median':>8} {'p90':>8} {'CPU':>8}")
     for name in ("paper", "wind_farm", "power_line"):
@@ -111,6 +112,7 @@ def main() -> int:
             print(f"{r['world']:<12} {str(r['labels']):<7} {r['tris']:>9d} {r['median']:>8.1f} {r['p90']:>8.1f} "
                   f"{r['cpu']:>8.1f}")
     if not a.skip_sitl:
+        print(f"(load average now {os.getloadavg()[0]:.1f})")
         print(f"\nSITL real-time factor over {a.sim_s:g} s of simulator time (400 Hz physics, run as fast as possible)")
         print(f"{'world':<12} {'camera':<12} {'RTF':>6} {'frames':>7} {'render ms':>10} {'CPU s/sim s':>12}")
         for cam_on in (False, True):
