@@ -72,9 +72,9 @@ class HoverThrustEstimatorConfig(_Strict):
 
 
 class HoverPidConfig(_Strict):
-    kp: Vec3 = Field((3.0, 3.0, 10.0), description="1/s^2, NED axes")
+    kp: Vec3 = Field((3.0, 3.0, 16.0), description="1/s^2, NED axes")
     ki: Vec3 = Field((0.3, 0.3, 1.0), description="1/s^3")
-    kd: Vec3 = Field((3.5, 3.5, 6.0), description="1/s (on the measured velocity)")
+    kd: Vec3 = Field((3.5, 3.5, 8.0), description="1/s (on the measured velocity)")
     integral_limit_mps2: Vec3 = (1.0, 1.0, 2.0)
     integral_band_m: Vec3 = Field((0.15, 0.15, 0.1), description="integrate only while |error| is within this")
     accel_limit_mps2: Vec3 = (3.0, 3.0, 4.0)

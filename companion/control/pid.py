@@ -24,34 +24,59 @@ from companion.control.types import ControlFlags, ControlOutput, OutputMode
 
 
 class Pid:
-    """Vector PID with anti-windup and output limits. Gains and limits: arrays of the error's shape (or scalars)."""
+    """Vector PID with anti-windup and output limits. Gains and limits: scalars or one per axis of the error.
 
-    def __init__(self, kp, ki, kd, i_limit, out_limit, i_band=np.inf) -> None:
-        self.kp, self.ki, self.kd = (np.asarray(g, dtype=float) for g in (kp, ki, kd))
-        self.i_band = np.asarray(i_band, dtype=float)
-        self.i_limit = np.asarray(i_limit, dtype=float)
-        self.out_limit = np.asarray(out_limit, dtype=float)
-        if np.any(self.out_limit <= 0) or np.any(self.i_limit < 0):
+    Per-axis arithmetic in plain floats (the vectors are 1-3 long; numpy calls would dominate the step time).
+    """
+
+    def __init__(self, kp, ki, kd, i_limit, out_limit, i_band=math.inf) -> None:
+        self._params = [np.atleast_1d(np.asarray(g, dtype=float)) for g in (kp, ki, kd, i_limit, out_limit, i_band)]
+        if np.any(self._params[4] <= 0) or np.any(self._params[3] < 0):
             raise ValueError("out_limit must be > 0 and i_limit >= 0")
+        self._n = 0
         self.reset()
 
+    def _size(self, n: int) -> None:
+        """Broadcast the gains to ``n`` axes (first call, or a new error length)."""
+        cols = [np.broadcast_to(g, (n,)).tolist() for g in self._params]
+        self._axes = list(zip(*cols))  # per axis: (kp, ki, kd, i_limit, out_limit, i_band)
+        self._i = [0.0] * n
+        self._sat = [0] * n  # sign of the last saturation per axis
+        self._n = n
+
     def reset(self) -> None:
-        self.i_term = np.zeros(np.broadcast(self.kp, self.out_limit).shape)
-        self._sat = np.zeros(self.i_term.shape, dtype=int)  # sign of the last saturation per axis
+        self._i = [0.0] * self._n
+        self._sat = [0] * self._n
+
+    @property
+    def i_term(self) -> np.ndarray:
+        """The integral term per axis (output units)."""
+        return np.array(self._i)
 
     def step(self, error: np.ndarray, error_rate: np.ndarray, dt_s: float) -> tuple[np.ndarray, bool, bool]:
         """One step; returns ``(u, saturated, integral_limited)``. Non-finite ``dt_s`` leaves the integral as is."""
-        e = np.asarray(error, dtype=float)
-        if math.isfinite(dt_s) and dt_s > 0.0:
-            push = np.sign(e)
-            allow = ((self._sat == 0) | (push != self._sat)) & (np.abs(e) <= self.i_band)  # conditional integration
-            self.i_term = np.where(allow, self.i_term + self.ki * e * dt_s, self.i_term)
-        i_lim = bool(np.any(np.abs(self.i_term) > self.i_limit))
-        self.i_term = np.clip(self.i_term, -self.i_limit, self.i_limit)
-        u_raw = self.kp * e + self.i_term + self.kd * np.asarray(error_rate, dtype=float)
-        u = np.clip(u_raw, -self.out_limit, self.out_limit)
-        self._sat = np.where(u_raw > self.out_limit, 1, np.where(u_raw < -self.out_limit, -1, 0))
-        return u, bool(np.any(self._sat != 0)), i_lim
+        e = np.atleast_1d(np.asarray(error, dtype=float)).tolist()
+        de = np.broadcast_to(np.asarray(error_rate, dtype=float), (len(e),)).tolist()
+        if len(e) != self._n:
+            self._size(len(e))
+        integrate = math.isfinite(dt_s) and dt_s > 0.0
+        u = [0.0] * self._n
+        any_sat = i_lim = False
+        for k, (kp, ki, kd, ilim, olim, band) in enumerate(self._axes):
+            ek, ik = e[k], self._i[k]
+            if integrate and abs(ek) <= band:  # integral separation
+                push = 1 if ek > 0.0 else (-1 if ek < 0.0 else 0)
+                if self._sat[k] == 0 or push != self._sat[k]:  # conditional integration
+                    ik += ki * ek * dt_s
+            if ik > ilim or ik < -ilim:
+                ik, i_lim = (ilim if ik > 0.0 else -ilim), True
+            self._i[k] = ik
+            raw = kp * ek + ik + kd * de[k]
+            sat = 1 if raw > olim else (-1 if raw < -olim else 0)
+            self._sat[k] = sat
+            any_sat = any_sat or sat != 0
+            u[k] = olim if sat > 0 else (-olim if sat < 0 else raw)
+        return np.array(u), any_sat, i_lim
 
 
 class HoverPid:

@@ -29,9 +29,9 @@ hover_thrust_estimator:       # 1-state Kalman filter on the hover thrust (in th
   min_thrust_for_update: 0.15
 
 hover_pid:                    # small deviations from hover (climb stage), NED axes
-  kp: [3.0, 3.0, 10.0]        # 1/s^2
+  kp: [3.0, 3.0, 16.0]        # 1/s^2
   ki: [0.3, 0.3, 1.0]         # 1/s^3
-  kd: [3.5, 3.5, 6.0]         # 1/s, on the measured velocity
+  kd: [3.5, 3.5, 8.0]         # 1/s, on the measured velocity
   integral_limit_mps2: [1.0, 1.0, 2.0]
   integral_band_m: [0.15, 0.15, 0.1]  # integrate only near the setpoint (no overshoot from a wound-up step)
   accel_limit_mps2: [3.0, 3.0, 4.0]
