@@ -101,7 +101,6 @@ def main() -> int:
     ap.add_argument("--threads", type=int, default=None, help="LP_NUM_THREADS for llvmpipe (default: nproc)")
     ap.add_argument("--skip-sitl", action="store_true")
     a = ap.parse_args()
-    import moderngl  # noqa: F401
     lp = a.threads if a.threads is not None else os.environ.get("LP_NUM_THREADS", "default")
     print(f"cores: {os.cpu_count()}, load average {os.getloadavg()[0]:.1f}, LP_NUM_THREADS={lp}")
     print("\nRender, 640x480, RGB + depth + instance read back (ms per frame)")

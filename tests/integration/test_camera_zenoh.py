@@ -21,7 +21,7 @@ from configs.world import load_world
 from sitl.camera import truth as TR
 from sitl.camera.publisher import CameraPublisher
 from sitl.camera.renderer import Renderer
-from sitl.dynamics.rotation import euler_from_quat, quat_from_euler
+from sitl.dynamics.rotation import quat_from_euler
 from sitl.zenoh_link import loopback_pair
 
 pytestmark = pytest.mark.integration

@@ -266,3 +266,24 @@ def test_randomized_worlds_are_valid_reproducible_and_in_range(cam):
     noisy = camera_effects(flat, np.random.default_rng(0), cfg.model_copy(update={"noise_sigma_dn": (3.0, 3.0),
                                                                                     "blur_sigma_px": (0.0, 0.0)}))
     assert noisy.astype(float).std() == pytest.approx(3.0, rel=0.1)
+
+
+def test_snapshot_command_writes_frame_depth_mask_and_labels(tmp_path, capsys):
+    from sitl.cli import main
+
+    out, dep, mask, labs = (tmp_path / n for n in ("f.png", "d.png", "m.png", "l.json"))
+    rc = main(["snapshot", "--world", "paper", "--position", "0,0,-15", "--yaw-deg", "0", "--pitch-deg", "12",
+               "--time-s", "1", "--out", str(out), "--depth-out", str(dep), "--mask-out", str(mask),
+               "--labels-out", str(labs)])
+    assert rc == 0 and "wt1 (wind_turbine)" in capsys.readouterr().out
+    img = cv2.imread(str(out))
+    assert img.shape == (480, 640, 3)
+    m = cv2.imread(str(mask), cv2.IMREAD_UNCHANGED)
+    d = cv2.imread(str(dep), cv2.IMREAD_UNCHANGED)
+    assert m.dtype == np.uint16 and set(np.unique(m)) >= {0, 1, 2}
+    assert d[470, 320] == pytest.approx(3029, abs=3)  # ground 30.29 m ahead at the bottom row (cm)
+    labels = json.loads(labs.read_text())
+    wt = next(lab for lab in labels if lab["name"] == "wt1")
+    assert wt["height_m"] == pytest.approx(77.48) and wt["turbine"]["rotor_angle_rad"] == pytest.approx(
+        math.radians(20.0) + 14.0 * 2 * math.pi / 60.0)
+    assert main(["snapshot", "--world", "nope", "--position", "0,0,-15", "--out", str(out)]) == 2

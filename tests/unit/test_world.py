@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 import yaml
+from pydantic import ValidationError
 
 from configs.loader import ConfigError
 from configs.world import World, load_world
@@ -73,7 +74,7 @@ def test_truth_height_follows_geometry_not_typing():
     w = World.model_validate(world_dict())
     w2 = World.model_validate(world_dict(turbines=[dict(TURBINE, hub_height_m=51.0, tower_height_m=49.0)]))
     assert w2.turbines[0].tip_height_m - w.turbines[0].tip_height_m == pytest.approx(1.0)
-    with pytest.raises(Exception):
+    with pytest.raises(ValidationError, match="tip_height_m"):
         World.model_validate(world_dict(turbines=[dict(TURBINE, tip_height_m=80.0)]))  # derived, not a key
 
 
