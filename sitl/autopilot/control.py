@@ -238,7 +238,8 @@ class MulticopterController:
 
     def set_in_air(self, in_air: bool | None) -> None:
         """Tell the controller whether the vehicle flies (the commander's land detector); None = decide itself
-        (airborne once 0.3 m above the height at :meth:`reset`). Gates the hover-thrust estimator."""
+        (airborne once 0.3 m above the height at :meth:`reset`). While not airborne the velocity integrators stay
+        at zero (PX4 resets them while landed) and the hover-thrust estimator does not learn."""
         self.in_air = in_air
 
     @property
@@ -308,9 +309,11 @@ class MulticopterController:
         a = dt / (dt + 1.0 / (2.0 * math.pi * fc))
         self._acc_lp = self._acc_lp + a * (acc_ned - self._acc_lp)
 
+    def _airborne(self) -> bool:
+        return self._auto_in_air if self.in_air is None else bool(self.in_air)
+
     def _update_hte(self, acc_ned: np.ndarray, R: np.ndarray, dt: float) -> None:
-        in_air = self._auto_in_air if self.in_air is None else self.in_air
-        if not self.p["MPC_USE_HTE"] or not in_air or not hasattr(self, "_thr_sp"):
+        if not self.p["MPC_USE_HTE"] or not self._airborne() or not hasattr(self, "_thr_sp"):
             return
         thrust_up = -float(self._thr_sp[2])
         self.hte.update(float(acc_ned[2]), thrust_up, dt)
@@ -365,7 +368,10 @@ class MulticopterController:
         acc_lim = acc_xy_produced if float(acc_xy @ acc_xy) > float(acc_xy_produced @ acc_xy_produced) else acc_xy
         vel_err[:2] = vel_err[:2] - arw_gain * (acc_xy - acc_lim)
         vel_err = _nan0(vel_err)
-        self._vel_int += vel_err * self._vel_i * dt
+        if self._airborne():
+            self._vel_int += vel_err * self._vel_i * dt
+        else:  # PX4 resets the velocity integrators while landed (no wind-up while spooling up on the ground)
+            self._vel_int[:] = 0.0
         self._thr_sp = thr_sp
         # yaw
         yaw_now = yaw_from_quat(np.asarray(est.q_wxyz, dtype=float))
