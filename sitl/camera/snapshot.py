@@ -27,6 +27,30 @@ def _triple(s: str) -> list[float]:
     return v
 
 
+PALETTE = np.array([[0, 0, 0], [230, 80, 80], [80, 150, 240], [240, 200, 60], [120, 220, 120], [200, 120, 220],
+                    [80, 220, 220], [250, 150, 80]], np.uint8)
+
+
+def panel(f) -> np.ndarray:
+    """(H, 3W, 3) RGB: the frame with the targets' boxes, names, truth heights and top points | depth | mask."""
+    rgb = f.rgb.copy()
+    for lab in f.labels:
+        if lab.height_m is None:
+            continue
+        x0, y0, x1, y1 = (int(round(v)) for v in lab.box_xyxy_px)
+        col = (255, 60, 60) if lab.cls == "wind_turbine" else (60, 160, 255)
+        cv2.rectangle(rgb, (x0, y0), (x1, y1), col, 2)
+        if lab.top_px is not None:
+            cv2.circle(rgb, (int(round(lab.top_px[0])), int(round(lab.top_px[1]))), 5, (255, 255, 0), 2)
+        cv2.putText(rgb, f"{lab.name} {lab.height_m:.2f} m", (x0, max(12, y0 - 6)), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
+                    col, 1, cv2.LINE_AA)
+    d = np.where(np.isfinite(f.depth_m), f.depth_m, 0.0)
+    level = np.where(d > 0, 255.0 * (1.0 - np.clip(np.log(np.maximum(d, 1.0)) / np.log(400.0), 0.0, 1.0)), 0.0)
+    depth = cv2.applyColorMap(level.astype(np.uint8), cv2.COLORMAP_TURBO)[..., ::-1].copy()
+    depth[d == 0] = 0
+    return np.hstack([rgb, depth, PALETTE[f.instance % len(PALETTE)]])
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--world", required=True, help="world name under configs/worlds/ or a YAML path")
     p.add_argument("--camera", default="default", help="camera name under configs/camera/ or a YAML path")
@@ -39,6 +63,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--depth-out", help="16-bit PNG of depth x_c in cm (0 = sky)")
     p.add_argument("--mask-out", help="16-bit PNG of instance ids (0 = none)")
     p.add_argument("--labels-out", help="JSON of the labels")
+    p.add_argument("--panel-out", help="PNG of three panels: targets' boxes, truth heights and top points on the "
+                                       "frame | depth (colour map, log scale) | instance mask")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -70,6 +96,8 @@ def main(args: argparse.Namespace) -> int:
         cv2.imwrite(args.depth_out, d)
     if args.mask_out:
         cv2.imwrite(args.mask_out, f.instance.astype(np.uint16))
+    if args.panel_out:
+        cv2.imwrite(args.panel_out, cv2.cvtColor(panel(f), cv2.COLOR_RGB2BGR))
     if args.labels_out:
         with open(args.labels_out, "w") as fh:
             json.dump(_clean([lab.to_dict() for lab in f.labels]), fh, indent=1)

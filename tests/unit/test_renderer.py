@@ -271,13 +271,16 @@ def test_randomized_worlds_are_valid_reproducible_and_in_range(cam):
 def test_snapshot_command_writes_frame_depth_mask_and_labels(tmp_path, capsys):
     from sitl.cli import main
 
-    out, dep, mask, labs = (tmp_path / n for n in ("f.png", "d.png", "m.png", "l.json"))
+    out, dep, mask, labs, pan = (tmp_path / n for n in ("f.png", "d.png", "m.png", "l.json", "p.png"))
     rc = main(["snapshot", "--world", "paper", "--position", "0,0,-15", "--yaw-deg", "0", "--pitch-deg", "12",
                "--time-s", "1", "--out", str(out), "--depth-out", str(dep), "--mask-out", str(mask),
-               "--labels-out", str(labs)])
+               "--labels-out", str(labs), "--panel-out", str(pan)])
     assert rc == 0 and "wt1 (wind_turbine)" in capsys.readouterr().out
     img = cv2.imread(str(out))
     assert img.shape == (480, 640, 3)
+    pimg = cv2.imread(str(pan))
+    changed = np.any(pimg[:, :640] != img, axis=2).mean()  # boxes and text drawn on the frame, nothing else
+    assert pimg.shape == (480, 1920, 3) and 0.001 < changed < 0.05
     m = cv2.imread(str(mask), cv2.IMREAD_UNCHANGED)
     d = cv2.imread(str(dep), cv2.IMREAD_UNCHANGED)
     assert m.dtype == np.uint16 and set(np.unique(m)) >= {0, 1, 2}
