@@ -65,6 +65,7 @@ class Estimator:
     def reset(self) -> None:
         """Forget everything; the next frame re-initialises attitude (accel + mag) and position (GPS)."""
         self.q = np.array([1.0, 0.0, 0.0, 0.0])
+        self._R = np.eye(3)  # quat_to_dcm(q) as of the end of the last update
         self.gyro_bias = np.zeros(3)
         self.pos_ned_m = np.zeros(3)
         self.vel_ned_mps = np.zeros(3)
@@ -122,7 +123,7 @@ class Estimator:
         imu_ok = _finite(frame.imu.accel_frd_mps2, 3, 400.0) and _finite(frame.imu.gyro_frd_radps, 3, 50.0)
         if not imu_ok:
             self.faults["imu"] += 1
-        R = quat_to_dcm(self.q)
+        R = self._R
         if self._t_s is None:
             if imu_ok:
                 self._init_attitude(frame)
@@ -141,7 +142,6 @@ class Estimator:
             self.vel_ned_mps = v_old + self._acc_ned_prev * dt
             self.pos_ned_m = self.pos_ned_m + 0.5 * (v_old + self.vel_ned_mps) * dt
             self._win_dv += (self._acc_ned_prev - self._g_ned) * dt
-            R = quat_to_dcm(self.q)
 
         # -- corrections ---------------------------------------------------------------------------------------
         if frame.baro is not None:
@@ -161,7 +161,7 @@ class Estimator:
                 self._mag_update(frame.mag.field_frd_gauss, t_s)
             else:
                 self.faults["mag"] += 1
-        R = quat_to_dcm(self.q)
+        R = self._R = quat_to_dcm(self.q)
 
         if imu_ok:
             self._gyro_prev = np.array(frame.imu.gyro_frd_radps, dtype=float)
