@@ -5,7 +5,9 @@
 Prints one table (milliseconds for the planner, microseconds for the controllers): wall-clock p50, p99 and max
 over the runs, and the same calls' thread CPU time p50 and p99 (CPU time leaves out the time other processes held
 the core, so on a shared machine it is the figure closest to an idle machine's wall time). Inputs: 16 random 10-segment paths (segments of 2-8 m) with the segment times the planner's timing law chose
-(default config), velocity and acceleration bounds at the sample points as configured; the controller steps along the sampled S-curve reference
+(default config), velocity and acceleration bounds at the sample points as configured (inactive there, as the
+timing law intends), and the same with the horizontal acceleration limit at 95 % of each unbounded plan's peak
+(bounds active); the controller steps along the sampled S-curve reference
 with a perturbed state. The machine's load shows in p99/max: run it on an idle machine for figures to quote.
 """
 
@@ -16,6 +18,7 @@ import gc
 import os
 import platform
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -23,7 +26,8 @@ from companion.control.config import load_control_config
 from companion.control.geometric import GeometricController
 from companion.control.hover_thrust import make_hover_thrust_estimator
 from companion.control.pid import HoverPid
-from companion.planning.planner import plan_trajectory
+from companion.planning.planner import plan_trajectory, segment_peaks
+from companion.planning.faults import PlanningError
 from companion.planning.qp import solve_min_accel
 from companion.planning.reference import sample
 
@@ -64,11 +68,42 @@ def main() -> None:
     rows = []
     gc.disable()
     try:
-        for name, bounds in (("QP 10 segments, bounds (OSQP)", params.bounds), ("QP 10 segments, no bounds", None)):
-            for i in range(20):  # warm-up
-                solve_min_accel(*cases[i % 16], bounds=bounds, osqp=params.osqp)
-            t = _time(lambda i: solve_min_accel(*cases[i % 16], bounds=bounds, osqp=params.osqp), args.runs)
-            rows.append((name, "ms", _stats(t, 1e3), "p99 <= 2 ms"))
+        # a case where bounds act: horizontal acceleration limit just under the unbounded plan's peak (the first of
+        # 95, 97, 99 % that both variants solve with these segment times; cases with none are left out)
+        tight = []
+        for pts, times in cases:
+            peak = segment_peaks(solve_min_accel(pts, times, osqp=params.osqp))[2].max()
+            for f in (0.95, 0.97, 0.99):
+                b = replace(params.bounds, a_max_xy_mps2=f * float(peak))
+                try:
+                    solve_min_accel(pts, times, bounds=b, osqp=params.osqp)
+                    solve_min_accel(pts, times, bounds=b, osqp=params.osqp, lazy_bounds=False)
+                    tight.append((pts, times, b))
+                    break
+                except PlanningError:
+                    continue
+        variants = (
+            ("QP 10 segments, bounds, lazy rows (default)", lambda i: dict(bounds=params.bounds)),
+            ("QP 10 segments, bounds, all rows at once", lambda i: dict(bounds=params.bounds, lazy_bounds=False)),
+            ("QP 10 segments, bounds active, lazy rows", None),
+            ("QP 10 segments, bounds active, all rows", None),
+            ("QP 10 segments, no bounds", lambda i: dict(bounds=None)),
+        )
+        for name, kw in variants:
+            if kw is None:  # the bounds-active cases
+                lazy = "lazy" in name
+
+                def run(i, lazy=lazy):
+                    pts, times, b = tight[i % len(tight)]
+                    solve_min_accel(pts, times, bounds=b, osqp=params.osqp, lazy_bounds=lazy)
+
+                name = f"{name} ({len(tight)} cases)"
+            else:
+                def run(i, kw=kw):
+                    solve_min_accel(*cases[i % 16], osqp=params.osqp, **kw(i))
+
+            _time(run, 20)  # warm-up
+            rows.append((name, "ms", _stats(_time(run, args.runs), 1e3), "p99 <= 2 ms"))
         t = _time(lambda i: plan_trajectory(cases[i % 16][0], params), max(args.runs // 5, 20))
         rows.append(("plan_trajectory 10 segments (timing law + QP)", "ms", _stats(t, 1e3), "-"))
 
@@ -104,10 +139,10 @@ def main() -> None:
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"# control_speed: python {platform.python_version()}, {os.cpu_count()} CPUs, load average {load:.2f}")
-    print(f"{'what':<48} {'unit':>4} {'wall p50':>9} {'wall p99':>9} {'wall max':>9} {'cpu p50':>9} {'cpu p99':>9}"
+    print(f"{'what':<58} {'unit':>4} {'wall p50':>9} {'wall p99':>9} {'wall max':>9} {'cpu p50':>9} {'cpu p99':>9}"
           "  goal")
     for name, unit, (p50, p99, mx, c50, c99), goal in rows:
-        print(f"{name:<48} {unit:>4} {p50:9.3f} {p99:9.3f} {mx:9.3f} {c50:9.3f} {c99:9.3f}  {goal}")
+        print(f"{name:<58} {unit:>4} {p50:9.3f} {p99:9.3f} {mx:9.3f} {c50:9.3f} {c99:9.3f}  {goal}")
 
 
 if __name__ == "__main__":

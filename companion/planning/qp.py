@@ -17,6 +17,11 @@ circle of the limit (``xy_directions`` directions, ``2*xy_directions`` sides), v
 its bounds are enforced exactly at both segment ends; velocity is quadratic, so it is sampled at
 ``samples_per_segment`` evenly spaced points.
 
+Bound rows are added lazily by default (``lazy_bounds``; constraint generation): solve with the rows violated so far,
+check every row, add the violated ones, repeat. The result is the same optimum as with all rows (the relaxed
+problem's feasible set contains the full one, and its optimum satisfies every row), found with one unbounded solve
+in the common case where the timing law left the bounds inactive. After ``MAX_LAZY_ROUNDS`` it solves with all rows.
+
 Numerics: the solver sees coefficients of the normalised time ``s = (t - t_k)/T_k`` and positions relative to the start
 divided by a length scale; results are returned in eq. (14)'s physical form.
 """
@@ -36,6 +41,7 @@ from companion.planning.faults import PlanFault, PlanningError
 from companion.planning.reference import Trajectory
 
 INF = float("inf")
+MAX_LAZY_ROUNDS = 4
 
 
 @dataclass(frozen=True)
@@ -101,11 +107,13 @@ def solve_min_accel(
     continuity: int = 1,
     t0_s: float = 0.0,
     osqp: OsqpSettings | None = None,
+    lazy_bounds: bool = True,
 ) -> Trajectory:
     """Solve eqs. (13)-(17) for piecewise cubics through ``points_ned_m`` ``(N+1, 3)`` with durations ``times_s``.
 
-    ``v_start/v_goal``: boundary velocities (default zero), world NED m/s. Raises :class:`PlanningError` with a
-    :class:`PlanFault` (bad input, zero duration, infeasible bounds, solver failure).
+    ``v_start/v_goal``: boundary velocities (default zero), world NED m/s. ``lazy_bounds``: add bound rows as they
+    are violated (module doc; same optimum). Raises :class:`PlanningError` with a :class:`PlanFault` (bad input,
+    zero duration, infeasible bounds, solver failure).
     """
     points = np.asarray(points_ned_m, dtype=float)
     times = np.atleast_1d(np.asarray(times_s, dtype=float))
@@ -137,24 +145,47 @@ def solve_min_accel(
     A, b = _equalities(p, times, vs, vg, continuity, n)
     G, h = (None, None) if bounds is None else _inequalities(times, bounds, n, scale_m)
 
-    problem = Problem(P, q, G, h, A, b)
     kwargs = dict(eps_abs=opts.eps_abs, eps_rel=opts.eps_rel, max_iter=opts.max_iter, polish=opts.polish)
     kwargs.update(opts.extra)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        sol = solve_problem(problem, solver="osqp", **kwargs)
-    status = str(sol.extras.get("info").status) if sol.extras.get("info") is not None else "unknown"
-    if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
-        if "infeasible" in status.lower():
-            raise PlanningError(PlanFault.INFEASIBLE, f"bounds cannot be met with these segment times (OSQP: {status})")
-        raise PlanningError(PlanFault.SOLVER_FAILED, f"OSQP status {status}")
+    if G is None or not lazy_bounds:
+        x = _solve(P, q, G, h, A, b, kwargs)
+    else:
+        tol = 1e-6 * np.maximum(1.0, np.abs(h))
+        active = np.zeros(h.shape[0], dtype=bool)
+        G_rows = None
+        for _ in range(MAX_LAZY_ROUNDS):
+            if active.any():
+                G_rows = G.tocsr() if G_rows is None else G_rows
+                x = _solve(P, q, G_rows[active].tocsc(), h[active], A, b, kwargs)
+            else:
+                x = _solve(P, q, None, None, A, b, kwargs)
+            new = ((G @ x - h) > tol) & ~active  # rows already in the QP hold to the solver's tolerance
+            if not new.any():
+                break
+            active |= new
+        else:
+            x = _solve(P, q, G, h, A, b, kwargs)
 
-    ct = sol.x.reshape(n, 3, 4).transpose(0, 2, 1)  # (N, 4, 3): normalised coefficients
+    ct = x.reshape(n, 3, 4).transpose(0, 2, 1)  # (N, 4, 3): normalised coefficients
     powers = times[:, None] ** np.arange(4)[None, :]  # T^i
     coeffs = ct * scale_m / powers[:, :, None]
     coeffs[:, 0, :] += origin
     t_knots = t0_s + np.concatenate([[0.0], np.cumsum(times)])
     return Trajectory(t_knots_s=t_knots, coeffs=coeffs)
+
+
+def _solve(P, q, G, h, A, b, kwargs) -> np.ndarray:
+    """One qpsolvers/OSQP solve; a typed error unless a finite solution comes back."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sol = solve_problem(Problem(P, q, G, h, A, b), solver="osqp", **kwargs)
+    info = sol.extras.get("info")
+    status = str(info.status) if info is not None else "unknown"
+    if not sol.found or sol.x is None or not np.all(np.isfinite(sol.x)):
+        if "infeasible" in status.lower():
+            raise PlanningError(PlanFault.INFEASIBLE, f"bounds cannot be met with these segment times (OSQP: {status})")
+        raise PlanningError(PlanFault.SOLVER_FAILED, f"OSQP status {status}")
+    return sol.x
 
 
 def _check_bounds(b: Bounds) -> None:

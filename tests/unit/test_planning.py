@@ -107,6 +107,9 @@ def test_bounds_are_respected_and_change_the_plan():
         np.testing.assert_allclose(cubic_eval(traj.coeffs[k - 1], times[k - 1], 1), cubic_eval(traj.coeffs[k], 0.0, 1),
                                    atol=1e-4)
     np.testing.assert_allclose(cubic_eval(traj.coeffs[0], 0.0, 1), 0.0, atol=1e-5)
+    # lazy bound rows (default) and all rows at once give the same optimum
+    full = solve_min_accel(pts, times, bounds=b, lazy_bounds=False)
+    np.testing.assert_allclose(traj.coeffs, full.coeffs, atol=1e-5)
 
 
 def test_infeasible_bounds_raise_a_typed_error():
