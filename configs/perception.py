@@ -103,6 +103,14 @@ class EkfConfig(_Strict):
     max_dt_s: float = Field(gt=0.0, le=10.0)
     max_gap_s: float = Field(gt=0.0, le=3600.0)
     reset_after_gated: int = Field(ge=1, le=10000)
+    parallax_min_mps: float = Field(ge=0.0, le=10.0)
+    parallax_full_mps: float = Field(gt=0.0, le=20.0)
+
+    @model_validator(mode="after")
+    def _check(self) -> "EkfConfig":
+        if self.parallax_full_mps <= self.parallax_min_mps:
+            raise ValueError("parallax_full_mps must exceed parallax_min_mps")
+        return self
 
 
 class ServoConfig(_Strict):

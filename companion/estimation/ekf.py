@@ -7,6 +7,16 @@ Discretised exactly for ``omega`` and ``v_c`` constant over ``dt``: ``x' = F x +
 ``F = exp(-Omega dt)`` (Rodrigues) and ``B = -int_0^dt exp(-Omega s) ds``.
 Measurement, eq. (4): ``z = (u, v) = (cx + f y/x, cy + f z/x)`` (px). Jacobians are analytic.
 Initialised from depth-from-height along the pixel ray; Mahalanobis gating of outliers; world-frame output.
+
+Parallax gate. Depth along the pixel ray is observable only through parallax: motion across the line of sight.
+Flying at the target head-on (the mission's approach) a plain EKF still moves the depth at every update, driven
+by noise (the lateral error of the estimate tilts the linearised eq. 4; the GPS velocity noise enters the
+Jacobian), and drifts: measured +10..+20 m over a 15 s head-on approach from 50 m with 1 px, 0.03 m/s noise.
+Before each update the correlation between the along-ray component and the cross-ray components of ``P`` is
+scaled by ``w = clip((|v_perp| - parallax_min_mps) / (parallax_full_mps - parallax_min_mps), 0, 1)``, with
+``v_perp`` the camera velocity across the estimated ray. Since ``H`` is blind along the ray (``H x = 0``), with
+``w = 0`` the update leaves the depth alone; with ``w = 1`` it is the plain EKF. Scaling the cross-covariance
+keeps ``P`` positive semi-definite (a convex combination of ``P`` and its block-diagonal part).
 """
 
 from __future__ import annotations
@@ -96,6 +106,8 @@ class TargetEKF:
         self.initialised = False
         self.n_gated = 0
         self.last_reason = "not_initialised"
+        self._v_c = np.zeros(3)
+        self.parallax_weight = 0.0
 
     # ------------------------------------------------------------------ state
     @property
@@ -167,6 +179,7 @@ class TargetEKF:
             self.reset("reset_gap")
             return EkfStatus(False, False, True, math.nan, "reset_gap")
         v_c = R.T @ v_ned
+        self._v_c = v_c
         n = max(1, int(math.ceil(dt_s / c.max_dt_s)))
         h = dt_s / n
         F, B = process_matrices(w, h)
@@ -206,6 +219,7 @@ class TargetEKF:
                 return EkfStatus(False, True, True, d2, "reset_gated")
             return EkfStatus(False, True, False, d2, "gated")
         self.n_gated = 0
+        self._parallax_gate()
         try:
             kf.update(z.reshape(2, 1), measurement_jacobian, measurement_model, args=(cam,), hx_args=(cam,))
         except (np.linalg.LinAlgError, ValueError, ZeroDivisionError):
@@ -213,6 +227,26 @@ class TargetEKF:
             return EkfStatus(False, False, True, d2, "reset_singular")
         st = self._check("ok")
         return EkfStatus(not st.reset, False, st.reset, d2, st.reason)
+
+    def _parallax_gate(self) -> None:
+        """Scale the along-ray / cross-ray correlation of ``P`` by the parallax weight (module docstring)."""
+        c, kf = self.cfg, self.kf
+        x = kf.x.reshape(3)
+        r = x / np.linalg.norm(x)
+        v_perp = float(np.linalg.norm(self._v_c - (self._v_c @ r) * r))
+        span = max(c.parallax_full_mps - c.parallax_min_mps, 1e-9)
+        w = min(1.0, max(0.0, (v_perp - c.parallax_min_mps) / span))
+        self.parallax_weight = w
+        if w >= 1.0:
+            return
+        a = np.array([0.0, 0.0, 1.0]) if abs(r[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        e1 = np.cross(r, a)
+        e1 /= np.linalg.norm(e1)
+        T = np.column_stack([r, e1, np.cross(r, e1)])  # ray-aligned orthonormal basis
+        Pr = T.T @ kf.P @ T
+        Pr[0, 1:] *= w
+        Pr[1:, 0] *= w
+        kf.P = T @ Pr @ T.T
 
     def step(self, dt_s: float, omega_frd_radps: np.ndarray, v_ned_mps: np.ndarray, R_body_to_ned: np.ndarray,
              uv_px: np.ndarray | None) -> EkfStatus:

@@ -8,7 +8,7 @@ edges:                       # masked Canny (paper III.C, III.D)
                              #   mostly-sky crops: only the edges against the sky survive)
   auto_sigma: 0.33
   min_high_threshold: 20.0   # floor of the median-derived high threshold (flat crops give no edges)
-  max_points: 120            # LK seeds: edge points thinned on a grid to at most this many
+  max_points: 100            # LK seeds: edge points thinned on a grid to at most this many
   grid_px: 4                 # thinning cell size
   top_tolerance_px: 2.0      # "uppermost" = within this many rows of the top edge point
 
@@ -35,9 +35,9 @@ blades:                      # eq. (8) fit
   n_blades: 3
 
 tracker:                     # pyramidal LK + 8-state constant-velocity Kalman (paper III.D)
-  win_px: 13
+  win_px: 11
   max_level: 2
-  max_iter: 20
+  max_iter: 10
   eps: 0.03
   fb_max_px: 1.0             # forward-backward error gate
   min_points: 8              # fewer surviving points -> ask the detector for a re-seed
@@ -59,9 +59,11 @@ ekf:                         # eq. (12) process, eq. (4) measurement
   gate_chi2: 13.8            # Mahalanobis^2 gate (chi2, 2 dof, p = 0.001)
   min_depth_m: 0.5           # state with x_c below this (behind or at the camera) resets the filter
   max_depth_m: 5000.0
-  max_dt_s: 0.5              # a predict step longer than this is split into sub-steps
+  max_dt_s: 0.5              # a predict longer than this is split into sub-steps (Q per sub-step)
   max_gap_s: 5.0             # a gap longer than this resets the filter (the caller re-initialises); dt < 0 is ignored
   reset_after_gated: 10      # this many consecutive gated measurements reset the filter (the target changed)
+  parallax_min_mps: 0.15     # parallax gate: camera speed across the ray below which updates leave the depth alone
+  parallax_full_mps: 0.4     #   ... and above which the update is the plain EKF (linear in between)
 
 servo:                       # lambda, eqs. (9)-(10), and the servo step, eq. (11)
   lambda_m_steps: 3          # m: consecutive non-zero altitude steps with a steady lambda

@@ -157,3 +157,42 @@ def test_initialisation_covariance_along_ray():
     w, V = np.linalg.eigh(ekf.P_c)
     assert abs(V[:, -1] @ ray / np.linalg.norm(ray)) > 0.999
     assert math.sqrt(w[-1]) == pytest.approx(CFG.depth_sigma_rel * 80.0 * np.linalg.norm(ray), rel=0.01)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_head_on_approach_does_not_drift_in_depth(seed):
+    """Flying straight at the point (no parallax) the depth is unobservable: the estimate keeps the initial depth
+    error (5 m here) instead of drifting with the noise (a plain EKF: +10..+20 m), and says it is uncertain."""
+    rng = np.random.default_rng(seed)
+    target = np.array([50.0, 0.0, -20.0])
+    pos = np.array([0.0, 0.0, -20.0])
+    v = np.array([2.5, 0.0, 0.0])
+    ekf = TargetEKF(CAM, CFG.model_copy(update={"pixel_sigma_px": 1.0}))
+    ekf.initialise(CAM.project(camera_from_world(target, pos, np.eye(3)))[0], 55.0)
+    for _ in range(187):
+        pos = pos + v / 12.5
+        x_true = camera_from_world(target, pos, np.eye(3))
+        uv = CAM.project(x_true)[0] + rng.normal(0, 1.0, 2)
+        st = ekf.step(1 / 12.5, rng.normal(0, 5e-4, 3), v + rng.normal(0, 0.03, 3), np.eye(3), uv)
+        assert not st.reset
+    assert ekf.parallax_weight == 0.0
+    assert ekf.x_c_m[0] - x_true[0] == pytest.approx(5.0, abs=0.3)
+    assert math.sqrt(ekf.P_c[0, 0]) > 5.0  # honest: still about as uncertain as at the start
+    assert abs(ekf.x_c_m[1]) < 0.1 and abs(ekf.x_c_m[2]) < 0.1  # the bearing is still tracked
+
+
+def test_parallax_gate_weight_and_psd():
+    ekf = TargetEKF(CAM, CFG)
+    ekf.initialise([400.0, 300.0], 40.0)
+    ray = CAM.ray(np.array([400.0, 300.0]))
+    r = ray / np.linalg.norm(ray)
+    perp = np.cross(r, [0.0, 0.0, 1.0])
+    perp /= np.linalg.norm(perp)
+    mid = 0.5 * (CFG.parallax_min_mps + CFG.parallax_full_mps)
+    for speed, w in ((0.0, 0.0), (mid, 0.5), (CFG.parallax_full_mps + 1.0, 1.0)):
+        ekf._v_c = 3.0 * r + speed * perp  # along-ray speed gives no parallax
+        P0 = ekf.kf.P.copy()
+        ekf._parallax_gate()
+        assert ekf.parallax_weight == pytest.approx(w)
+        assert np.all(np.linalg.eigvalsh(ekf.kf.P) > 0)
+        assert r @ ekf.kf.P @ r == pytest.approx(r @ P0 @ r)  # the depth variance itself is kept
