@@ -52,7 +52,15 @@ class TrainCfg(_Strict):
     cls_gain: float = Field(0.5, ge=0.0)
     dfl_gain: float = Field(1.5, ge=0.0)
     topk: int = Field(10, ge=1, le=64)
+    crop: tuple[int, int] | None = Field(None, description="train on random (w, h) windows of the input; None = full")
+    full_size_epochs: int = Field(0, ge=0, le=100, description="last epochs on the full input (batch / 4)")
     augment: AugmentCfg
+
+    @model_validator(mode="after")
+    def _crop(self) -> "TrainCfg":
+        if self.crop is not None and (self.crop[0] % 32 or self.crop[1] % 32 or min(self.crop) < 64):
+            raise ValueError("crop sides must be multiples of 32, at least 64")
+        return self
 
 
 class DatasetCfg(_Strict):

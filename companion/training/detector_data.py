@@ -85,6 +85,30 @@ def augment(img: np.ndarray, cls: np.ndarray, xyxy: np.ndarray, rng: np.random.G
     return img, cls, b
 
 
+def random_crop(img: np.ndarray, cls: np.ndarray, xyxy: np.ndarray, cw: int, ch: int, rng: np.random.Generator,
+                p_object: float = 0.7) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A (ch, cw) window of ``img``, placed on a random object's centre with probability ``p_object``.
+    Boxes are clipped to the window; a box keeping under 35 % of its area or under 2 px a side is dropped.
+    (Training on windows keeps the objects' pixel scale at a quarter of the compute.)"""
+    h, w = img.shape[:2]
+    if len(xyxy) and rng.random() < p_object:
+        b = xyxy[int(rng.integers(0, len(xyxy)))]
+        cx, cy = (b[0] + b[2]) / 2 + rng.uniform(-0.3, 0.3) * cw, (b[1] + b[3]) / 2 + rng.uniform(-0.3, 0.3) * ch
+        x0, y0 = int(np.clip(cx - cw / 2, 0, w - cw)), int(np.clip(cy - ch / 2, 0, h - ch))
+    else:
+        x0, y0 = int(rng.integers(0, w - cw + 1)), int(rng.integers(0, h - ch + 1))
+    out = img[y0 : y0 + ch, x0 : x0 + cw]
+    if not len(xyxy):
+        return np.ascontiguousarray(out), cls, xyxy
+    bb = xyxy - np.array([x0, y0, x0, y0], dtype=np.float64)
+    area0 = (bb[:, 2] - bb[:, 0]) * (bb[:, 3] - bb[:, 1])
+    bb[:, [0, 2]] = bb[:, [0, 2]].clip(0, cw)
+    bb[:, [1, 3]] = bb[:, [1, 3]].clip(0, ch)
+    area1 = (bb[:, 2] - bb[:, 0]) * (bb[:, 3] - bb[:, 1])
+    keep = (area1 > 0.35 * area0) & (bb[:, 2] - bb[:, 0] >= 2) & (bb[:, 3] - bb[:, 1] >= 2)
+    return np.ascontiguousarray(out), cls[keep], bb[keep]
+
+
 def collate(batch: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """-> images (B, 3, H, W) float [0, 1], gt_cls (B, M) long, gt_boxes (B, M, 4), gt_mask (B, M) bool."""
     B = len(batch)

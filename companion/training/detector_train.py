@@ -20,7 +20,7 @@ from tqdm import tqdm
 from companion.perception.detector.infer import Detector, save_weights
 from companion.perception.detector.loss import DetectionLoss, LossGains
 from companion.perception.detector.model import ModelSpec, YoloDetector, count_params
-from companion.training.detector_data import augment, collate, load_split
+from companion.training.detector_data import augment, collate, load_split, random_crop
 
 
 def spec_from_config(cfg, nc: int) -> ModelSpec:
@@ -102,7 +102,7 @@ def train_detector(
         va_imgs, va_labels = None, None
     log(f"loaded {len(tr_imgs)} train / {0 if va_imgs is None else len(va_imgs)} val images in {time.time() - t_load:.1f} s")
     spec = spec_from_config(cfg, len(classes))
-    model = YoloDetector(spec).to(dev)
+    model = YoloDetector(spec).to(dev).to(memory_format=torch.channels_last)
     log(f"model: {count_params(model)} parameters, input {in_w}x{in_h}, classes {classes}")
     decay, no_decay = [], []
     for n_, p in model.named_parameters():
@@ -132,20 +132,26 @@ def train_detector(
     for epoch in range(start_epoch, epochs):
         rng = np.random.default_rng([seed, epoch])
         perm = rng.permutation(n)
+        crop = tc.crop is not None and epoch < epochs - tc.full_size_epochs
+        bs = batch if crop or tc.crop is None else max(1, batch // 4)
+        steps = steps_per_epoch if crop or tc.crop is None else max(1, n // 4 // bs)  # a quarter of the images: same cost as a window epoch
+        cw, ch = (tc.crop if crop else (in_w, in_h))
         model.train()
         run = {"loss": 0.0, "box": 0.0, "cls": 0.0, "dfl": 0.0}
-        bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{epochs}", file=sys.stderr, mininterval=5.0, leave=False)
+        bar = tqdm(range(steps), desc=f"epoch {epoch + 1}/{epochs} {cw}x{ch}", file=sys.stderr, mininterval=5.0, leave=False)
         for it in bar:
-            step = epoch * steps_per_epoch + it
+            step = epoch * steps_per_epoch + int(it * steps_per_epoch / steps)
             lr = tc.lr * (step + 1) / max(1, warm) if step < warm else tc.lr * 0.5 * (1 + math.cos(math.pi * (step - warm) / max(1, total - warm)))
             lr = max(lr, tc.lr * 0.01)
             for g in opt.param_groups:
                 g["lr"] = lr
-            idx = perm[it * batch : (it + 1) * batch]
+            idx = perm[it * bs : (it + 1) * bs]
             samples = [augment(tr_imgs[i], tr_labels[i][0], tr_labels[i][1], rng, tc.augment) for i in idx]
+            if crop:
+                samples = [random_crop(im, c, b, cw, ch, rng) for im, c, b in samples]
             x, gc, gb, gm = (t.to(dev) for t in collate(samples))
-            raw = model(x)
-            loss, parts = crit(raw, gc, gb, gm, in_h, in_w)
+            raw = model(x.contiguous(memory_format=torch.channels_last))
+            loss, parts = crit(raw, gc, gb, gm, ch, cw)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
@@ -156,7 +162,7 @@ def train_detector(
                 run[k] += v
             bar.set_postfix(loss=f"{run['loss'] / (it + 1):.3f}", lr=f"{lr:.2e}")
         bar.close()
-        rec = {k: v / steps_per_epoch for k, v in run.items()} | {"epoch": epoch + 1, "wall_s": round(time.time() - t0, 1)}
+        rec = {k: v / steps for k, v in run.items()} | {"epoch": epoch + 1, "wall_s": round(time.time() - t0, 1)}
         do_val = va_imgs is not None and ((epoch + 1) % tc.val_every == 0 or epoch + 1 == epochs)
         if do_val:
             _, ov = evaluate_model(ema.ema, classes, va_imgs, va_labels, (in_w, in_h), cfg.inference.conf_thres)
