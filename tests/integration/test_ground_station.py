@@ -54,6 +54,25 @@ def gather(m, types: list[str], duration_s: float = 1.0) -> list:
     return out
 
 
+def wait_msg(m, mtype: str, pred, timeout_s: float, setpoint: tuple[float, float, float] | None = None,
+             send=None):
+    """Wait for a message; meanwhile stream a position setpoint (or call ``send()``) at 20 Hz wall."""
+    if setpoint is not None:
+        def send() -> None:
+            m.mav.set_position_target_local_ned_send(0, m.target_system, 1, 1, 2552, *setpoint,
+                                                     0, 0, 0, 0, 0, 0, 0, 0)
+    t0 = time.monotonic()
+    next_sp = 0.0
+    while time.monotonic() - t0 < timeout_s:
+        if send is not None and time.monotonic() >= next_sp:
+            next_sp = time.monotonic() + 0.05
+            send()
+        msg = m.recv_match(type=mtype, blocking=True, timeout=0.02)
+        if msg is not None and pred(msg):
+            return msg
+    return None
+
+
 def command(m, cmd: int, *params: float, confirmation: int = 0):
     p = list(params) + [0.0] * (7 - len(params))
     m.mav.command_long_send(m.target_system, 1, cmd, confirmation, *p)
@@ -149,12 +168,12 @@ def test_mode_changes_show_in_heartbeat(gcs):
     assert recv(gcs, "STATUSTEXT", lambda s: "Offboard" in s.text) is not None
     hb = recv(gcs, "HEARTBEAT", lambda h: h.get_srcComponent() == 1)
     assert hb.custom_mode == 50593792
-    # with a stream running the switch is accepted
-    for _ in range(5):
-        gcs.mav.set_position_target_local_ned_send(0, 1, 1, 1, 2552, 0, 0, -2, 0, 0, 0, 0, 0, 0, 0, 0)
-        time.sleep(0.05)
-    ack = command(gcs, 176, 1, 6, 0)
-    assert ack.result == 0 and heartbeat_mode(gcs, 393216) is not None
+    # with a stream running the switch is accepted (the stream goes on until the heartbeat shows it)
+    sp = (0.0, 0.0, -2.0)
+    wait_msg(gcs, "HEARTBEAT", lambda h: False, 0.3, setpoint=sp)
+    gcs.mav.command_long_send(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0)
+    assert wait_msg(gcs, "COMMAND_ACK", lambda a: a.command == 176, 3.0, setpoint=sp).result == 0
+    assert wait_msg(gcs, "HEARTBEAT", lambda h: h.custom_mode == 393216, 3.0, setpoint=sp) is not None
     # stream stops -> COM_OF_LOSS_T later a failsafe (disarmed: back to hold)
     assert heartbeat_mode(gcs, 50593792, timeout_s=5.0) is not None
     command(gcs, 176, 1, 4, 3)
@@ -231,11 +250,14 @@ def test_ping_echo(gcs):
 def test_global_int_setpoints_are_proof_of_life(gcs):
     world = yaml.safe_load((REPO / "configs/worlds/empty.yaml").read_text())["home"]
     lat, lon = round(world["lat_deg"] * 1e7), round(world["lon_deg"] * 1e7)
-    for _ in range(5):
+
+    def send() -> None:
         gcs.mav.set_position_target_global_int_send(0, 1, 1, 6, 2552, lat, lon, 3.0, 0, 0, 0, 0, 0, 0, 0, 0)
-        time.sleep(0.05)
-    ack = command(gcs, 176, 1, 6, 0)
-    assert ack.result == 0 and heartbeat_mode(gcs, 393216) is not None
+
+    wait_msg(gcs, "HEARTBEAT", lambda h: False, 0.3, send=send)
+    gcs.mav.command_long_send(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0)
+    assert wait_msg(gcs, "COMMAND_ACK", lambda a: a.command == 176, 3.0, send=send).result == 0
+    assert wait_msg(gcs, "HEARTBEAT", lambda h: h.custom_mode == 393216, 3.0, send=send) is not None
     assert command(gcs, 176, 1, 4, 3).result == 0
 
 
@@ -310,21 +332,6 @@ def test_sigterm_exits_within_2_s(sitl_factory):
     assert took < 2.0
     log = s.log()
     assert "signal 15" in log and "stopped at t=" in log
-
-
-def wait_msg(m, mtype: str, pred, timeout_s: float, setpoint: tuple[float, float, float] | None = None):
-    """Wait for a message; meanwhile stream a position setpoint at 20 Hz (wall) if one is given."""
-    t0 = time.monotonic()
-    next_sp = 0.0
-    while time.monotonic() - t0 < timeout_s:
-        if setpoint is not None and time.monotonic() >= next_sp:
-            next_sp = time.monotonic() + 0.05
-            m.mav.set_position_target_local_ned_send(0, m.target_system, 1, 1, 2552, *setpoint,
-                                                     0, 0, 0, 0, 0, 0, 0, 0)
-        msg = m.recv_match(type=mtype, blocking=True, timeout=0.02)
-        if msg is not None and pred(msg):
-            return msg
-    return None
 
 
 def test_offboard_loss_in_flight_lands_per_com_obl_rc_act(sitl_factory):
