@@ -73,8 +73,10 @@ def wait_new_sample(v: Vehicle, last_stamp: float, timeout_s: float = 5.0):
 
 
 def fly(v: Vehicle, ctrl, reference, duration_s: float, yaw_rad: float = 0.0) -> Flown:
-    """Step ``ctrl`` on every position sample for ``duration_s`` of autopilot time; ``reference(t_rel)`` gives
-    ``(Reference | None, pos_sp)``; returns the telemetry-scored errors."""
+    """Step ``ctrl`` on every position sample for ``duration_s`` of autopilot time and send its output.
+
+    ``reference(ctrl, state, t_rel, dt, f_z, yaw)`` steps the controller and returns ``(desired position, output)``;
+    the result holds the telemetry-scored errors. Bounded in wall time (3x the duration + 10 s)."""
     s = wait_new_sample(v, math.nan)
     t0 = s.pos_stamp_s
     last = t0
@@ -97,6 +99,8 @@ def fly(v: Vehicle, ctrl, reference, duration_s: float, yaw_rad: float = 0.0) ->
         errs.append(float(np.linalg.norm(s.pos_ned_m - ref_pos)))
         ps.append(np.array(s.pos_ned_m))
         rs.append(ref_pos)
+    if not ts or ts[-1] < duration_s - 0.1:
+        raise TimeoutError(f"flew {ts[-1] if ts else 0.0:.1f} of {duration_s:.1f} s before the wall-clock bound")
     return Flown(np.array(ts), np.array(errs), np.array(ps), np.array(rs), faults)
 
 

@@ -11,7 +11,7 @@ from companion.control.attitude import G_MPS2, attitude_from_force, limit_specif
 from companion.control.config import ControlConfigFile, load_control_config
 from companion.control.geometric import GeometricController, tnb_feedback
 from companion.control.hover_thrust import HoverThrustEstimator, make_hover_thrust_estimator, specific_force_z_frd
-from companion.control.rotation import dcm_to_quat, euler_zyx_from_dcm, quat_to_dcm
+from companion.control.rotation import euler_zyx_from_dcm, quat_to_dcm
 from companion.control.types import ControlFlags, OutputMode
 from companion.planning.planner import plan_trajectory
 from companion.planning.reference import Reference, frenet_frame, sample

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest
 
-from companion.control.attitude import G_MPS2
 from companion.control.config import load_control_config
 from companion.control.hover_thrust import make_hover_thrust_estimator
 from companion.control.pid import HoverPid, Pid
