@@ -41,76 +41,89 @@ from sitl.autopilot.types import (
     Setpoint,
     TrajectorySetpoint,
 )
-from sitl.dynamics.rotation import cross3, dcm_to_quat, quat_to_dcm
+from sitl.dynamics.rotation import dcm_to_quat
 
 ONE_G = 9.80665
 
 
-def _nan0(v: np.ndarray) -> np.ndarray:
-    """NaN -> 0 (cheaper than ``np.nan_to_num`` on small arrays)."""
-    return np.where(np.isnan(v), 0.0, v)
+NAN = float("nan")
 
 
-def _finite3(v: np.ndarray | None) -> np.ndarray:
-    """A 3-vector as float array; None -> all NaN; +-inf -> NaN (unset)."""
+def _f3(v: np.ndarray | None) -> list[float]:
+    """A setpoint 3-vector as floats; None, wrong shape or +-inf -> NaN (unset)."""
     if v is None:
-        return np.full(3, np.nan)
-    a = np.asarray(v, dtype=float).reshape(-1)
-    if a.shape != (3,):
-        return np.full(3, np.nan)
-    return np.where(np.isfinite(a), a, np.nan)
+        return [NAN, NAN, NAN]
+    try:
+        if len(v) != 3:
+            return [NAN, NAN, NAN]
+        out = [float(c) for c in v]
+    except (TypeError, ValueError):
+        return [NAN, NAN, NAN]
+    return [c if math.isfinite(c) else NAN for c in out]
 
 
-def constrain_xy(v0: np.ndarray, v1: np.ndarray, vmax: float) -> np.ndarray:
+def _add_if_not_nan(sp: float, add: float) -> float:
+    """PX4 ``ControlMath::addIfNotNan``: sp + add; sp NaN -> add; add NaN -> sp."""
+    if sp == sp:
+        return sp + add if add == add else sp
+    return add
+
+
+def constrain_xy(v0: tuple[float, float], v1: tuple[float, float], vmax: float) -> tuple[float, float]:
     """PX4 ``ControlMath::constrainXY``: v0 + v1 limited to ``vmax``, keeping v0 (position part) first."""
-    s01 = v0 + v1
-    if math.hypot(s01[0], s01[1]) <= vmax:
-        return s01
+    sx, sy = v0[0] + v1[0], v0[1] + v1[1]
+    if math.hypot(sx, sy) <= vmax:
+        return sx, sy
     n0 = math.hypot(v0[0], v0[1])
     if n0 >= vmax:
-        return v0 / n0 * vmax
+        return v0[0] / n0 * vmax, v0[1] / n0 * vmax
     if math.hypot(v1[0] - v0[0], v1[1] - v0[1]) < 0.001:
-        return v0 / n0 * vmax if n0 > 0.0 else np.zeros(2)
+        return (v0[0] / n0 * vmax, v0[1] / n0 * vmax) if n0 > 0.0 else (0.0, 0.0)
     n1 = math.hypot(v1[0], v1[1])
     if n0 < 0.001:
-        return v1 / n1 * vmax
-    u1 = v1 / n1
-    m = float(u1 @ v0)
-    c = float(v0 @ v0) - vmax * vmax
-    return v0 + u1 * (-m + math.sqrt(m * m - c))
+        return v1[0] / n1 * vmax, v1[1] / n1 * vmax
+    ux, uy = v1[0] / n1, v1[1] / n1
+    m = ux * v0[0] + uy * v0[1]
+    c = v0[0] * v0[0] + v0[1] * v0[1] - vmax * vmax
+    k = -m + math.sqrt(m * m - c)
+    return v0[0] + ux * k, v0[1] + uy * k
 
 
-def limit_tilt(body_z: np.ndarray, max_angle_rad: float) -> np.ndarray:
-    """PX4 ``ControlMath::limitTilt`` about the world up direction (0, 0, 1) of a body-z-up unit vector."""
-    dot = max(-1.0, min(1.0, float(body_z[2])))
+def limit_tilt(body_z: tuple[float, float, float], max_angle_rad: float) -> tuple[float, float, float]:
+    """PX4 ``ControlMath::limitTilt`` of a unit body-z vector about the world z axis (0, 0, 1)."""
+    dot = max(-1.0, min(1.0, body_z[2]))
     angle = min(math.acos(dot), max_angle_rad)
-    rej = body_z - np.array([0.0, 0.0, dot])
-    n = math.sqrt(float(rej @ rej))
-    rej = rej / n if n > 1e-9 else np.array([1.0, 0.0, 0.0])
-    return math.cos(angle) * np.array([0.0, 0.0, 1.0]) + math.sin(angle) * rej
+    rx, ry, rz = body_z[0], body_z[1], body_z[2] - dot
+    n = math.sqrt(rx * rx + ry * ry + rz * rz)
+    if n > 1e-9:
+        rx, ry, rz = rx / n, ry / n, rz / n
+    else:
+        rx, ry, rz = 1.0, 0.0, 0.0
+    sa, ca = math.sin(angle), math.cos(angle)
+    return sa * rx, sa * ry, ca + sa * rz
 
 
-def bodyz_to_attitude(body_z: np.ndarray, yaw_rad: float) -> np.ndarray:
+def bodyz_to_attitude(body_z: tuple[float, float, float], yaw_rad: float) -> np.ndarray:
     """PX4 ``ControlMath::bodyzToAttitude``: attitude whose body z axis is ``body_z`` (NED) at heading ``yaw_rad``.
 
-    ``body_z`` is the desired body z axis in NED (pointing down through the vehicle, i.e. minus the thrust).
+    ``body_z`` points down through the vehicle, i.e. along minus the thrust.
     """
-    n = math.sqrt(float(body_z @ body_z))
-    bz = body_z / n if n > 1e-9 else np.array([0.0, 0.0, 1.0])
-    y_c = np.array([-math.sin(yaw_rad), math.cos(yaw_rad), 0.0])
-    bx = cross3(y_c, bz)
-    if bz[2] < 0.0:
-        bx = -bx
-    if abs(bz[2]) < 1e-6:
-        bx = np.array([0.0, 0.0, 1.0])
-    bx = bx / math.sqrt(float(bx @ bx))
-    by = cross3(bz, bx)
-    return dcm_to_quat(np.column_stack([bx, by, bz]))
-
-
-def yaw_from_quat(q: np.ndarray) -> float:
-    w, x, y, z = (float(c) for c in q)
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    bzx, bzy, bzz = (float(c) for c in body_z)
+    n = math.sqrt(bzx * bzx + bzy * bzy + bzz * bzz)
+    if n > 1e-9:
+        bzx, bzy, bzz = bzx / n, bzy / n, bzz / n
+    else:
+        bzx, bzy, bzz = 0.0, 0.0, 1.0
+    ycx, ycy = -math.sin(yaw_rad), math.cos(yaw_rad)  # y_C = (ycx, ycy, 0)
+    bxx, bxy, bxz = ycy * bzz, -ycx * bzz, ycx * bzy - ycy * bzx  # y_C x body_z
+    if bzz < 0.0:
+        bxx, bxy, bxz = -bxx, -bxy, -bxz
+    if abs(bzz) < 1e-6:
+        bxx, bxy, bxz = 0.0, 0.0, 1.0
+    n = math.sqrt(bxx * bxx + bxy * bxy + bxz * bxz)
+    bxx, bxy, bxz = bxx / n, bxy / n, bxz / n
+    byx, byy, byz = bzy * bxz - bzz * bxy, bzz * bxx - bzx * bxz, bzx * bxy - bzy * bxx  # body_z x body_x
+    return dcm_to_quat(np.array([[bxx, byx, bzx], [bxy, byy, bzy], [bxz, byz, bzz]]))
 
 
 class HoverThrustEstimator:
@@ -214,6 +227,10 @@ class MulticopterController:
         self._rate_i_f = [float(v) for v in self._rate_i]
         self._rate_d_f = [float(v) for v in self._rate_d]
         self._rate_int_lim_f = [float(v) for v in self._rate_int_lim]
+        self._pos_p_f = [float(v) for v in self._pos_p]
+        self._vel_p_f = [float(v) for v in self._vel_p]
+        self._vel_i_f = [float(v) for v in self._vel_i]
+        self._vel_d_f = [float(v) for v in self._vel_d]
         self._tilt_max = math.radians(p["MPC_TILTMAX_AIR"])
         self._thr_min = p["MPC_THR_MIN"]
         self._thr_max = max(p["MPC_THR_MAX"], p["MPC_THR_MIN"])
@@ -223,11 +240,12 @@ class MulticopterController:
     # -- state -------------------------------------------------------------------------------------------------
     def reset(self) -> None:
         """Clear integrators, filters and held setpoints (call on arming and on mode changes)."""
-        self._vel_int = np.zeros(3)
+        self._vel_int = [0.0, 0.0, 0.0]
+        self._thr_sp: list[float] | None = None
         self._rate_int_f = [0.0, 0.0, 0.0]
         self._rates_prev: list[float] | None = None
         self._ang_acc_f = [0.0, 0.0, 0.0]
-        self._acc_lp: np.ndarray | None = None
+        self._acc_lp: list[float] | None = None
         self._yaw_hold: float | None = None
         self._sat_pos_f = [False, False, False]
         self._sat_neg_f = [False, False, False]
@@ -264,8 +282,14 @@ class MulticopterController:
             last = self._last_out
             cmd = last.motor_cmd_norm if last is not None else np.zeros(4)
             return ControllerOutput(motor_cmd_norm=cmd, thrust_norm=last.thrust_norm if last else 0.0, saturated=True)
-        R = quat_to_dcm(q)
-        acc_ned = R @ np.asarray(est.accel_frd_mps2, dtype=float) + np.array([0.0, 0.0, ONE_G])
+        w, x, y, z = (float(c) for c in q)
+        fx, fy, fz = (float(c) for c in est.accel_frd_mps2)
+        acc_ned = [  # R(q) f + g: the NED acceleration (for the D term and the hover-thrust estimator)
+            (1 - 2 * (y * y + z * z)) * fx + 2 * (x * y - w * z) * fy + 2 * (x * z + w * y) * fz,
+            2 * (x * y + w * z) * fx + (1 - 2 * (x * x + z * z)) * fy + 2 * (y * z - w * x) * fz,
+            2 * (x * z - w * y) * fx + 2 * (y * z + w * x) * fy + (1 - 2 * (x * x + y * y)) * fz + ONE_G,
+        ]
+        yaw_now = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
         self._filter_acc(acc_ned, dt)
         if self._z_reset is None:
             self._z_reset = float(est.pos_ned_m[2])
@@ -273,22 +297,22 @@ class MulticopterController:
             self._auto_in_air = True
 
         if isinstance(sp, TrajectorySetpoint):
-            q_sp, thrust_norm, yawspeed_ff = self._position_velocity(est, sp, R, dt)
-            self._update_hte(acc_ned, R, dt)
+            q_sp, thrust_norm, yawspeed_ff = self._position_velocity(est, sp, yaw_now, dt)
+            self._update_hte(acc_ned[2], dt)
         elif isinstance(sp, AttitudeSetpoint):
             q_sp = np.asarray(sp.q_wxyz, dtype=float).reshape(-1)
             thrust_norm = float(sp.thrust_norm)
             yawspeed_ff = float(sp.yawspeed_ff_radps)
             if q_sp.shape != (4,) or not np.all(np.isfinite(q_sp)) or float(q_sp @ q_sp) < 0.5:
                 # unusable attitude: level at the current heading
-                q_sp = bodyz_to_attitude(np.array([0.0, 0.0, 1.0]), yaw_from_quat(q))
+                q_sp = bodyz_to_attitude((0.0, 0.0, 1.0), yaw_now)
             if not math.isfinite(thrust_norm):
                 thrust_norm = self.hover_thrust
             thrust_norm = min(max(thrust_norm, 0.0), 1.0)
             self._yaw_hold = None
         elif isinstance(sp, RatesSetpoint):
-            rates_sp = _finite3(sp.rates_frd_radps)
-            rates_sp = np.minimum(np.maximum(_nan0(rates_sp), -self._rate_max), self._rate_max)
+            lim = self._rate_max_f
+            rates_sp = [min(max(r, -lim[i]), lim[i]) if r == r else 0.0 for i, r in enumerate(_f3(sp.rates_frd_radps))]
             thrust_norm = float(sp.thrust_norm) if math.isfinite(sp.thrust_norm) else self.hover_thrust
             self._yaw_hold = None
             self._last_out = self._rates(est, rates_sp, min(max(thrust_norm, 0.0), 1.0), dt, None)
@@ -301,106 +325,109 @@ class MulticopterController:
         return out
 
     # -- position / velocity / acceleration (mc_pos_control) --------------------------------------------------
-    def _filter_acc(self, acc_ned: np.ndarray, dt: float) -> None:
+    def _filter_acc(self, acc_ned: list[float], dt: float) -> None:
         fc = self.p["MPC_VELD_LP"]
         if self._acc_lp is None or fc <= 0.0:
-            self._acc_lp = acc_ned.copy()
+            self._acc_lp = list(acc_ned)
             return
         a = dt / (dt + 1.0 / (2.0 * math.pi * fc))
-        self._acc_lp = self._acc_lp + a * (acc_ned - self._acc_lp)
+        self._acc_lp = [lp + a * (v - lp) for lp, v in zip(self._acc_lp, acc_ned)]
 
     def _airborne(self) -> bool:
         return self._auto_in_air if self.in_air is None else bool(self.in_air)
 
-    def _update_hte(self, acc_ned: np.ndarray, R: np.ndarray, dt: float) -> None:
-        if not self.p["MPC_USE_HTE"] or not self._airborne() or not hasattr(self, "_thr_sp"):
+    def _update_hte(self, acc_down_mps2: float, dt: float) -> None:
+        if not self.p["MPC_USE_HTE"] or not self._airborne() or self._thr_sp is None:
             return
-        thrust_up = -float(self._thr_sp[2])
-        self.hte.update(float(acc_ned[2]), thrust_up, dt)
+        self.hte.update(acc_down_mps2, -self._thr_sp[2], dt)
 
-    def _position_velocity(self, est: EstimatedState, sp: TrajectorySetpoint, R: np.ndarray,
+    def _position_velocity(self, est: EstimatedState, sp: TrajectorySetpoint, yaw_now: float,
                            dt: float) -> tuple[np.ndarray, float, float]:
-        pos = np.asarray(est.pos_ned_m, dtype=float)
-        vel = np.asarray(est.vel_ned_mps, dtype=float)
-        pos_sp, vel_ff, acc_ff = _finite3(sp.pos_ned_m), _finite3(sp.vel_ned_mps), _finite3(sp.acc_ned_mps2)
-        # position P -> velocity setpoint (addIfNotNan semantics)
-        vel_from_pos = (pos_sp - pos) * self._pos_p
-        vel_sp = np.where(np.isfinite(vel_ff), np.where(np.isfinite(vel_from_pos), vel_ff + vel_from_pos, vel_ff),
-                          vel_from_pos)
-        # an axis with neither position, velocity nor acceleration set: hold zero velocity there
-        nothing = ~np.isfinite(vel_sp) & ~np.isfinite(acc_ff)
-        vel_sp[nothing] = 0.0
-        vp = _nan0(vel_from_pos)
-        vmax = self.p["MPC_XY_VEL_MAX"]
-        if np.isfinite(vel_sp[0]) and np.isfinite(vel_sp[1]):
-            vel_sp[:2] = constrain_xy(vp[:2], vel_sp[:2] - vp[:2], vmax)
+        """PX4 ``PositionControl::update`` (position P, velocity PID, acceleration -> thrust) and the yaw setpoint.
+
+        Returns the attitude setpoint quaternion, the collective (0..1) and the yaw-rate feed-forward (NaN: none).
+        """
+        p = self.p
+        pos = [float(c) for c in est.pos_ned_m]
+        vel = [float(c) for c in est.vel_ned_mps]
+        pos_sp, vel_ff, acc_ff = _f3(sp.pos_ned_m), _f3(sp.vel_ned_mps), _f3(sp.acc_ned_mps2)
+        kp, kv, ki, kd = self._pos_p_f, self._vel_p_f, self._vel_i_f, self._vel_d_f
+        # position P -> velocity setpoint; an axis with nothing set holds zero velocity
+        vel_from_pos = [(pos_sp[i] - pos[i]) * kp[i] for i in range(3)]
+        vel_sp = [_add_if_not_nan(vel_ff[i], vel_from_pos[i]) for i in range(3)]
+        for i in range(3):
+            if vel_sp[i] != vel_sp[i] and acc_ff[i] != acc_ff[i]:
+                vel_sp[i] = 0.0
+        vp = [v if v == v else 0.0 for v in vel_from_pos]
+        vmax = p["MPC_XY_VEL_MAX"]
+        if vel_sp[0] == vel_sp[0] and vel_sp[1] == vel_sp[1]:
+            vel_sp[0], vel_sp[1] = constrain_xy((vp[0], vp[1]), (vel_sp[0] - vp[0], vel_sp[1] - vp[1]), vmax)
         else:  # one horizontal axis under velocity control, the other under acceleration control
             for i in (0, 1):
-                if np.isfinite(vel_sp[i]):
+                if vel_sp[i] == vel_sp[i]:
                     vel_sp[i] = min(max(vel_sp[i], -vmax), vmax)
-        if np.isfinite(vel_sp[2]):
-            vel_sp[2] = min(max(vel_sp[2], -self.p["MPC_Z_VEL_MAX_UP"]), self.p["MPC_Z_VEL_MAX_DN"])
+        if vel_sp[2] == vel_sp[2]:
+            vel_sp[2] = min(max(vel_sp[2], -p["MPC_Z_VEL_MAX_UP"]), p["MPC_Z_VEL_MAX_DN"])
         # velocity PID -> acceleration setpoint
-        self._vel_int[2] = min(max(self._vel_int[2], -ONE_G), ONE_G)
-        vel_err = vel_sp - vel
-        acc_lp = self._acc_lp if self._acc_lp is not None else np.zeros(3)
-        acc_from_vel = vel_err * self._vel_p + self._vel_int - acc_lp * self._vel_d
-        acc_sp = np.where(np.isfinite(acc_ff), np.where(np.isfinite(acc_from_vel), acc_ff + acc_from_vel, acc_ff),
-                          acc_from_vel)
-        acc_sp = _nan0(acc_sp)
-        thr_sp = self._acceleration(acc_sp)
+        vint = self._vel_int
+        vint[2] = min(max(vint[2], -ONE_G), ONE_G)
+        err = [vel_sp[i] - vel[i] for i in range(3)]
+        acc_lp = self._acc_lp if self._acc_lp is not None else [0.0, 0.0, 0.0]
+        acc_sp = [_add_if_not_nan(acc_ff[i], err[i] * kv[i] + vint[i] - acc_lp[i] * kd[i]) for i in range(3)]
+        acc_sp = [a if a == a else 0.0 for a in acc_sp]
+        thr = self._acceleration(acc_sp)
         # vertical anti-windup
-        if (thr_sp[2] >= -self._thr_min and vel_err[2] >= 0.0) or (thr_sp[2] <= -self._thr_max and vel_err[2] <= 0.0):
-            vel_err[2] = 0.0
+        if (thr[2] >= -self._thr_min and err[2] >= 0.0) or (thr[2] <= -self._thr_max and err[2] <= 0.0):
+            err[2] = 0.0
         # prioritise vertical thrust, keep a horizontal margin
-        thr_xy_norm = math.hypot(thr_sp[0], thr_sp[1])
-        thr_max_sq = self._thr_max**2
-        alloc_xy = min(thr_xy_norm, self.p["MPC_THR_XY_MARG"])
-        thr_sp[2] = max(thr_sp[2], -math.sqrt(max(thr_max_sq - alloc_xy**2, 0.0)))
-        thr_max_xy = math.sqrt(max(thr_max_sq - thr_sp[2] ** 2, 0.0))
-        if thr_xy_norm > thr_max_xy:
-            thr_sp[:2] *= thr_max_xy / thr_xy_norm
+        thr_xy = math.hypot(thr[0], thr[1])
+        thr_max_sq = self._thr_max * self._thr_max
+        alloc_xy = min(thr_xy, p["MPC_THR_XY_MARG"])
+        thr[2] = max(thr[2], -math.sqrt(max(thr_max_sq - alloc_xy * alloc_xy, 0.0)))
+        thr_max_xy = math.sqrt(max(thr_max_sq - thr[2] * thr[2], 0.0))
+        if thr_xy > thr_max_xy:
+            k = thr_max_xy / thr_xy
+            thr[0] *= k
+            thr[1] *= k
         # tracking anti-windup horizontally (Rundqwist)
-        hover = self.hover_thrust
-        acc_xy_produced = thr_sp[:2] * (ONE_G / hover)
-        arw_gain = 2.0 / max(self._vel_p[0], 1e-3)
-        acc_xy = acc_sp[:2]
-        acc_lim = acc_xy_produced if float(acc_xy @ acc_xy) > float(acc_xy_produced @ acc_xy_produced) else acc_xy
-        vel_err[:2] = vel_err[:2] - arw_gain * (acc_xy - acc_lim)
-        vel_err = _nan0(vel_err)
+        g_h = ONE_G / self.hover_thrust
+        prod_x, prod_y = thr[0] * g_h, thr[1] * g_h
+        if acc_sp[0] ** 2 + acc_sp[1] ** 2 > prod_x * prod_x + prod_y * prod_y:
+            arw = 2.0 / max(kv[0], 1e-3)
+            err[0] -= arw * (acc_sp[0] - prod_x)
+            err[1] -= arw * (acc_sp[1] - prod_y)
         if self._airborne():
-            self._vel_int += vel_err * self._vel_i * dt
+            for i in range(3):
+                if err[i] == err[i]:
+                    vint[i] += err[i] * ki[i] * dt
         else:  # PX4 resets the velocity integrators while landed (no wind-up while spooling up on the ground)
-            self._vel_int[:] = 0.0
-        self._thr_sp = thr_sp
-        # yaw
-        yaw_now = yaw_from_quat(np.asarray(est.q_wxyz, dtype=float))
-        yawspeed_ff = float("nan")
+            vint[0] = vint[1] = vint[2] = 0.0
+        self._thr_sp = thr
+        # yaw: absolute, rate (integrated), or the held heading
+        yawspeed_ff = NAN
+        yaw_max = self._rate_max_f[2]
         if math.isfinite(sp.yaw_rad):
             yaw_sp = float(sp.yaw_rad)
         elif math.isfinite(sp.yawspeed_radps):
-            ys = min(max(float(sp.yawspeed_radps), -self._rate_max[2]), self._rate_max[2])
-            base = self._yaw_hold if self._yaw_hold is not None else yaw_now
-            yaw_sp = base + ys * dt
+            ys = min(max(float(sp.yawspeed_radps), -yaw_max), yaw_max)
+            yaw_sp = (self._yaw_hold if self._yaw_hold is not None else yaw_now) + ys * dt
             yawspeed_ff = ys
         else:
             yaw_sp = self._yaw_hold if self._yaw_hold is not None else yaw_now
         yaw_sp = math.atan2(math.sin(yaw_sp), math.cos(yaw_sp))
         self._yaw_hold = yaw_sp
-        thrust_norm = math.sqrt(float(thr_sp @ thr_sp))
-        q_sp = bodyz_to_attitude(-thr_sp, yaw_sp)
-        return q_sp, thrust_norm, yawspeed_ff
+        thrust_norm = math.sqrt(thr[0] * thr[0] + thr[1] * thr[1] + thr[2] * thr[2])
+        return bodyz_to_attitude((-thr[0], -thr[1], -thr[2]), yaw_sp), thrust_norm, yawspeed_ff
 
-    def _acceleration(self, acc_sp: np.ndarray) -> np.ndarray:
+    def _acceleration(self, acc_sp: list[float]) -> list[float]:
         """PX4 ``_accelerationControl`` (horizontal and vertical decoupled): thrust vector (NED, normalised)."""
-        body_z = np.array([-acc_sp[0], -acc_sp[1], ONE_G])
-        body_z /= math.sqrt(float(body_z @ body_z))
-        body_z = limit_tilt(body_z, self._tilt_max)
+        bx, by, bz = -acc_sp[0], -acc_sp[1], ONE_G
+        n = math.sqrt(bx * bx + by * by + bz * bz)
+        bx, by, bz = limit_tilt((bx / n, by / n, bz / n), self._tilt_max)
         hover = self.hover_thrust
         thrust_ned_z = acc_sp[2] * (hover / ONE_G) - hover
-        cos_tilt = max(float(body_z[2]), 1e-3)
-        collective = min(thrust_ned_z / cos_tilt, -self._thr_min)
-        return body_z * collective
+        collective = min(thrust_ned_z / max(bz, 1e-3), -self._thr_min)
+        return [bx * collective, by * collective, bz * collective]
 
     # -- attitude (mc_att_control) -----------------------------------------------------------------------------
     def _attitude(self, q: np.ndarray, q_sp: np.ndarray, yawspeed_ff: float) -> np.ndarray:
