@@ -5,10 +5,11 @@
 Timing goals (640x480 frames): Canny + LK + Kalman <= 3 ms per frame; one EKF step (predict + update) <= 0.2 ms.
 Frames are rendered first by the SITL camera (paper.yaml: a 10 s approach to the electric tower at 12.5 Hz, the
 same as tests/unit/test_tracking_rendered.py); only the perception is timed. Rows:
-- ``masked Canny``: edges + contours + thinned points inside the tower's box, every frame;
+- ``masked Canny``: edges + external contours + thinned points inside the tower's box, every frame;
 - ``tracker step``: LK forward + backward, similarity RANSAC, box, Kalman predict + update (as run: it re-seeds
   with Canny on its own when fewer than refresh_fraction of the points survive, included);
-- ``Canny + LK + Kalman``: masked Canny followed by a tracker step on every frame (the worst case);
+- ``Canny + LK + Kalman``: masked Canny (points only, as the tracker seeds) followed by a tracker step on every
+  frame (the worst case: a re-seed every frame);
 - ``motion (eq. 7)`` per box, ``blade fit (eq. 8)`` once over one revolution of masks (paper.yaml wt1 hover);
 - ``EKF step`` on the synthetic approach of tests/unit/test_ekf.py.
 EKF accuracy: the synthetic approach (50 m ahead, 10 m right, 7.5 m up, 2.5 m/s, pixels +-1 px, gyro
@@ -93,7 +94,7 @@ def bench_perception(tower, rotor) -> None:
         if k == 0:
             tr.start(g, box, t)
         else:
-            masked_canny(g, tr.kalman.box, CFG.edges)
+            masked_canny(g, tr.kalman.box, CFG.edges, with_contours=False)
             tr.update(g, t)
             both.append(1e3 * (time.perf_counter() - t0))
     det, fitter = MotionDetector(CFG.motion), BladeFitter(CFG.blades)

@@ -145,7 +145,10 @@ class BladeFitter:
         c = self.cfg
         if self.n_frames < c.min_frames:
             return None
-        disc = rotor_disc(np.concatenate(self._pts), c.angle_bins, c.radius_percentile)
+        union = np.concatenate(self._pts)
+        if len(union) > 60000:  # the disc's outline needs far fewer points than a revolution of masks gives
+            union = union[np.linspace(0, len(union) - 1, 60000).astype(int)]
+        disc = rotor_disc(union, c.angle_bins, c.radius_percentile)
         if disc is None or disc[2] < c.min_radius_px:
             return None
         xbc, ybc, lb = disc

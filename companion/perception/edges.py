@@ -75,20 +75,23 @@ def canny_thresholds(gray_crop: np.ndarray, cfg: EdgesConfig) -> tuple[float, fl
 
 
 def thin_points(points_uv: np.ndarray, grid_px: int, max_points: int) -> np.ndarray:
-    """Keep at most one point per ``grid_px`` cell, then at most ``max_points`` spread evenly (deterministic)."""
+    """Keep at most one point per ``grid_px`` cell (the first in row-major order), then at most ``max_points``
+    spread evenly over the rest (deterministic). Float32 ``(N, 2)``."""
     if len(points_uv) == 0:
         return np.zeros((0, 2), np.float32)
-    cells = (points_uv // grid_px).astype(np.int64)
+    p = np.asarray(points_uv)
+    cells = p.astype(np.int64) // grid_px
     key = cells[:, 1] * 1_000_003 + cells[:, 0]
     _, first = np.unique(key, return_index=True)
-    pts = points_uv[np.sort(first)]
+    pts = p[np.sort(first)]
     if len(pts) > max_points:
         pts = pts[np.linspace(0, len(pts) - 1, max_points).round().astype(int)]
     return pts.astype(np.float32)
 
 
-def masked_canny(gray: np.ndarray, box_uvwh, cfg: EdgesConfig) -> EdgeResult:
-    """Canny inside the box only (paper III.C/III.D). A missing, empty or outside box gives no points."""
+def masked_canny(gray: np.ndarray, box_uvwh, cfg: EdgesConfig, with_contours: bool = True) -> EdgeResult:
+    """Canny inside the box only (paper III.C/III.D). A missing, empty or outside box gives no points.
+    ``with_contours=False`` skips the external contours (the tracker needs the points only)."""
     g = to_gray(gray)
     h, w = g.shape
     win = box_window(box_uvwh, w, h)
@@ -102,10 +105,14 @@ def masked_canny(gray: np.ndarray, box_uvwh, cfg: EdgesConfig) -> EdgeResult:
     lo, hi = canny_thresholds(crop, cfg)
     e = cv2.Canny(crop, lo, hi, L2gradient=True)
     edges[y0:y1, x0:x1] = e
-    contours, _ = cv2.findContours(e, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    contours = [c.reshape(-1, 2) + np.array([x0, y0]) for c in contours]
-    vv, uu = np.nonzero(e)
-    pts = np.column_stack([uu + x0, vv + y0]).astype(np.float32)
+    contours: list[np.ndarray] = []
+    if with_contours:
+        found, _ = cv2.findContours(e, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        contours = [c.reshape(-1, 2) + np.array([x0, y0]) for c in found]
+    nz = cv2.findNonZero(e)  # (N, 1, 2) int32 (u, v), row-major
+    if nz is None:
+        return EdgeResult(np.zeros((0, 2), np.float32), contours, edges, win, (lo, hi))
+    pts = nz.reshape(-1, 2) + np.array([x0, y0], np.int32)
     return EdgeResult(thin_points(pts, cfg.grid_px, cfg.max_points), contours, edges, win, (lo, hi))
 
 

@@ -140,7 +140,7 @@ class Tracker:
 
     def _seed(self, gray: np.ndarray, box: Box) -> bool:
         """Masked Canny points inside ``box``; remembers how the box exceeds the points' extremes."""
-        res = masked_canny(gray, box, self.edges_cfg)
+        res = masked_canny(gray, box, self.edges_cfg, with_contours=False)
         if len(res.points) < self.cfg.min_points:
             return False
         pts = res.points.reshape(-1, 2).astype(np.float32)
