@@ -274,9 +274,13 @@ class MulticopterController:
         dt = float(dt_s) if math.isfinite(dt_s) and dt_s > 0.0 else 1e-3
         dt = min(dt, 0.1)
         q = np.asarray(est.q_wxyz, dtype=float)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(est.rates_frd_radps))
-                and np.all(np.isfinite(est.pos_ned_m)) and np.all(np.isfinite(est.vel_ned_mps))
-                and np.all(np.isfinite(est.accel_frd_mps2)) and float(q @ q) > 0.5):
+        try:  # one sum is finite iff every term is (a term near 1e308 also counts as unusable)
+            total = sum(q) + sum(est.rates_frd_radps) + sum(est.pos_ned_m) + sum(est.vel_ned_mps) \
+                + sum(est.accel_frd_mps2)
+            usable = math.isfinite(total) and len(q) == 4 and float(q @ q) > 0.5
+        except (TypeError, ValueError):
+            usable = False
+        if not usable:
             # no usable estimate: repeat the last commands (the commander's failsafe decides what next)
             self.invalid_estimates += 1
             last = self._last_out

@@ -37,6 +37,7 @@ class QuadXMixer:
         self.collective_max_n = 4.0 * self.thrust_max_n
         self._cols_lm = [(float(self.B_inv[i, 1]), float(self.B_inv[i, 2])) for i in range(4)]
         self._col_n = [float(self.B_inv[i, 3]) for i in range(4)]
+        self._torque_max_f = [float(v) for v in self.torque_max_nm]
 
     def allocate(self, thrust_n: float, torque_frd_nm: np.ndarray) -> tuple[np.ndarray, bool]:
         """Per-rotor thrust (N, within 0..Tmax) for a collective and torques; returns (thrusts, saturated)."""
@@ -78,5 +79,7 @@ class QuadXMixer:
 
     def mix_normalised(self, thrust_norm: float, torque_norm: np.ndarray) -> tuple[np.ndarray, bool]:
         """PX4-normalised inputs (collective 0..1 of 4*Tmax, torques in [-1, 1]) -> (motor commands, saturated)."""
-        t, sat = self.allocate(thrust_norm * self.collective_max_n, np.asarray(torque_norm) * self.torque_max_nm)
+        tm = self._torque_max_f
+        t, sat = self.allocate(thrust_norm * self.collective_max_n,
+                               [float(torque_norm[i]) * tm[i] for i in range(3)])
         return self.motor_commands(t), sat
