@@ -99,3 +99,32 @@ def test_upper_contour_point_flat_top_nearest_column():
     top = upper_contour_point(res.contours, cx_px=333.0, tolerance_px=2.0)
     assert abs(top[1] - 120) <= 1.5 and abs(top[0] - 333) <= 1.0
     assert upper_contour_point([], 320.0, 2.0) is None
+
+
+def test_perception_config_errors_name_file_key_and_range(tmp_path):
+    """configs/perception/default.yaml is the single source of defaults; a bad value names file, key and range."""
+    import yaml
+
+    from configs.loader import ConfigError
+    from configs.perception import load_perception as load
+
+    data = yaml.safe_load(open(Path(__file__).resolve().parents[2] / "configs/perception/default.yaml"))
+    cases = [(("tracker", "win_px"), 2, "tracker.win_px", "ge 5"),
+             (("edges", "blur_ksize"), 4, "edges", "odd"),
+             (("motion", "off_fraction"), 0.5, "motion", "hysteresis"),
+             (("ekf", "parallax_full_mps"), 0.1, "ekf", "parallax_full_mps must exceed")]
+    for (sec, key), bad, where, what in cases:
+        d = yaml.safe_load(yaml.safe_dump(data))
+        d[sec][key] = bad
+        p = tmp_path / f"{sec}_{key}.yaml"
+        p.write_text(yaml.safe_dump(d))
+        with pytest.raises(ConfigError) as err:
+            load(str(p))
+        msg = str(err.value)
+        assert str(p) in msg and where in msg and what in msg, msg
+    d = yaml.safe_load(yaml.safe_dump(data))
+    del d["ekf"]["gate_chi2"]  # no default hidden in code: a missing key is an error
+    p = tmp_path / "missing.yaml"
+    p.write_text(yaml.safe_dump(d))
+    with pytest.raises(ConfigError, match="ekf.gate_chi2"):
+        load(str(p))
