@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 
@@ -33,8 +34,19 @@ def _demo(args: argparse.Namespace) -> int:
                       attitude_hold_s=args.attitude_hold)
     summary = run_demo(args.world, args.autopilot, plan, tlog=args.tlog, sitl_log=args.sitl_log,
                        signing_key_hex=args.signing_key)
-    print(json.dumps(summary, default=float))
+    print(json.dumps(_finite(summary), allow_nan=False))
     return 0 if summary["result"] == "ok" else 1
+
+
+def _finite(x: object) -> object:
+    """NaN/inf (a figure not measured) -> null, so the summary is strict JSON."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite(v) for v in x]
+    return x
 
 
 COMMANDS = {"demo": (_add_demo, _demo, "fly the demo square in the SITL and print a JSON summary")}

@@ -108,10 +108,17 @@ class FakeAutopilot:
 
     def _rx(self) -> None:
         while not self._stop.is_set():
-            self.m.select(0.02)
-            while True:
-                with self._lock:
-                    msg = self.m.recv_msg()
+            try:
+                self.m.select(0.02)
+            except Exception:
+                pass
+            while not self._stop.is_set():
+                try:
+                    with self._lock:
+                        msg = self.m.recv_msg()
+                except (OSError, ValueError):  # the bridge went away (TCP reset): wait for it
+                    self._stop.wait(0.1)
+                    break
                 if msg is None:
                     break
                 if msg.get_type() == "BAD_DATA":

@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -164,3 +165,21 @@ def test_signed_link_accepted_and_wrong_key_refused(module_sitl_factory):
         assert w.conn.stats.rx_bad_signature > 0
     finally:
         v.close()
+
+
+def test_demo_command_end_to_end(tmp_path):
+    """The README's job: ``python -m companion demo`` flies the square and prints one JSON summary."""
+    import json
+
+    tlog = tmp_path / "demo.tlog"
+    r = subprocess.run([sys.executable, "-m", "companion", "demo", "--tlog", str(tlog)], cwd=Path(__file__).parents[2],
+                       capture_output=True, text=True, timeout=200, env={**os.environ, "JSBSIM_DEBUG": "0"})
+    assert r.returncode == 0, (r.stdout[-2000:], r.stderr[-2000:])
+    sm = json.loads(r.stdout.strip().splitlines()[-1])
+    assert sm["result"] == "ok" and sm["autopilot"] == "px4" and len(sm["legs"]) == 4
+    assert [leg["corner_ned_m"][2] for leg in sm["legs"]] == [-5.0] * 4
+    side = np.linalg.norm(np.subtract(sm["legs"][0]["corner_ned_m"], sm["legs"][1]["corner_ned_m"]))
+    assert side == pytest.approx(10.0)
+    assert sm["max_error_m"] < 0.5 and sm["rms_error_m"] < 0.35 and sm["final_distance_to_home_m"] < 1.5
+    assert set(sm["times_s"]) >= {"takeoff", "square", "land", "total"}
+    assert tlog.stat().st_size > 10_000

@@ -397,3 +397,30 @@ def test_tcp_link_reconnects_after_the_peer_restarts():
     finally:
         v.close()
         fake.close()
+
+
+@pytest.mark.parametrize("bridge_kind,peer_kind", [("udpout", "udpin"), ("tcpin", "tcp")])
+def test_udpout_and_tcpin_urls(bridge_kind, peer_kind):
+    """The other two URL forms: the bridge sends first (udpout; heartbeats open the link) or listens on TCP."""
+    if bridge_kind == "udpout":
+        port = free_udp_port()
+        fake = FakeAutopilot(f"{peer_kind}:127.0.0.1:{port}")
+        v = Vehicle(url=f"{bridge_kind}:127.0.0.1:{port}")
+        v.connect(timeout_s=5.0)
+    else:
+        s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+        s.close()
+        v = Vehicle(url=f"{bridge_kind}:127.0.0.1:{port}")
+        th = threading.Thread(target=lambda: v.connect(timeout_s=5.0))
+        th.start()
+        time.sleep(0.3)
+        fake = FakeAutopilot(f"{peer_kind}:127.0.0.1:{port}")
+        th.join(timeout=10)
+    try:
+        assert v.autopilot == "px4"
+        assert v.arm().result == 0 and wait_until(lambda: v.state.armed, 1.0)
+    finally:
+        v.close()
+        fake.close()
