@@ -38,7 +38,7 @@ from sitl.sensors import SensorFrame, earth_field_ned_gauss, geopotential_to_geo
 def _finite(v: np.ndarray, n: int, limit: float) -> bool:
     """``v`` has ``n`` finite components, each within +-``limit``."""
     try:
-        return len(v) == n and all(math.isfinite(c) and abs(c) <= limit for c in v)
+        return len(v) == n and all(-limit <= c <= limit for c in v)  # NaN and inf fail the comparison
     except TypeError:
         return False
 
@@ -138,10 +138,11 @@ class Estimator:
             w = self._gyro_prev - self.gyro_bias - self._frame_rate_body(R)
             self.q = quat_mul(self.q, quat_from_rotvec(w * dt))
             self.q /= math.sqrt(float(self.q @ self.q))
-            v_old = self.vel_ned_mps.copy()
-            self.vel_ned_mps = v_old + self._acc_ned_prev * dt
-            self.pos_ned_m = self.pos_ned_m + 0.5 * (v_old + self.vel_ned_mps) * dt
-            self._win_dv += (self._acc_ned_prev - self._g_ned) * dt
+            dv = self._acc_ned_prev * dt
+            self.pos_ned_m += (self.vel_ned_mps + 0.5 * dv) * dt  # trapezoid over the step
+            self.vel_ned_mps += dv
+            self._win_dv += dv
+            self._win_dv[2] -= self.g_mps2 * dt
 
         # -- corrections ---------------------------------------------------------------------------------------
         if frame.baro is not None:
