@@ -54,7 +54,7 @@ params:
   MC_PITCHRATE_P: {type: REAL32, default: 0.15, min: 0.01, max: 0.6, description: Pitch rate P gain}
   MC_PITCHRATE_I: {type: REAL32, default: 0.2, min: 0.0, max: 10.0, description: Pitch rate I gain}
   MC_PITCHRATE_D: {type: REAL32, default: 0.003, min: 0.0, max: 0.01, description: Pitch rate D gain}
-  MC_YAWRATE_P: {type: REAL32, default: 0.2, min: 0.0, max: 0.6, description: Yaw rate P gain}
+  MC_YAWRATE_P: {type: REAL32, default: 0.5, min: 0.0, max: 0.6, description: "Yaw rate P gain; SITL quad-X airframe tuning: with PX4 generic 0.2 a 90 deg yaw step overshoots 33 % and takes 5.8 s, with 0.5 it overshoots 6 % and settles to 2 deg in 1.5 s"}
   MC_YAWRATE_I: {type: REAL32, default: 0.1, min: 0.0, max: 10.0, description: Yaw rate I gain}
   MC_YAWRATE_D: {type: REAL32, default: 0.0, min: 0.0, max: 0.01, description: Yaw rate D gain}
   MPC_THR_XY_MARG: {type: REAL32, default: 0.3, min: 0.0, max: 0.5, description: Horizontal thrust margin kept when vertical thrust is prioritised}

@@ -146,10 +146,14 @@ def test_rates_setpoint_and_yaw_setpoint() -> None:
     yaw_rate = np.gradient(np.unwrap(log[:, YAW]), DT)
     assert abs(yaw_rate[-200:].mean() - 0.5) < 0.05
     assert log[:, TILT].max() < math.radians(2.0)
-    # back to position control with a yaw setpoint of 90 deg
-    log = loop.run(hold(yaw=math.pi / 2), 5.0)
-    assert abs(log[-1, YAW] - math.pi / 2) < math.radians(2.0)
-    assert np.hypot(log[-1, X], log[-1, Y]) < 1.0
+    # back to position control (where it is now), then a 90 deg yaw step
+    here = loop.dyn.state().pos_ned_m
+    loop.run(hold(here[0], here[1], HOVER_Z, yaw=0.0), 4.0)
+    log = loop.run(hold(here[0], here[1], HOVER_Z, yaw=math.pi / 2), 5.0)
+    t = log[:, T] - log[0, T]
+    assert log[:, YAW].max() < math.pi / 2 + math.radians(9.0)  # overshoot < 10 %
+    assert np.abs(log[t >= 3.0, YAW] - math.pi / 2).max() < math.radians(2.0)  # settled within 3 s
+    assert np.hypot(log[:, X] - here[0], log[:, Y] - here[1]).max() < 0.05
 
 
 def test_velocity_setpoint_and_heading_hold() -> None:
