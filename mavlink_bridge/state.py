@@ -138,7 +138,8 @@ class StateTracker:
                 return False
             self._seen.add(t)
             stamp = upd.pop("_stamp", None)
-            if stamp is not None and not (stamp <= self._s.stamp_s):  # newest autopilot time (NaN-safe)
+            # newest autopilot time (NaN-safe); a jump back of more than 5 s is a reboot of the autopilot
+            if stamp is not None and (not (stamp <= self._s.stamp_s) or stamp < self._s.stamp_s - 5.0):
                 upd["stamp_s"] = stamp
             self._s = replace(self._s, **upd)
         return True

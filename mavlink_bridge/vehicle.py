@@ -74,6 +74,7 @@ class Vehicle:
         self._monitor: threading.Thread | None = None
         self._stop = threading.Event()
         self._found = threading.Event()
+        self._rerequest = threading.Event()
         self._found_autopilot: int | None = None
         self._state_cv = threading.Condition()
         self._offboard_engaged = False  # a heartbeat has shown OFFBOARD/GUIDED since start_offboard()
@@ -413,12 +414,22 @@ class Vehicle:
                     evs.append(LinkEvent("offboard_lost", time.monotonic(),
                                          f"left {self.dialect.offboard_mode} for {mode}; setpoint stream stopped",
                                          mode))
+            if any(e.kind == "link_restored" for e in evs):
+                self._rerequest.set()  # the autopilot may have rebooted: ask for the telemetry again
             self._emit(evs)
 
     def _monitor_loop(self) -> None:
         last_home_req = -math.inf
         last_reopen = time.monotonic()
         while not self._stop.wait(0.05):
+            if self._rerequest.is_set() and self._commands is not None:
+                self._rerequest.clear()
+                try:
+                    self._request_telemetry()
+                    if isinstance(self.dialect, ArduPilotDialect):
+                        self._read_guided_options()
+                except BridgeError:
+                    pass
             now = time.monotonic()
             lost = self.health.poll(now)
             if lost:

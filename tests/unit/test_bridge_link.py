@@ -424,3 +424,12 @@ def test_udpout_and_tcpin_urls(bridge_kind, peer_kind):
     finally:
         v.close()
         fake.close()
+
+
+def test_telemetry_requested_again_after_the_link_returns(link):
+    v, fake = link
+    n0 = len([1 for _, m in fake.frames("COMMAND_LONG") if m.command == 511])
+    fake.silent = True
+    assert wait_until(lambda: not v.link_ok, 4.0)
+    fake.silent = False
+    assert wait_until(lambda: len([1 for _, m in fake.frames("COMMAND_LONG") if m.command == 511]) >= 2 * n0, 3.0)

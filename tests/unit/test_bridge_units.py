@@ -194,3 +194,12 @@ def test_bridge_config_defaults_and_errors():
     bad["signing"]["key_hex"] = "abcd"
     with pytest.raises(ConfigError, match="64 hex"):
         validate(BridgeConfig, bad, "x.yaml")
+
+
+def test_state_stamp_is_newest_and_follows_a_reboot():
+    tr = StateTracker(Px4Dialect().mode_name)
+    tr.update(MAV.attitude_encode(100_000, 0, 0, 0, 0, 0, 0))
+    tr.update(MAV.local_position_ned_encode(99_990, 0, 0, 0, 0, 0, 0))  # older sample: stamp stays
+    assert tr.snapshot().stamp_s == pytest.approx(100.0) and tr.snapshot().pos_stamp_s == pytest.approx(99.99)
+    tr.update(MAV.attitude_encode(1_000, 0, 0, 0, 0, 0, 0))  # the autopilot rebooted
+    assert tr.snapshot().stamp_s == pytest.approx(1.0)
