@@ -153,3 +153,19 @@ def test_wind_pushes_the_vehicle_downwind(vehicle: VehicleConfig) -> None:
     assert abs(s.vel_ned_mps[0]) < 0.05
     with pytest.raises(ValueError):
         dyn.set_wind_ned(np.array([np.nan, 0.0, 0.0]))
+
+
+def test_model_follows_the_config(vehicle: VehicleConfig) -> None:
+    """Nothing typed twice: a heavier vehicle with stronger motors hovers at the command its figures predict."""
+    heavy = vehicle.model_copy(update={"name": "quadx_heavy", "mass_kg": 2.4, "motor_thrust_max_n": 11.0})
+    dyn = QuadDynamics(heavy, HOME, spawn_height_m=20.0)
+    u = math.sqrt(heavy.mass_kg * G / (4 * heavy.motor_thrust_max_n))
+    for _ in range(400):
+        s0 = dyn.step(np.full(4, u))
+    for _ in range(400):
+        s = dyn.step(np.full(4, u))
+    assert abs(s.vel_ned_mps[2] - s0.vel_ned_mps[2]) < 0.01
+    for _ in range(400):  # 5 % more command: 10 % more thrust, about 1 m/s^2 up
+        s1 = dyn.step(np.full(4, 1.05 * u))
+    acc_up = -(s1.vel_ned_mps[2] - s.vel_ned_mps[2]) / 1.0
+    assert 0.7 < acc_up < 1.1

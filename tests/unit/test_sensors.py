@@ -114,3 +114,11 @@ def test_sensor_config_errors_name_key() -> None:
     data["gps"]["rate_hz"] = 100.0
     with pytest.raises(ConfigError, match=r"gps\.rate_hz"):
         validate(SensorConfig, data, "default.yaml")
+
+
+def test_magnetometer_can_be_disabled() -> None:
+    data = load_sensors("default").model_dump()
+    data["mag"]["enabled"] = False
+    suite = SensorSuite(validate(SensorConfig, data, "no_mag.yaml"), seed=0)
+    frames = [suite.sample(_state(k / 400.0)) for k in range(100)]
+    assert all(f.mag is None for f in frames) and any(f.gps is not None for f in frames)
