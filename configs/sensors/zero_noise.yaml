@@ -31,6 +31,6 @@ estimator:
   gyro_bias_gain: 0.01
   mag_gain_per_s: 0.3
   mag_bias_gain_per_s2: 0.02
-  gps_pos_gain: 0.1
-  gps_vel_gain: 0.2
+  gps_pos_gain: 0.05
+  gps_vel_gain: 0.1
   baro_gain: 0.05
