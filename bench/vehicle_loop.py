@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "unit"))
 
 import numpy as np  # noqa: E402
 
-from test_control_loops import DT, EATT, EPOS, HOVER_Z, PITCH, ROLL, T, TILT, X, Z, Loop, hold  # noqa: E402
+from test_control_loops import DT, EATT, EPOS, HOVER_Z, PITCH, ROLL, T, TILT, X, YAW, Z, Loop, hold  # noqa: E402
 
 from sitl.autopilot.types import AttitudeSetpoint  # noqa: E402
 from sitl.dynamics.rotation import quat_from_euler  # noqa: E402
@@ -99,6 +99,20 @@ def response() -> None:
     print(f"{'position step 50 m':28s} max speed {np.hypot(log[:, 4], log[:, 5]).max():.2f} m/s "
           f"(MPC_XY_VEL_MAX {loop.params.get('MPC_XY_VEL_MAX'):g}), final error "
           f"{math.hypot(log[-1, X] - 30, log[-1, 2] - 40):.3f} m")
+    loop = Loop()
+    loop.take_off()
+    log = loop.run(hold(yaw=math.pi / 2), 6.0)
+    t = log[:, T] - log[0, T]
+    err = np.abs(log[:, YAW] - math.pi / 2)
+    print(f"{'yaw step 90 deg':28s} overshoot {(log[:, YAW].max() - math.pi / 2) / (math.pi / 2) * 100:.1f} %,"
+          f" within 2 deg from {t[np.where(err > math.radians(2.0))[0][-1]]:.2f} s")
+    loop = Loop(sensors="default", seed=4)
+    loop.take_off(duration_s=10.0)
+    log = loop.run(hold(), 20.0)
+    print(f"{'hover 20 s, default noise':28s} tilt mean {math.degrees(log[:, TILT].mean()):.2f} / max "
+          f"{math.degrees(log[:, TILT].max()):.2f} deg, |xy| max {np.hypot(log[:, X], log[:, 2]).max():.3f} m, "
+          f"|z err| max {np.abs(log[:, Z] - HOVER_Z).max():.3f} m, estimator max {log[:, EPOS].max():.3f} m / "
+          f"{math.degrees(log[:, EATT].max()):.2f} deg")
     loop = Loop()
     loop.take_off()
     r = math.radians(10.0)

@@ -17,7 +17,7 @@ What it is (deliberately simple, exact with perfect sensors):
   then followed with a 50 s time constant).
 
 With ``configs/sensors/zero_noise.yaml`` it stays within a few millimetres and 0.01 deg of the truth (bench:
-1.7 mm, 0.004 deg through a 5 m position step).
+2.5 mm, 0.004 deg through a 5 m position step).
 Frames: NED about home, body FRD, quaternion body->NED ``[w, x, y, z]``.
 """
 
