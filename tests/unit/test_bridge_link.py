@@ -433,3 +433,33 @@ def test_telemetry_requested_again_after_the_link_returns(link):
     assert wait_until(lambda: not v.link_ok, 4.0)
     fake.silent = False
     assert wait_until(lambda: len([1 for _, m in fake.frames("COMMAND_LONG") if m.command == 511]) >= 2 * n0, 3.0)
+
+
+def test_ardupilot_falls_back_to_request_data_stream():
+    port = free_udp_port()
+    fake = FakeAutopilot(f"udpout:127.0.0.1:{port}", autopilot="ardupilot")
+    fake.results[511] = 3  # an older ArduPilot: SET_MESSAGE_INTERVAL unsupported
+    fake.params = {"GUID_OPTIONS": (0.0, 6), "GUID_TIMEOUT": (3.0, 9)}
+    v = Vehicle(url=f"udpin:127.0.0.1:{port}")
+    try:
+        v.connect(timeout_s=5.0)
+        assert wait_until(lambda: len(fake.frames("REQUEST_DATA_STREAM")) >= 6, 2.0)
+        groups = {m.req_stream_id for _, m in fake.frames("REQUEST_DATA_STREAM")}
+        assert groups == {1, 2, 6, 10, 11, 12}
+        assert all(m.req_message_rate == 10 and m.start_stop == 1 for _, m in fake.frames("REQUEST_DATA_STREAM"))
+        assert "ATTITUDE" in v.unavailable_streams
+    finally:
+        v.close()
+        fake.close()
+    # PX4 never gets REQUEST_DATA_STREAM, even when intervals are refused
+    port = free_udp_port()
+    fake = FakeAutopilot(f"udpout:127.0.0.1:{port}")
+    fake.results[511] = 3
+    v = Vehicle(url=f"udpin:127.0.0.1:{port}")
+    try:
+        v.connect(timeout_s=5.0)
+        time.sleep(0.3)
+        assert fake.frames("REQUEST_DATA_STREAM") == []
+    finally:
+        v.close()
+        fake.close()
