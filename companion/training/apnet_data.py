@@ -172,8 +172,9 @@ def generate_apnet_dataset(out: str | Path, n_views: int, seed: int, cfg, detect
         crops, conf, phase = record_viewpoint(renderer, det, world, pos, q, t0, n_frames)
         info = analyse_series(conf, phase, omega)
         dt = time_to_peak(phase, info["phi_star_rad"], omega)
-        f = (j + 0.5) / n_views
-        split = "train" if f < shares[0] else ("val" if f < shares[1] else "test")
+        n_tr = int(round(shares[0] * n_views))
+        n_va = max(1, int(round((shares[1] - shares[0]) * n_views)))
+        split = "train" if j < n_tr else ("val" if j < n_tr + n_va else "test")
         views.append({"view": j, "split": split, "world": wd, "pos_ned_m": pos.tolist(), "q_wxyz": q.tolist(), "t0_s": t0,
                       "fps": FPS, "omega_radps": omega, "n_frames": n_frames, "conf": conf.tolist(), **info,
                       "periodic": info["peak_to_trough"] >= cfg.apnet.min_peak_to_trough})

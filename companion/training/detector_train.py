@@ -28,6 +28,13 @@ def spec_from_config(cfg, nc: int) -> ModelSpec:
     return ModelSpec(nc=nc, reg_max=m.reg_max, widths=tuple(m.widths), depths=tuple(m.depths), neck_width=m.neck_width, head_width=m.head_width)
 
 
+def _atomic_save(obj: dict, path: Path) -> None:
+    """Write a checkpoint so that an interrupted run never leaves a truncated file (temp file + rename)."""
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save(obj, str(tmp))
+    tmp.replace(path)
+
+
 def seed_all(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed)
@@ -170,14 +177,14 @@ def train_detector(
             metrics_last = ov
             if ov["map50_95"] > best:
                 best = ov["map50_95"]
-                torch.save({"ema": ema.ema.state_dict(), "epoch": epoch, "val": ov}, str(out / "best.pt"))
+                _atomic_save({"ema": ema.ema.state_dict(), "epoch": epoch, "val": ov}, out / "best.pt")
         history.append(rec)
-        log(json.dumps(rec))
-        torch.save(
+        _atomic_save(
             {"model": model.state_dict(), "ema": ema.ema.state_dict(), "ema_updates": ema.updates, "opt": opt.state_dict(),
              "epoch": epoch, "best": best, "history": history, "seed": seed},
-            str(last_p),
+            last_p,
         )
+        log(json.dumps(rec))
     final = copy.deepcopy(ema.ema).cpu()
     if (out / "best.pt").is_file():
         final.load_state_dict(torch.load(str(out / "best.pt"), map_location="cpu", weights_only=False)["ema"])
