@@ -262,6 +262,14 @@ class SetpointStreamer:
             self._fresh = True
         self._wake.set()
 
+    def clear(self) -> None:
+        """Stop and forget the setpoint (after a landing: an old target must never be resumed on the ground)."""
+        with self._lock:
+            self._active = False
+            self._target = None
+            self.stop_reason = "cleared"
+        self._wake.set()
+
     @property
     def target(self) -> Target | None:
         with self._lock:

@@ -223,9 +223,10 @@ class Vehicle:
         if not math.isfinite(alt) or not 0.5 <= alt <= 100.0:
             raise SetpointError(f"takeoff altitude must be finite in [0.5, 100] m, got {altitude_m!r}")
         self._stop_stream("takeoff requested")
+        self.streamer.clear()  # no old target may be resumed after the climb
         if isinstance(d, ArduPilotDialect):
             if self.state.mode != "GUIDED":
-                self.set_mode("GUIDED")
+                self._send_mode("GUIDED")  # holds where it is until the takeoff command
             return self.command_long(MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt, name="NAV_TAKEOFF")
         self.set_param("MIS_TAKEOFF_ALT", alt)
         return self.command_long(MAV_CMD_NAV_TAKEOFF, name="NAV_TAKEOFF")
@@ -414,6 +415,9 @@ class Vehicle:
                     evs.append(LinkEvent("offboard_lost", time.monotonic(),
                                          f"left {self.dialect.offboard_mode} for {mode}; setpoint stream stopped",
                                          mode))
+            if any(e.kind == "disarmed" for e in evs) and self._streamer is not None:
+                self._offboard_requested = self._offboard_engaged = False
+                self._streamer.clear()  # a landed vehicle keeps no setpoint to resume
             if any(e.kind == "link_restored" for e in evs):
                 self._rerequest.set()  # the autopilot may have rebooted: ask for the telemetry again
             self._emit(evs)

@@ -463,3 +463,17 @@ def test_ardupilot_falls_back_to_request_data_stream():
     finally:
         v.close()
         fake.close()
+
+
+def test_setpoint_forgotten_after_disarm_and_takeoff(link):
+    v, fake = link
+    v.arm()
+    v.start_offboard(PositionTarget([0, 0, -5]))
+    v.disarm()
+    assert wait_until(lambda: v.streamer.target is None, 1.0)
+    with pytest.raises(SetpointError, match="set a setpoint"):
+        v.start_offboard()  # nothing stale to resume
+    v.arm()
+    v.set_setpoint(PositionTarget([0, 0, -9]))
+    v.takeoff(3.0)
+    assert v.streamer.target is None and not v.streaming
