@@ -15,6 +15,7 @@ def test_loss_falls_and_resume(tmp_path):
     data = write_synthetic_dataset(tmp_path / "syn", 40, seed=5)
     cfg = load_detector_config()
     cfg.train.val_every = 100  # validation only at the end
+    cfg.train.crop = None  # whole images: the loss of window and full-size epochs are not on one scale
     logs = []
     r = train_detector(data, tmp_path / "run", cfg, epochs=8, batch=4, seed=0, log=logs.append)
     h = r["history"]
