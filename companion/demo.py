@@ -11,7 +11,6 @@ distance between the commanded corner and the reported position during a hold wi
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import signal
@@ -28,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from mavlink_bridge import (AttitudeTarget, BridgeError, PositionTarget, SetpointError, Vehicle)
-from mavlink_bridge.state import LandedState, VehicleState, quat_from_euler
+from mavlink_bridge.state import LandedState, quat_from_euler
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -12,7 +12,7 @@ import math
 import struct
 
 from mavlink_bridge.errors import ModeError, SetpointError, UnsupportedAutopilot
-from mavlink_bridge.setpoints import AttitudeTarget, PositionTarget, RatesTarget, Target, VelocityTarget
+from mavlink_bridge.setpoints import AttitudeTarget, PositionTarget, RatesTarget, Target
 
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_AUTOPILOT_PX4 = 12

@@ -437,7 +437,6 @@ class ArduPilotPersonality(Personality):
         self.guid_timeout_s = g("GUID_TIMEOUT")
         self.speed_up_mps = g("WPNAV_SPEED_UP") / 100.0
         self.speed_dn_mps = g("WPNAV_SPEED_DN") / 100.0
-        land_high = g("LAND_SPEED_HIGH") / 100.0 or self.speed_dn_mps
         nav = NavSettings(
             takeoff_alt_m=2.5, takeoff_speed_mps=self.speed_up_mps, cruise_speed_mps=g("WPNAV_SPEED") / 100.0,
             z_vel_max_up_mps=self.speed_up_mps, z_vel_max_dn_mps=self.speed_dn_mps,
@@ -445,7 +444,6 @@ class ArduPilotPersonality(Personality):
             land_alt2_m=min(g("LAND_ALT_LOW") / 100.0, 5.0),
             rtl_return_alt_m=g("RTL_ALT") / 100.0, rtl_descend_alt_m=max(g("RTL_ALT_FINAL") / 100.0, 2.0),
             rtl_land_delay_s=g("RTL_LOIT_TIME") / 1000.0, acc_hor_mps2=g("WPNAV_ACCEL") / 100.0)
-        _ = land_high
         fence = params.get_int("FENCE_ENABLE") == 1
         fence_action = {0: FailsafeAction.WARN, 1: FailsafeAction.RETURN, 2: FailsafeAction.LAND,
                         3: FailsafeAction.RETURN, 4: FailsafeAction.HOLD, 5: FailsafeAction.RETURN}

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mavlink_bridge.connection import mavlink
-from sitl.autopilot.ardupilot import ArduPilotPersonality, GuidedAttitude, GuidedPosVel, GuidedStop, GuidedStream
+from sitl.autopilot.ardupilot import GuidedAttitude, GuidedPosVel, GuidedStop, GuidedStream
 from sitl.autopilot.commander import Commander, FlightMode, MavResult
 from sitl.autopilot.personality import CommandRequest, get_personality
 from sitl.autopilot.types import AttitudeSetpoint, EstimatedState, TrajectorySetpoint

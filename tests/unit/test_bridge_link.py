@@ -16,7 +16,6 @@ import pytest
 from mavlink_bridge import (AttitudeTarget, CommandRefused, CommandTimeout, LinkError, ParamFailure,
                             PositionTarget, SetpointError, UnsupportedAutopilot, Vehicle, VelocityTarget)
 from mavlink_bridge.commands import CommandSender
-from mavlink_bridge.connection import Connection
 from mavlink_bridge.fake_autopilot import FakeAutopilot, wait_until
 
 pytestmark = pytest.mark.timeout(60)
