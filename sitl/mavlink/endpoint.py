@@ -3,7 +3,8 @@
 Dialect-free: everything PX4- or ArduPilot-specific comes from the :class:`~sitl.autopilot.personality.Personality`.
 Single-threaded: the simulation calls :meth:`MavlinkEndpoint.poll` from its loop with a fresh snapshot; nothing
 here blocks. Stream rates and time stamps use the simulator clock; the heartbeat also goes out at least once per
-wall-clock second so that a slow simulation never looks disconnected.
+wall-clock second so that a slow simulation never looks disconnected, and at once on every link when the mode,
+arming or failsafe state changes.
 
 Handled on every link: HEARTBEAT (ground stations' feed the data-link-loss failsafe), COMMAND_LONG / COMMAND_INT
 (flight commands via the personality; SET_MESSAGE_INTERVAL 511, REQUEST_MESSAGE 512 (AUTOPILOT_VERSION 148,
@@ -101,7 +102,7 @@ class MavlinkEndpoint:
                            accept_unsigned=accept_unsigned)
             link.on_new_peer = (lambda addr, s=spec: self._log(f"mavlink: new peer {addr[0]}:{addr[1]} on {s}"))
             self.links.append(_LinkState(link, personality.default_streams(spec.profile)))
-        self._hb_next_t = 0.0
+        self._hb_state: tuple | None = None
         self._hb_wall = 0.0
         self._last_cmd: dict[tuple[int, int], tuple[float, tuple, int, MavResult]] = {}
         self._last_reject_text: dict[str, float] = {}
@@ -134,8 +135,11 @@ class MavlinkEndpoint:
         t = snap.t_s
         wall = time.monotonic()
         hb = None
+        state = (snap.mode, snap.armed, snap.in_failsafe)
+        changed = state != self._hb_state  # a mode / arming / failsafe change goes out at once
+        self._hb_state = state
         for ls in self.links:
-            if t >= ls.hb_next_t or wall - ls.hb_wall >= 1.0:
+            if changed or t >= ls.hb_next_t or wall - ls.hb_wall >= 1.0:
                 ls.hb_next_t = t + ls.hb_interval_s
                 ls.hb_wall = wall
                 hb = hb or self._heartbeat(snap)

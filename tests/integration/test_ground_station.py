@@ -273,6 +273,7 @@ def test_bad_input_never_crashes(sitl, gcs):
     """Garbage, truncated and corrupted frames, unknown ids, NaN/absurd setpoints: ignored or refused."""
     import socket
 
+    time.sleep(1.0)  # valid setpoints of earlier tests are older than the 0.5 s freshness rule by now
     raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     addr = next(iter(gcs.clients))  # where the SITL's frames come from
     good = gcs.mav.command_long_encode(1, 1, 176, 0, 1, 3, 0, 0, 0, 0, 0).pack(gcs.mav)
@@ -344,6 +345,7 @@ def test_offboard_loss_in_flight_lands_per_com_obl_rc_act(sitl_factory):
         assert wait_msg(m, "SYS_STATUS", lambda x: x.onboard_control_sensors_health & 0x10000000, 20.0)
         assert command(m, 400, 1.0).result == 0
         assert command(m, 22, *([NAN] * 7)).result == 0
+        assert wait_msg(m, "HEARTBEAT", lambda h: h.custom_mode == 33816576, 5.0)  # AUTO.TAKEOFF
         assert wait_msg(m, "HEARTBEAT", lambda h: h.custom_mode == 50593792 and h.base_mode & 128, 20.0)
         assert wait_msg(m, "LOCAL_POSITION_NED", lambda p: abs(p.z + 2.5) < 0.3, 5.0)
         sp = (1.0, 0.0, -3.0)
@@ -376,7 +378,8 @@ def test_geofence_altitude_breach_in_flight_lands(sitl_factory):
         assert wait_msg(m, "SYS_STATUS", lambda x: x.onboard_control_sensors_health & 0x10000000, 20.0)
         assert command(m, 400, 1.0).result == 0
         assert command(m, 22, *([NAN] * 7)).result == 0
-        hb = wait_msg(m, "HEARTBEAT", lambda h: h.custom_mode != 33816576, 20.0)  # leaves AUTO.TAKEOFF
+        assert wait_msg(m, "HEARTBEAT", lambda h: h.custom_mode == 33816576, 5.0)  # AUTO.TAKEOFF
+        hb = wait_msg(m, "HEARTBEAT", lambda h: h.custom_mode != 33816576, 20.0)  # leaves it
         assert hb is not None and hb.custom_mode == 100925440, "geofence did not switch to AUTO.LAND"
         pos = wait_msg(m, "GLOBAL_POSITION_INT", lambda p: True, 1.0)
         assert 3.8 < pos.relative_alt * 1e-3 < 5.0  # breached just above 4 m, never reached 6 m
