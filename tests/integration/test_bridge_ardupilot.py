@@ -10,14 +10,17 @@ import time
 import numpy as np
 import pytest
 
-from companion.demo import FlightPlan, fly_square
+from companion.demo import FlightPlan, connect_to_sitl, fly_square
 from mavlink_bridge import AttitudeTarget, SetpointError, VelocityTarget
 from mavlink_bridge.connection import mavutil
 from mavlink_bridge.state import LandedState, quat_from_euler
 from tests.conftest import free_udp_port
-from tests.integration.test_bridge_px4 import connect
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(240)]
+
+
+def connect(sitl, **overrides):
+    return connect_to_sitl(sitl.proc, {"url": f"udpin:127.0.0.1:{sitl.port}", **overrides}, 60.0)
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from companion.demo import FlightPlan, fly_square
+from companion.demo import FlightPlan, connect_to_sitl, fly_square
 from mavlink_bridge import LinkError, PositionTarget, Vehicle
 from mavlink_bridge.connection import mavutil
 from mavlink_bridge.fake_autopilot import wait_until
@@ -26,17 +26,9 @@ from tests.conftest import free_udp_port
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(240)]
 
 
-def connect(sitl, port: int | None = None, **overrides) -> Vehicle:
-    deadline = time.monotonic() + 60.0
-    while True:
-        v = Vehicle(url=f"udpin:127.0.0.1:{port or sitl.port}", **overrides)
-        try:
-            return v.connect(timeout_s=2.0)
-        except LinkError:
-            v.close()
-            assert sitl.proc.poll() is None, sitl.log()[-3000:]
-            if time.monotonic() > deadline:
-                raise
+def connect(sitl, **overrides) -> Vehicle:
+    """A Vehicle on the SITL's companion link (waits for the SITL to boot; fails if it exits)."""
+    return connect_to_sitl(sitl.proc, {"url": f"udpin:127.0.0.1:{sitl.port}", **overrides}, 60.0)
 
 
 @pytest.fixture(scope="module")
