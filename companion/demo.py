@@ -77,9 +77,11 @@ def _seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(p - (a + t * ab)))
 
 
-def fly_square(v: Vehicle, plan: FlightPlan, log: Callable[[str], None] = lambda s: None) -> Summary:
+def fly_square(v: Vehicle, plan: FlightPlan, log: Callable[[str], None] = lambda s: None,
+               on_leg: Callable[[Leg], None] | None = None) -> Summary:
     """Arm, take off, fly the square in offboard, optionally hold an attitude, land and disarm.
 
+    ``on_leg(leg)`` is called at the end of each corner's hold (e.g. for a test to read simulator truth).
     Never raises for a flight problem: the summary says what failed; the vehicle is told to land on failure.
     """
     sm = Summary(autopilot=v.autopilot)
@@ -115,6 +117,8 @@ def fly_square(v: Vehicle, plan: FlightPlan, log: Callable[[str], None] = lambda
             phase = f"leg {i + 1}"
             leg = _fly_leg(v, prev, c, plan, k)
             sm.legs.append(leg)
+            if on_leg is not None:
+                on_leg(leg)
             log(f"leg {i + 1} to {np.round(c, 2).tolist()}: {leg.time_s:.1f} s, hold max {leg.hold_max_error_m:.3f} m"
                 f" rms {leg.hold_rms_error_m:.3f} m, track dev {leg.track_max_deviation_m:.3f} m")
             prev = c

@@ -6,6 +6,7 @@ Real time (speed-up 1): the bridge's timeouts are wall-clock, as on a drone.
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -175,3 +176,46 @@ def test_demo_command_end_to_end(tmp_path):
     assert sm["max_error_m"] < 0.5 and sm["rms_error_m"] < 0.35 and sm["final_distance_to_home_m"] < 1.5
     assert set(sm["times_s"]) >= {"takeoff", "square", "land", "total"}
     assert tlog.stat().st_size > 10_000
+
+
+def test_flight_against_simulator_truth():
+    """The same flight with the SITL in this process, so its truth state (never seen by the bridge) scores it:
+    a frame or sign error in the bridge would fly the square elsewhere while telemetry still looked right."""
+    import threading
+
+    from configs.world import load_world
+    from sitl.mavlink.link import parse_link_url
+    from sitl.sim import Simulation
+
+    os.environ.setdefault("JSBSIM_DEBUG", "0")
+    port = free_udp_port()
+    sim = Simulation(load_world("empty"), outs=[parse_link_url(f"udp:127.0.0.1:{port}:onboard")])
+    truth: list = [None]
+    sim.add_step_hook(lambda t, st: truth.__setitem__(0, st))
+    stop = threading.Event()
+    th = threading.Thread(target=sim.run, args=(stop,), daemon=True)
+    th.start()
+    at_corner: list[tuple[list[float], np.ndarray, float]] = []
+
+    def record(leg) -> None:
+        st = truth[0]
+        at_corner.append((leg.corner_ned_m, np.array(st.pos_ned_m), float(st.euler_rad[2])))
+
+    v = Vehicle(url=f"udpin:127.0.0.1:{port}")
+    try:
+        v.connect(timeout_s=30.0)
+        sm = fly_square(v, FlightPlan(altitude_m=4.0, side_m=8.0), on_leg=record)
+        final = truth[0]
+    finally:
+        v.close()
+        stop.set()
+        th.join(timeout=10)
+        sim.close()
+    assert sm.result == "ok", sm.error
+    assert len(at_corner) == 4
+    for corner, pos, yaw in at_corner:
+        assert np.linalg.norm(pos - np.array(corner)) < 0.6, (corner, pos.tolist())  # truth, not telemetry
+        assert abs(math.degrees(yaw)) < 5.0  # yaw 0 = north
+    c = np.array([c for c, _, _ in at_corner])
+    assert c[0][0] - c[3][0] == pytest.approx(8.0) and c[1][1] - c[0][1] == pytest.approx(8.0)  # north, then east
+    assert final.on_ground and np.linalg.norm(final.pos_ned_m[:2]) < 1.5
