@@ -117,9 +117,13 @@ class Vehicle:
         self._streamer = SetpointStreamer(self._send_setpoint, cfg.setpoint.rate_hz, self.dialect.resend_period_s)
         self._monitor = threading.Thread(target=self._monitor_loop, name="mavlink-monitor", daemon=True)
         self._monitor.start()
-        self._request_telemetry()
-        if isinstance(self.dialect, ArduPilotDialect):
-            self._read_guided_options()
+        try:
+            self._request_telemetry()
+            if isinstance(self.dialect, ArduPilotDialect):
+                self._read_guided_options()
+        except BaseException:
+            self.close()
+            raise
         return self
 
     def close(self) -> None:
