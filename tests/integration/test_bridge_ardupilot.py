@@ -47,14 +47,19 @@ def test_streams_only_on_request_and_numeric_params(ap):
         assert "ATTITUDE" not in types and "LOCAL_POSITION_NED" not in types and "HEARTBEAT" in types
         gcs.mav.command_long_send(1, 1, 511, 0, 30, 1e5, 0, 0, 0, 0, 0)  # ATTITUDE at 10 Hz
         gcs.mav.request_data_stream_send(1, 1, 6, 5, 1)  # POSITION group at 5 Hz
-        counts = {"ATTITUDE": 0, "LOCAL_POSITION_NED": 0}
+        stamps: dict[str, list[float]] = {"ATTITUDE": [], "LOCAL_POSITION_NED": []}
         time.sleep(0.3)
         t0 = time.monotonic()
-        while time.monotonic() - t0 < 2.0:
-            m = gcs.recv_match(type=list(counts), blocking=True, timeout=0.2)
+        while time.monotonic() - t0 < 3.0:
+            m = gcs.recv_match(type=list(stamps), blocking=True, timeout=0.2)
             if m is not None:
-                counts[m.get_type()] += 1
-        assert 14 <= counts["ATTITUDE"] <= 26 and 6 <= counts["LOCAL_POSITION_NED"] <= 14
+                stamps[m.get_type()].append(m.time_boot_ms * 1e-3)
+
+        def rate_hz(ts: list[float]) -> float:  # in simulator time: independent of the machine's load
+            return (len(ts) - 1) / (ts[-1] - ts[0]) if len(ts) > 2 else 0.0
+
+        assert rate_hz(stamps["ATTITUDE"]) == pytest.approx(10.0, rel=0.15)
+        assert rate_hz(stamps["LOCAL_POSITION_NED"]) == pytest.approx(5.0, rel=0.15)
         gcs.mav.param_request_read_send(1, 1, b"DISARM_DELAY", -1)
         pv = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=3)
         assert pv is not None and pv.param_type == 6 and pv.param_value == 10.0  # cast, not bytewise
