@@ -1,7 +1,8 @@
 """Simulated sensors: IMU, GPS, barometer, magnetometer, sampled from the truth state with seeded noise.
 
 - IMU (every step): accelerometer = specific force in body FRD (m/s^2, z = -g at rest), gyro = inertial body rates
-  (rad/s); white noise (std per sample) plus a constant bias.
+  (rad/s); white noise (std per sample) plus a constant bias. Its noise comes from its own generator (seeded from
+  ``seed``), drawn in blocks of :attr:`SensorSuite.IMU_BLOCK` samples.
 - GPS (``rate_hz``): geodetic lat/lon (deg), height above the ellipsoid (m), NED velocity (m/s), reported
   eph/epv, fix type, satellites; white noise.
 - Barometer (``rate_hz``): ISA 1976 troposphere: pressure (hPa) and temperature (degC) at the vehicle's height,
@@ -59,8 +60,11 @@ def earth_field_ned_gauss(declination_deg: float, inclination_deg: float, streng
     return strength_gauss * np.array([math.cos(i) * math.cos(d), math.cos(i) * math.sin(d), math.sin(i)])
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class ImuSample:
+    """Accelerometer (m/s^2) and gyro (rad/s), body FRD. Read-only by convention (slots, not frozen: it is built
+    every step and a frozen dataclass costs several times more to build)."""
+
     accel_frd_mps2: np.ndarray
     gyro_frd_radps: np.ndarray
 
@@ -89,9 +93,10 @@ class MagSample:
     field_frd_gauss: np.ndarray
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class SensorFrame:
-    """All sensor outputs at one simulation step; ``gps``/``baro``/``mag`` are None when not due."""
+    """All sensor outputs at one simulation step; ``gps``/``baro``/``mag`` are None when not due (read-only by
+    convention, as :class:`ImuSample`)."""
 
     t_s: float
     imu: ImuSample
@@ -124,10 +129,14 @@ class SensorSuite:
         self.seed = int(seed)
         self.reset()
 
+    IMU_BLOCK = 2048  # IMU noise is drawn this many samples at a time (one numpy call instead of two per step)
+
     def reset(self) -> None:
         """Restart the schedules and the noise sequence (same seed -> same samples)."""
         c = self.cfg
         self._rng = np.random.default_rng(self.seed)
+        self._imu_rng = np.random.default_rng((self.seed, 0x494D55))  # the IMU's own stream, drawn in blocks
+        self._imu_i = self.IMU_BLOCK
         self._gps = _Schedule(c.gps.rate_hz)
         self._baro = _Schedule(c.baro.rate_hz)
         self._mag = _Schedule(c.mag.rate_hz)
@@ -135,19 +144,37 @@ class SensorSuite:
         self._gyro_bias = np.array(c.imu.gyro_bias_radps, dtype=float)
         self._mag_bias = np.array(c.mag.bias_gauss, dtype=float)
         self._field_ned = earth_field_ned_gauss(c.mag.declination_deg, c.mag.inclination_deg, c.mag.strength_gauss)
+        self._next_any_s = -math.inf
 
     def _noise(self, std: float, n: int = 3) -> np.ndarray | float:
         if std <= 0.0:
             return np.zeros(n) if n > 1 else 0.0
         return self._rng.normal(0.0, std, n) if n > 1 else float(self._rng.normal(0.0, std))
 
+    def _refill_imu(self) -> None:
+        """The next block of IMU errors (bias + white noise), rows = samples, columns accel xyz, gyro xyz."""
+        c, n = self.cfg.imu, self.IMU_BLOCK
+        err = np.empty((n, 6))
+        err[:, :3] = self._accel_bias
+        err[:, 3:] = self._gyro_bias
+        if c.accel_noise_mps2 > 0.0:
+            err[:, :3] += self._imu_rng.normal(0.0, c.accel_noise_mps2, (n, 3))
+        if c.gyro_noise_radps > 0.0:
+            err[:, 3:] += self._imu_rng.normal(0.0, c.gyro_noise_radps, (n, 3))
+        self._imu_acc_err, self._imu_gyro_err = err[:, :3].copy(), err[:, 3:].copy()
+        self._imu_i = 0
+
     def sample(self, state: RigidBodyState) -> SensorFrame:
         c = self.cfg
         t = state.t_s
-        imu = ImuSample(
-            accel_frd_mps2=state.specific_force_frd_mps2 + self._accel_bias + self._noise(c.imu.accel_noise_mps2),
-            gyro_frd_radps=state.rates_frd_radps + self._gyro_bias + self._noise(c.imu.gyro_noise_radps),
-        )
+        if self._imu_i >= self.IMU_BLOCK:
+            self._refill_imu()
+        i = self._imu_i
+        self._imu_i = i + 1
+        imu = ImuSample(accel_frd_mps2=state.specific_force_frd_mps2 + self._imu_acc_err[i],
+                        gyro_frd_radps=state.rates_frd_radps + self._imu_gyro_err[i])
+        if t < self._next_any_s:  # no GPS, baro or magnetometer sample due (most steps)
+            return SensorFrame(t, imu)
         gps = baro = mag = None
         if self._gps.due(t):
             m_r, n_r = radii_of_curvature_m(state.lat_deg)
@@ -171,4 +198,10 @@ class SensorSuite:
         if c.mag.enabled and self._mag.due(t):
             R = quat_to_dcm(state.q_wxyz)
             mag = MagSample(field_frd_gauss=R.T @ self._field_ned + self._mag_bias + self._noise(c.mag.noise_gauss))
+        self._next_any_s = self._next_due_s()
         return SensorFrame(t_s=t, imu=imu, gps=gps, baro=baro, mag=mag)
+
+    def _next_due_s(self) -> float:
+        """The earliest time (less the schedules' tolerance) at which any of GPS, baro, mag is due."""
+        sched = [self._gps, self._baro] + ([self._mag] if self.cfg.mag.enabled else [])
+        return min(s.next_s for s in sched) - 1e-9

@@ -1,7 +1,9 @@
 """The Simulation: dynamics, sensors, estimator, commander + controller and the MAVLink endpoint in one loop.
 
 Clock: the simulator time (s since boot) is the only clock; MAVLink time stamps and camera stamps use it. Physics
-runs in fixed steps (400 Hz default); the autopilot (estimator output -> commander -> controller) at 400 or 250 Hz
+runs in fixed steps (400 Hz default); sensors and the estimator at every step (the IMU rate); the controller's rate
+loop at ``autopilot_hz`` (400 or 250 Hz; its attitude and position loops at ``IMU_INTEG_RATE`` / ``MPC_LOOP_RATE``,
+see :class:`~sitl.autopilot.control.MulticopterController`); the commander and navigator at ``MPC_LOOP_RATE``, all
 on the same clock; the MAVLink endpoint is polled every ``mavlink_period_s`` of simulator time. :meth:`run` paces
 the loop to wall time times ``speedup`` (if the machine cannot keep up, the simulation simply runs slower; it never
 skips physics).
@@ -115,6 +117,10 @@ class Simulation:
         self._last_baro = None
         self._last_mag = None
         self._next_ap_t = 0.0
+        self._next_nav_t = 0.0
+        self._nav_period_s = self._commander_period()
+        self._health: Health | None = None
+        self._health_key: tuple[bool, bool, bool] | None = None
         self._next_mav_t = 0.0
         self._prev_armed = False
         self.steps = 0
@@ -130,6 +136,12 @@ class Simulation:
 
     def _on_param(self, name: str, value: float) -> None:
         self.commander.apply_settings(self.personality.commander_settings(self.params))
+        self._nav_period_s = self._commander_period()
+
+    def _commander_period(self) -> float:
+        """Commander / navigator period: ``1/MPC_LOOP_RATE`` (never faster than the autopilot)."""
+        hz = self.params.get("MPC_LOOP_RATE") if "MPC_LOOP_RATE" in self.params else 100.0
+        return max(1.0 / hz, self._ap_period_s)
 
     def add_step_hook(self, fn: StepHook) -> None:
         """Call ``fn(t_s, state)`` after every physics step (copy-on-write tuple: no lock in the loop)."""
@@ -139,10 +151,15 @@ class Simulation:
         self._hooks = tuple(h for h in self._hooks if h is not fn)
 
     def health(self) -> Health:
+        """Sensor health now (the same object while nothing changes)."""
         fresh_gps = self._last_gps is not None and self.t_s - self._last_gps_t < 1.0 and self._last_gps.fix_type >= 3
-        return Health(gyro=True, accel=True, mag=self.sensor_cfg.mag.enabled, baro=self._last_baro is not None,
-                      gps=fresh_gps, local_position=self.est is not None and fresh_gps,
-                      global_position=fresh_gps)
+        key = (self._last_baro is not None, fresh_gps, self.est is not None)
+        h = self._health
+        if h is None or self._health_key != key:
+            h = self._health = Health(gyro=True, accel=True, mag=self.sensor_cfg.mag.enabled, baro=key[0],
+                                      gps=fresh_gps, local_position=key[2] and fresh_gps, global_position=fresh_gps)
+            self._health_key = key
+        return h
 
     # --- one physics step ---------------------------------------------------------------------------------
     def step(self) -> RigidBodyState:
@@ -175,8 +192,23 @@ class Simulation:
         return state
 
     def _autopilot(self, t: float, est: EstimatedState) -> None:
+        if t + 1e-9 >= self._next_nav_t:
+            self._next_nav_t += self._nav_period_s
+            if t - self._next_nav_t > self._nav_period_s:
+                self._next_nav_t = t + self._nav_period_s
+            self._commander_step(t, est, self._nav_period_s)
         c = self.commander
-        sp = c.update(t, est, self._ap_period_s, self.health(), self.output.thrust_norm)
+        sp = self.setpoint
+        if sp is None or not c.armed:
+            if self.output.thrust_norm != 0.0 or self.output.motor_cmd_norm.any():
+                self.output = ControllerOutput(motor_cmd_norm=np.zeros(4), thrust_norm=0.0, saturated=False)
+        else:
+            self.output = self.controller.update(est, sp, self._ap_period_s)
+
+    def _commander_step(self, t: float, est: EstimatedState, dt_s: float) -> None:
+        """Commander + navigator (at ``MPC_LOOP_RATE``): modes, failsafes, land detector, the next setpoint."""
+        c = self.commander
+        sp = c.update(t, est, dt_s, self.health(), self.output.thrust_norm)
         if c.armed != self._prev_armed:
             self._prev_armed = c.armed
             self.controller.reset()
@@ -185,14 +217,10 @@ class Simulation:
         elif self.state.on_ground:
             self.dynamics.set_hold_down(True)
         self.setpoint = sp
-        self.controller.set_in_air(c.in_air)  # the land detector gates the hover-thrust estimator
-        if sp is None or not c.armed:
-            if c.armed:  # idle on the ground: reset the integrators, motors at idle
-                self.controller.reset()
-            self.output = ControllerOutput(motor_cmd_norm=np.zeros(4), thrust_norm=0.0, saturated=False)
-        else:
-            self.output = self.controller.update(est, sp, self._ap_period_s)
-        self.battery.update(self._ap_period_s, c.armed, self.output.thrust_norm, c.settings.hover_thrust)
+        self.controller.set_in_air(c.in_air)  # the land detector gates the integrators and hover-thrust estimator
+        if sp is None and c.armed:  # idle on the ground: reset the integrators, motors at idle
+            self.controller.reset()
+        self.battery.update(dt_s, c.armed, self.output.thrust_norm, c.settings.hover_thrust)
 
     # --- MAVLink ------------------------------------------------------------------------------------------
     def snapshot(self) -> VehicleSnapshot:
@@ -216,7 +244,7 @@ class Simulation:
 
     def poll_mavlink(self) -> None:
         if self.endpoint is not None:
-            self.endpoint.poll(self.snapshot())
+            self.endpoint.poll(self.snapshot, self.t_s)  # the snapshot is built only when something is due
 
     # --- loops --------------------------------------------------------------------------------------------
     def run_for(self, sim_s: float) -> None:

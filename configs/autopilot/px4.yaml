@@ -65,6 +65,8 @@ params:
   MC_PR_INT_LIM: {type: REAL32, default: 0.3, min: 0.0, max: 1.0, description: Pitch rate integrator limit}
   MC_YR_INT_LIM: {type: REAL32, default: 0.3, min: 0.0, max: 1.0, description: Yaw rate integrator limit}
   IMU_DGYRO_CUTOFF: {type: REAL32, default: 30.0, min: 0.0, max: 1000.0, unit: Hz, description: Low-pass cutoff of the angular acceleration (rate D term)}
+  IMU_INTEG_RATE: {type: INT32, default: 250, min: 100, max: 1000, unit: Hz, description: Attitude loop rate (PX4 publishes the attitude that drives mc_att_control at this rate); the rate loop runs at the IMU rate}
+  MPC_LOOP_RATE: {type: INT32, default: 50, min: 25, max: 400, unit: Hz, description: "SITL: position/velocity loop and navigator rate (PX4 runs them on each local-position estimate, ~100 Hz)"}
   GF_ACTION: {type: INT32, default: 2, min: 0, max: 5, description: "Geofence breach action: 0 none, 1 warning, 2 Hold, 3 Return, 4 Terminate, 5 Land"}
   GF_MAX_HOR_DIST: {type: REAL32, default: 0.0, min: 0.0, max: 10000.0, unit: m, description: Maximum horizontal distance from home (0 off)}
   GF_MAX_VER_DIST: {type: REAL32, default: 0.0, min: 0.0, max: 10000.0, unit: m, description: Maximum altitude above home (0 off)}

@@ -159,13 +159,13 @@ class LandDetector:
     def update(self, t_s: float, est: EstimatedState, thrust_norm: float, descending: bool,
                s: CommanderSettings) -> bool:
         z = float(est.pos_ned_m[2])
-        v = np.asarray(est.vel_ned_mps, float)
+        vx, vy, vz = np.asarray(est.vel_ned_mps, float).tolist()
         if self.landed:
-            if self.ground_z_m - z > 0.3 or v[2] < -0.5:
+            if self.ground_z_m - z > 0.3 or vz < -0.5:
                 self.landed = False
                 self._cand_since = None
             return self.landed
-        slow = abs(v[2]) < s.land_z_vel_max_mps and float(np.hypot(v[0], v[1])) < s.land_xy_vel_max_mps
+        slow = abs(vz) < s.land_z_vel_max_mps and math.hypot(vx, vy) < s.land_xy_vel_max_mps
         low = thrust_norm < 0.8 * s.hover_thrust or (self.ground_z_m - z) < 0.3
         if slow and descending and low:
             if self._cand_since is None:
@@ -420,8 +420,10 @@ class Commander:
         if not (self.armed and self.in_air):
             self._fence_breached = False
             return
-        p = np.asarray(est.pos_ned_m, float)
-        hor, ver = float(np.hypot(p[0], p[1])), -float(p[2])
+        if s.geofence_max_hor_m <= 0 and s.geofence_max_ver_m <= 0 and not self._fence_breached:
+            return
+        px, py, pz = np.asarray(est.pos_ned_m, float).tolist()
+        hor, ver = math.hypot(px, py), -pz
         out = (s.geofence_max_hor_m > 0 and hor > s.geofence_max_hor_m) or \
               (s.geofence_max_ver_m > 0 and ver > s.geofence_max_ver_m)
         if out and not self._fence_breached:

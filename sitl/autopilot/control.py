@@ -41,7 +41,7 @@ from sitl.autopilot.types import (
     Setpoint,
     TrajectorySetpoint,
 )
-from sitl.dynamics.rotation import dcm_to_quat
+from sitl.dynamics.rotation import dcm_to_quat_f
 
 ONE_G = 9.80665
 
@@ -54,12 +54,14 @@ def _f3(v: np.ndarray | None) -> list[float]:
     if v is None:
         return [NAN, NAN, NAN]
     try:
-        if len(v) != 3:
+        out = v.tolist() if type(v) is np.ndarray else [float(c) for c in v]
+        if len(out) != 3:
             return [NAN, NAN, NAN]
-        out = [float(c) for c in v]
+        a, b, c = float(out[0]), float(out[1]), float(out[2])
     except (TypeError, ValueError):
         return [NAN, NAN, NAN]
-    return [c if math.isfinite(c) else NAN for c in out]
+    inf = math.inf
+    return [a if -inf < a < inf else NAN, b if -inf < b < inf else NAN, c if -inf < c < inf else NAN]
 
 
 def _add_if_not_nan(sp: float, add: float) -> float:
@@ -106,9 +108,13 @@ def limit_tilt(body_z: tuple[float, float, float], max_angle_rad: float) -> tupl
 def bodyz_to_attitude(body_z: tuple[float, float, float], yaw_rad: float) -> np.ndarray:
     """PX4 ``ControlMath::bodyzToAttitude``: attitude whose body z axis is ``body_z`` (NED) at heading ``yaw_rad``.
 
-    ``body_z`` points down through the vehicle, i.e. along minus the thrust.
+    ``body_z`` points down through the vehicle, i.e. along minus the thrust. Returns [w, x, y, z] with w >= 0.
     """
-    bzx, bzy, bzz = (float(c) for c in body_z)
+    return np.array(_bodyz_to_quat(*(float(c) for c in body_z), float(yaw_rad)))
+
+
+def _bodyz_to_quat(bzx: float, bzy: float, bzz: float, yaw_rad: float) -> tuple[float, float, float, float]:
+    """:func:`bodyz_to_attitude` in plain floats."""
     n = math.sqrt(bzx * bzx + bzy * bzy + bzz * bzz)
     if n > 1e-9:
         bzx, bzy, bzz = bzx / n, bzy / n, bzz / n
@@ -123,7 +129,7 @@ def bodyz_to_attitude(body_z: tuple[float, float, float], yaw_rad: float) -> np.
     n = math.sqrt(bxx * bxx + bxy * bxy + bxz * bxz)
     bxx, bxy, bxz = bxx / n, bxy / n, bxz / n
     byx, byy, byz = bzy * bxz - bzz * bxy, bzz * bxx - bzx * bxz, bzx * bxy - bzy * bxx  # body_z x body_x
-    return dcm_to_quat(np.array([[bxx, byx, bzx], [bxy, byy, bzy], [bxz, byz, bzz]]))
+    return dcm_to_quat_f(bxx, byx, bzx, bxy, byy, bzy, bxz, byz, bzz)
 
 
 class HoverThrustEstimator:
@@ -184,7 +190,14 @@ class HoverThrustEstimator:
 
 
 class MulticopterController:
-    """The PX4 multicopter cascade for one vehicle; parameters read from a :class:`ParamStore` (PX4 names)."""
+    """The PX4 multicopter cascade for one vehicle; parameters read from a :class:`ParamStore` (PX4 names).
+
+    Loop rates (PX4-like): :meth:`update` is the rate loop (call it at the IMU rate, 400 Hz here); inside it the
+    attitude loop runs every ``1/IMU_INTEG_RATE`` s and the position/velocity loop every ``1/MPC_LOOP_RATE`` s
+    of accumulated ``dt_s`` (each with its own elapsed time as its step), and at once after :meth:`reset` or a
+    change of setpoint kind. Between their runs the rate loop follows the last rate / thrust setpoints.
+    Parameters are read once and re-read on ``ParamStore.on_change``.
+    """
 
     def __init__(self, vehicle: VehicleConfig, params: ParamStore) -> None:
         self.vehicle = vehicle
@@ -208,32 +221,29 @@ class MulticopterController:
             "MC_ROLLRATE_MAX", "MC_PITCHRATE_MAX", "MC_YAWRATE_MAX", "MC_ROLLRATE_P", "MC_ROLLRATE_I",
             "MC_ROLLRATE_D", "MC_PITCHRATE_P", "MC_PITCHRATE_I", "MC_PITCHRATE_D", "MC_YAWRATE_P", "MC_YAWRATE_I",
             "MC_YAWRATE_D", "MC_RR_INT_LIM", "MC_PR_INT_LIM", "MC_YR_INT_LIM", "IMU_DGYRO_CUTOFF",
+            "IMU_INTEG_RATE", "MPC_LOOP_RATE",
         ]
         p = {n: self.params.get(n) for n in names}
         self.p = p
-        self._pos_p = np.array([p["MPC_XY_P"], p["MPC_XY_P"], p["MPC_Z_P"]])
-        self._vel_p = np.array([p["MPC_XY_VEL_P_ACC"], p["MPC_XY_VEL_P_ACC"], p["MPC_Z_VEL_P_ACC"]])
-        self._vel_i = np.array([p["MPC_XY_VEL_I_ACC"], p["MPC_XY_VEL_I_ACC"], p["MPC_Z_VEL_I_ACC"]])
-        self._vel_d = np.array([p["MPC_XY_VEL_D_ACC"], p["MPC_XY_VEL_D_ACC"], p["MPC_Z_VEL_D_ACC"]])
-        self._att_p = np.array([p["MC_ROLL_P"], p["MC_PITCH_P"], p["MC_YAW_P"]])
-        self._rate_max = np.radians([p["MC_ROLLRATE_MAX"], p["MC_PITCHRATE_MAX"], p["MC_YAWRATE_MAX"]])
-        self._rate_p = np.array([p["MC_ROLLRATE_P"], p["MC_PITCHRATE_P"], p["MC_YAWRATE_P"]])
-        self._rate_i = np.array([p["MC_ROLLRATE_I"], p["MC_PITCHRATE_I"], p["MC_YAWRATE_I"]])
-        self._rate_d = np.array([p["MC_ROLLRATE_D"], p["MC_PITCHRATE_D"], p["MC_YAWRATE_D"]])
-        self._rate_int_lim = np.array([p["MC_RR_INT_LIM"], p["MC_PR_INT_LIM"], p["MC_YR_INT_LIM"]])
-        self._att_p_f = [float(v) for v in self._att_p]
-        self._rate_max_f = [float(v) for v in self._rate_max]
-        self._rate_p_f = [float(v) for v in self._rate_p]
-        self._rate_i_f = [float(v) for v in self._rate_i]
-        self._rate_d_f = [float(v) for v in self._rate_d]
-        self._rate_int_lim_f = [float(v) for v in self._rate_int_lim]
-        self._pos_p_f = [float(v) for v in self._pos_p]
-        self._vel_p_f = [float(v) for v in self._vel_p]
-        self._vel_i_f = [float(v) for v in self._vel_i]
-        self._vel_d_f = [float(v) for v in self._vel_d]
+        self._att_p_f = [p["MC_ROLL_P"], p["MC_PITCH_P"], p["MC_YAW_P"]]
+        self._rate_max_f = [math.radians(p["MC_ROLLRATE_MAX"]), math.radians(p["MC_PITCHRATE_MAX"]),
+                            math.radians(p["MC_YAWRATE_MAX"])]
+        self._rate_p_f = [p["MC_ROLLRATE_P"], p["MC_PITCHRATE_P"], p["MC_YAWRATE_P"]]
+        self._rate_i_f = [p["MC_ROLLRATE_I"], p["MC_PITCHRATE_I"], p["MC_YAWRATE_I"]]
+        self._rate_d_f = [p["MC_ROLLRATE_D"], p["MC_PITCHRATE_D"], p["MC_YAWRATE_D"]]
+        self._rate_int_lim_f = [p["MC_RR_INT_LIM"], p["MC_PR_INT_LIM"], p["MC_YR_INT_LIM"]]
+        self._pos_p_f = [p["MPC_XY_P"], p["MPC_XY_P"], p["MPC_Z_P"]]
+        self._vel_p_f = [p["MPC_XY_VEL_P_ACC"], p["MPC_XY_VEL_P_ACC"], p["MPC_Z_VEL_P_ACC"]]
+        self._vel_i_f = [p["MPC_XY_VEL_I_ACC"], p["MPC_XY_VEL_I_ACC"], p["MPC_Z_VEL_I_ACC"]]
+        self._vel_d_f = [p["MPC_XY_VEL_D_ACC"], p["MPC_XY_VEL_D_ACC"], p["MPC_Z_VEL_D_ACC"]]
         self._tilt_max = math.radians(p["MPC_TILTMAX_AIR"])
         self._thr_min = p["MPC_THR_MIN"]
         self._thr_max = max(p["MPC_THR_MAX"], p["MPC_THR_MIN"])
+        self._use_hte = bool(p["MPC_USE_HTE"])
+        self._veld_lp_hz = p["MPC_VELD_LP"]
+        self._dgyro_hz = p["IMU_DGYRO_CUTOFF"]
+        self._att_period_s = 1.0 / p["IMU_INTEG_RATE"]
+        self._pos_period_s = 1.0 / p["MPC_LOOP_RATE"]
         if hasattr(self, "hte") and not p["MPC_USE_HTE"]:
             self.hte.h = p["MPC_THR_HOVER"]
 
@@ -251,6 +261,15 @@ class MulticopterController:
         self._sat_neg_f = [False, False, False]
         self._z_reset: float | None = None
         self._auto_in_air = False
+        self._sp_kind: type | None = None  # kind of the setpoint the held loop outputs belong to
+        self._sp_obj: object = None  # the attitude / rates setpoint object last decoded
+        self._pos_due_s = 0.0  # time accumulated since the position loop last ran
+        self._att_due_s = 0.0
+        self._q_sp: tuple[float, float, float, float] | None = None  # attitude setpoint (held between runs)
+        self._q_sp_arr: np.ndarray | None = None
+        self._thrust_sp = 0.0
+        self._yawspeed_ff = NAN
+        self._rates_sp: list[float] | None = None
         if hasattr(self, "hte"):
             self.hte.restart()
 
@@ -262,22 +281,28 @@ class MulticopterController:
 
     @property
     def hover_thrust(self) -> float:
-        return self.hte.h if self.p["MPC_USE_HTE"] else self.p["MPC_THR_HOVER"]
+        return self.hte.h if self._use_hte else self.p["MPC_THR_HOVER"]
 
     # -- main --------------------------------------------------------------------------------------------------
     def update(self, est: EstimatedState, sp: Setpoint | None, dt_s: float) -> ControllerOutput:
-        """One control step: the motor commands for this estimate and setpoint (see the module docstring)."""
+        """One rate-loop step (the attitude and position loops when due): the motor commands for this estimate
+        and setpoint (see the module and class docstrings)."""
         if sp is None:
             self._rates_prev = None
             self._last_out = None
+            self._sp_kind = None
             return ControllerOutput(motor_cmd_norm=np.zeros(4), thrust_norm=0.0, saturated=False)
         dt = float(dt_s) if math.isfinite(dt_s) and dt_s > 0.0 else 1e-3
         dt = min(dt, 0.1)
-        q = np.asarray(est.q_wxyz, dtype=float)
         try:  # one sum is finite iff every term is (a term near 1e308 also counts as unusable)
-            total = sum(q) + sum(est.rates_frd_radps) + sum(est.pos_ned_m) + sum(est.vel_ned_mps) \
-                + sum(est.accel_frd_mps2)
-            usable = math.isfinite(total) and len(q) == 4 and float(q @ q) > 0.5
+            ql, rl, pl = _floats(est.q_wxyz), _floats(est.rates_frd_radps), _floats(est.pos_ned_m)
+            usable = len(ql) == 4 and len(rl) == 3 and len(pl) == 3 and math.isfinite(sum(ql) + sum(rl) + sum(pl)) \
+                and ql[0] * ql[0] + ql[1] * ql[1] + ql[2] * ql[2] + ql[3] * ql[3] > 0.5
+            kind = type(sp)
+            fresh = kind is not self._sp_kind
+            pos_due = kind is TrajectorySetpoint and (fresh or self._pos_due_s + dt >= self._pos_period_s - 1e-9)
+            if usable and pos_due:  # the position loop also needs velocity and acceleration
+                usable = math.isfinite(sum(_floats(est.vel_ned_mps)) + sum(_floats(est.accel_frd_mps2)))
         except (TypeError, ValueError):
             usable = False
         if not usable:
@@ -286,8 +311,65 @@ class MulticopterController:
             last = self._last_out
             cmd = last.motor_cmd_norm if last is not None else np.zeros(4)
             return ControllerOutput(motor_cmd_norm=cmd, thrust_norm=last.thrust_norm if last else 0.0, saturated=True)
-        w, x, y, z = (float(c) for c in q)
-        fx, fy, fz = (float(c) for c in est.accel_frd_mps2)
+        if self._z_reset is None:
+            self._z_reset = pl[2]
+        if not self._auto_in_air and self._z_reset - pl[2] > 0.3:
+            self._auto_in_air = True
+        self._sp_kind = kind
+        self._pos_due_s += dt
+        self._att_due_s += dt
+        if kind is TrajectorySetpoint:
+            if pos_due:
+                self._position_loop(est, sp, ql, pl, dt if fresh else self._pos_due_s)
+                self._pos_due_s = 0.0
+        elif kind is AttitudeSetpoint:
+            if fresh or sp is not self._sp_obj:
+                self._decode_attitude_sp(sp, ql)
+        elif kind is RatesSetpoint:
+            if fresh or sp is not self._sp_obj:
+                lim = self._rate_max_f
+                self._rates_sp = [min(max(r, -lim[i]), lim[i]) if r == r else 0.0
+                                  for i, r in enumerate(_f3(sp.rates_frd_radps))]
+                thr = float(sp.thrust_norm) if math.isfinite(sp.thrust_norm) else self.hover_thrust
+                self._thrust_sp = min(max(thr, 0.0), 1.0)
+                self._q_sp = self._q_sp_arr = None
+                self._yaw_hold = None
+                self._sp_obj = sp
+        else:
+            raise TypeError(f"unsupported setpoint type {type(sp).__name__}")
+        if kind is not RatesSetpoint and (fresh or self._rates_sp is None
+                                          or self._att_due_s >= self._att_period_s - 1e-9):
+            self._rates_sp = self._attitude_f(ql, self._q_sp, self._yawspeed_ff)
+            self._att_due_s = 0.0
+        out = self._rates(rl, self._rates_sp, self._thrust_sp, dt)
+        self._last_out = out
+        return out
+
+    def _decode_attitude_sp(self, sp: AttitudeSetpoint, ql: list[float]) -> None:
+        """An attitude + thrust setpoint, checked once per new setpoint object."""
+        q_sp = np.asarray(sp.q_wxyz, dtype=float).reshape(-1)
+        thrust_norm = float(sp.thrust_norm)
+        if q_sp.shape != (4,) or not np.all(np.isfinite(q_sp)) or float(q_sp @ q_sp) < 0.5:
+            # unusable attitude: level at the current heading
+            w, x, y, z = ql
+            q_sp = bodyz_to_attitude((0.0, 0.0, 1.0), math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+        if not math.isfinite(thrust_norm):
+            thrust_norm = self.hover_thrust
+        n = math.sqrt(float(q_sp @ q_sp))
+        self._q_sp = tuple(float(c) / n for c in q_sp)
+        self._q_sp_arr = q_sp
+        self._thrust_sp = min(max(thrust_norm, 0.0), 1.0)
+        yff = float(sp.yawspeed_ff_radps)
+        self._yawspeed_ff = yff if math.isfinite(yff) else NAN
+        self._yaw_hold = None
+        self._sp_obj = sp
+
+    # -- position / velocity / acceleration (mc_pos_control) --------------------------------------------------
+    def _position_loop(self, est: EstimatedState, sp: TrajectorySetpoint, ql: list[float], pl: list[float],
+                       dt: float) -> None:
+        """Acceleration low-pass, position/velocity control and hover-thrust estimation, one ``dt`` step."""
+        w, x, y, z = ql
+        fx, fy, fz = _floats(est.accel_frd_mps2)
         acc_ned = [  # R(q) f + g: the NED acceleration (for the D term and the hover-thrust estimator)
             (1 - 2 * (y * y + z * z)) * fx + 2 * (x * y - w * z) * fy + 2 * (x * z + w * y) * fz,
             2 * (x * y + w * z) * fx + (1 - 2 * (x * x + z * z)) * fy + 2 * (y * z - w * x) * fz,
@@ -295,42 +377,13 @@ class MulticopterController:
         ]
         yaw_now = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
         self._filter_acc(acc_ned, dt)
-        if self._z_reset is None:
-            self._z_reset = float(est.pos_ned_m[2])
-        if not self._auto_in_air and self._z_reset - float(est.pos_ned_m[2]) > 0.3:
-            self._auto_in_air = True
+        q_sp, self._thrust_sp, self._yawspeed_ff = self._position_velocity(est, sp, yaw_now, dt, pl)
+        self._q_sp = q_sp
+        self._q_sp_arr = None
+        self._update_hte(acc_ned[2], dt)
 
-        if isinstance(sp, TrajectorySetpoint):
-            q_sp, thrust_norm, yawspeed_ff = self._position_velocity(est, sp, yaw_now, dt)
-            self._update_hte(acc_ned[2], dt)
-        elif isinstance(sp, AttitudeSetpoint):
-            q_sp = np.asarray(sp.q_wxyz, dtype=float).reshape(-1)
-            thrust_norm = float(sp.thrust_norm)
-            yawspeed_ff = float(sp.yawspeed_ff_radps)
-            if q_sp.shape != (4,) or not np.all(np.isfinite(q_sp)) or float(q_sp @ q_sp) < 0.5:
-                # unusable attitude: level at the current heading
-                q_sp = bodyz_to_attitude((0.0, 0.0, 1.0), yaw_now)
-            if not math.isfinite(thrust_norm):
-                thrust_norm = self.hover_thrust
-            thrust_norm = min(max(thrust_norm, 0.0), 1.0)
-            self._yaw_hold = None
-        elif isinstance(sp, RatesSetpoint):
-            lim = self._rate_max_f
-            rates_sp = [min(max(r, -lim[i]), lim[i]) if r == r else 0.0 for i, r in enumerate(_f3(sp.rates_frd_radps))]
-            thrust_norm = float(sp.thrust_norm) if math.isfinite(sp.thrust_norm) else self.hover_thrust
-            self._yaw_hold = None
-            self._last_out = self._rates(est, rates_sp, min(max(thrust_norm, 0.0), 1.0), dt, None)
-            return self._last_out
-        else:
-            raise TypeError(f"unsupported setpoint type {type(sp).__name__}")
-        rates_sp = self._attitude(q, q_sp, yawspeed_ff)
-        out = self._rates(est, rates_sp, thrust_norm, dt, q_sp)
-        self._last_out = out
-        return out
-
-    # -- position / velocity / acceleration (mc_pos_control) --------------------------------------------------
     def _filter_acc(self, acc_ned: list[float], dt: float) -> None:
-        fc = self.p["MPC_VELD_LP"]
+        fc = self._veld_lp_hz
         if self._acc_lp is None or fc <= 0.0:
             self._acc_lp = list(acc_ned)
             return
@@ -341,19 +394,19 @@ class MulticopterController:
         return self._auto_in_air if self.in_air is None else bool(self.in_air)
 
     def _update_hte(self, acc_down_mps2: float, dt: float) -> None:
-        if not self.p["MPC_USE_HTE"] or not self._airborne() or self._thr_sp is None:
+        if not self._use_hte or not self._airborne() or self._thr_sp is None:
             return
         self.hte.update(acc_down_mps2, -self._thr_sp[2], dt)
 
     def _position_velocity(self, est: EstimatedState, sp: TrajectorySetpoint, yaw_now: float,
-                           dt: float) -> tuple[np.ndarray, float, float]:
+                           dt: float, pos: list[float] | None = None) -> tuple[tuple[float, ...], float, float]:
         """PX4 ``PositionControl::update`` (position P, velocity PID, acceleration -> thrust) and the yaw setpoint.
 
         Returns the attitude setpoint quaternion, the collective (0..1) and the yaw-rate feed-forward (NaN: none).
         """
         p = self.p
-        pos = [float(c) for c in est.pos_ned_m]
-        vel = [float(c) for c in est.vel_ned_mps]
+        pos = pos if pos is not None else _floats(est.pos_ned_m)
+        vel = _floats(est.vel_ned_mps)
         pos_sp, vel_ff, acc_ff = _f3(sp.pos_ned_m), _f3(sp.vel_ned_mps), _f3(sp.acc_ned_mps2)
         kp, kv, ki, kd = self._pos_p_f, self._vel_p_f, self._vel_i_f, self._vel_d_f
         # position P -> velocity setpoint; an axis with nothing set holds zero velocity
@@ -421,7 +474,7 @@ class MulticopterController:
         yaw_sp = math.atan2(math.sin(yaw_sp), math.cos(yaw_sp))
         self._yaw_hold = yaw_sp
         thrust_norm = math.sqrt(thr[0] * thr[0] + thr[1] * thr[1] + thr[2] * thr[2])
-        return bodyz_to_attitude((-thr[0], -thr[1], -thr[2]), yaw_sp), thrust_norm, yawspeed_ff
+        return _bodyz_to_quat(-thr[0], -thr[1], -thr[2], yaw_sp), thrust_norm, yawspeed_ff
 
     def _acceleration(self, acc_sp: list[float]) -> list[float]:
         """PX4 ``_accelerationControl`` (horizontal and vertical decoupled): thrust vector (NED, normalised)."""
@@ -434,29 +487,31 @@ class MulticopterController:
         return [bx * collective, by * collective, bz * collective]
 
     # -- attitude (mc_att_control) -----------------------------------------------------------------------------
-    def _attitude(self, q: np.ndarray, q_sp: np.ndarray, yawspeed_ff: float) -> np.ndarray:
+    def _attitude_f(self, q: list[float], q_sp: tuple[float, ...], yawspeed_ff: float) -> list[float]:
         """PX4 ``AttitudeControl::update``: body rate setpoint (rad/s) from the quaternion error.
 
         Roll/pitch first: the reduced attitude turns the body z axis onto the desired one; the yaw part of the
         remaining rotation is scaled by ``yaw_w = MC_YAW_P / mean(MC_ROLL_P, MC_PITCH_P)``; the error's vector
         part (2 sin(angle/2) * axis) times the gains is the rate setpoint, plus yaw-rate feed-forward.
-        Plain floats: this runs every step.
+        Plain floats: this runs at ``IMU_INTEG_RATE``.
         """
         g_r, g_p, g_y = self._att_p_f
         rp_gain = 0.5 * (g_r + g_p)
         yaw_w = min(max(g_y / rp_gain, 0.0), 1.0) if rp_gain > 1e-6 else 0.0
-        n = math.sqrt(float(q @ q))
-        w, x, y, z = (float(c) / n for c in q)
-        n = math.sqrt(float(q_sp @ q_sp))
-        dw, dx, dy, dz = (float(c) / n for c in q_sp)
+        w, x, y, z = q
+        n = math.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w / n, x / n, y / n, z / n
+        dw, dx, dy, dz = q_sp
+        n = math.sqrt(dw * dw + dx * dx + dy * dy + dz * dz)
+        dw, dx, dy, dz = dw / n, dx / n, dy / n, dz / n
         # body z axes in NED (third column of R)
-        ez = (2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y))
-        ezd = (2 * (dx * dz + dw * dy), 2 * (dy * dz - dw * dx), 1 - 2 * (dx * dx + dy * dy))
+        ez0, ez1, ez2 = 2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)
+        ed0, ed1, ed2 = 2 * (dx * dz + dw * dy), 2 * (dy * dz - dw * dx), 1 - 2 * (dx * dx + dy * dy)
         # shortest arc ez -> ezd
-        cx = ez[1] * ezd[2] - ez[2] * ezd[1]
-        cy = ez[2] * ezd[0] - ez[0] * ezd[2]
-        cz = ez[0] * ezd[1] - ez[1] * ezd[0]
-        d = ez[0] * ezd[0] + ez[1] * ezd[1] + ez[2] * ezd[2]
+        cx = ez1 * ed2 - ez2 * ed1
+        cy = ez2 * ed0 - ez0 * ed2
+        cz = ez0 * ed1 - ez1 * ed0
+        d = ez0 * ed0 + ez1 * ed1 + ez2 * ed2
         r0, r1, r2, r3 = 1.0 + d, cx, cy, cz
         nr = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2 + r3 * r3)
         if d < -1.0 + 1e-6 or nr < 1e-9 or abs(r1 / nr) > 1.0 - 1e-5 or abs(r2 / nr) > 1.0 - 1e-5:
@@ -471,52 +526,77 @@ class MulticopterController:
         qd = _qmul(red, (math.cos(yaw_w * math.acos(m0)), 0.0, 0.0, math.sin(yaw_w * math.asin(m3))))
         qe = _qmul((w, -x, -y, -z), qd)
         sgn = 2.0 if qe[0] >= 0.0 else -2.0
-        rate = [sgn * qe[1] * rp_gain, sgn * qe[2] * rp_gain, sgn * qe[3] * rp_gain]
-        if math.isfinite(yawspeed_ff):
+        r_x, r_y, r_z = sgn * qe[1] * rp_gain, sgn * qe[2] * rp_gain, sgn * qe[3] * rp_gain
+        if yawspeed_ff == yawspeed_ff and abs(yawspeed_ff) != math.inf:
             # world z axis in body axes = third row of R
-            rate[0] += 2 * (x * z - w * y) * yawspeed_ff
-            rate[1] += 2 * (y * z + w * x) * yawspeed_ff
-            rate[2] += (1 - 2 * (x * x + y * y)) * yawspeed_ff
-        lim = self._rate_max_f
-        return np.array([min(max(rate[i], -lim[i]), lim[i]) for i in range(3)])
+            r_x += 2 * (x * z - w * y) * yawspeed_ff
+            r_y += 2 * (y * z + w * x) * yawspeed_ff
+            r_z += (1 - 2 * (x * x + y * y)) * yawspeed_ff
+        l0, l1, l2 = self._rate_max_f
+        return [min(max(r_x, -l0), l0), min(max(r_y, -l1), l1), min(max(r_z, -l2), l2)]
 
     # -- rates (mc_rate_control) and allocation ----------------------------------------------------------------
-    def _rates(self, est: EstimatedState, rates_sp: np.ndarray, thrust_norm: float, dt: float,
-               q_sp: np.ndarray | None) -> ControllerOutput:
-        """PX4 ``RateControl::update``: PID on the body rates, I with anti-windup; then the mixer."""
-        rates = [float(v) for v in est.rates_frd_radps]
+    def _rates(self, rates: list[float], rates_sp: list[float], thrust_norm: float, dt: float) -> ControllerOutput:
+        """PX4 ``RateControl::update``: PID on the body rates, I with anti-windup; then the mixer.
+
+        PX4 reduces the I action for large errors (factor 1 - (e / 400 deg/s)^2) and freezes it in a direction the
+        mixer could not deliver last step. Unrolled per axis: this runs at the IMU rate.
+        """
         prev = self._rates_prev
-        fc = self.p["IMU_DGYRO_CUTOFF"]
+        fc = self._dgyro_hz
         a = 1.0 if fc <= 0.0 else dt / (dt + 1.0 / (2.0 * math.pi * fc))
-        torque = [0.0, 0.0, 0.0]
-        inv400 = 1.0 / math.radians(400.0)
-        for i in range(3):
-            if prev is not None:
-                self._ang_acc_f[i] += a * ((rates[i] - prev[i]) / dt - self._ang_acc_f[i])
-            err = float(rates_sp[i]) - rates[i]
-            tq = self._rate_p_f[i] * err + self._rate_int_f[i] - self._rate_d_f[i] * self._ang_acc_f[i]
-            # PX4 reduces the I action for large errors, and freezes it against saturation
-            inc = max(1.0 - (err * inv400) ** 2, 0.0) * self._rate_i_f[i] * err * dt
-            if (self._sat_pos_f[i] and inc > 0.0) or (self._sat_neg_f[i] and inc < 0.0):
-                inc = 0.0
-            lim = self._rate_int_lim_f[i]
-            self._rate_int_f[i] = min(max(self._rate_int_f[i] + inc, -lim), lim)
-            torque[i] = min(max(tq, -1.0), 1.0)
+        r0, r1, r2 = rates
+        aa = self._ang_acc_f
+        if prev is not None:
+            aa[0] += a * ((r0 - prev[0]) / dt - aa[0])
+            aa[1] += a * ((r1 - prev[1]) / dt - aa[1])
+            aa[2] += a * ((r2 - prev[2]) / dt - aa[2])
         self._rates_prev = rates
-        thrust_norm = min(max(thrust_norm, 0.0), 1.0)
-        cmd, sat = self.mixer.mix_normalised(thrust_norm, torque)
+        kp, ki, kd = self._rate_p_f, self._rate_i_f, self._rate_d_f
+        rint = self._rate_int_f
+        e0, e1, e2 = rates_sp[0] - r0, rates_sp[1] - r1, rates_sp[2] - r2
+        t0 = kp[0] * e0 + rint[0] - kd[0] * aa[0]
+        t1 = kp[1] * e1 + rint[1] - kd[1] * aa[1]
+        t2 = kp[2] * e2 + rint[2] - kd[2] * aa[2]
+        t0 = -1.0 if t0 < -1.0 else (1.0 if t0 > 1.0 else t0)
+        t1 = -1.0 if t1 < -1.0 else (1.0 if t1 > 1.0 else t1)
+        t2 = -1.0 if t2 < -1.0 else (1.0 if t2 > 1.0 else t2)
+        sat_p, sat_n, ilim = self._sat_pos_f, self._sat_neg_f, self._rate_int_lim_f
+        for i, e in ((0, e0), (1, e1), (2, e2)):
+            f = e * _INV_400DEG
+            f = 1.0 - f * f
+            if f <= 0.0:
+                continue
+            inc = f * ki[i] * e * dt
+            if (inc > 0.0 and sat_p[i]) or (inc < 0.0 and sat_n[i]):
+                continue
+            v = rint[i] + inc
+            lim = ilim[i]
+            rint[i] = -lim if v < -lim else (lim if v > lim else v)
+        thrust_norm = 0.0 if thrust_norm < 0.0 else (1.0 if thrust_norm > 1.0 else thrust_norm)
+        cmd, got, sat = self.mixer.mix_normalised_f(thrust_norm, t0, t1, t2)
         # which torque directions did the mixer not deliver in full: block the integrator there next step
         if sat:
-            t = np.square(cmd) * self.mixer.thrust_max_n
-            got = (self.mixer.B @ t)[1:] / self.mixer.torque_max_nm
-            for i in range(3):
-                short = abs(float(got[i])) + 1e-6 < abs(torque[i])
-                self._sat_pos_f[i] = short and torque[i] > 0.0
-                self._sat_neg_f[i] = short and torque[i] < 0.0
-        else:
+            for i, tq in ((0, t0), (1, t1), (2, t2)):
+                short = abs(got[i]) + 1e-6 < abs(tq)
+                sat_p[i] = short and tq > 0.0
+                sat_n[i] = short and tq < 0.0
+        elif sat_p[0] or sat_p[1] or sat_p[2] or sat_n[0] or sat_n[1] or sat_n[2]:
             self._sat_pos_f = [False, False, False]
             self._sat_neg_f = [False, False, False]
-        return ControllerOutput(motor_cmd_norm=cmd, thrust_norm=thrust_norm, saturated=sat, att_sp_q_wxyz=q_sp)
+        q_sp = self._q_sp_arr
+        if q_sp is None and self._q_sp is not None:
+            q_sp = self._q_sp_arr = np.array(self._q_sp)
+        return ControllerOutput(motor_cmd_norm=np.array(cmd), thrust_norm=thrust_norm, saturated=sat,
+                                att_sp_q_wxyz=q_sp)
+
+
+_INV_400DEG = 1.0 / math.radians(400.0)
+
+
+def _floats(v) -> list[float]:
+    """A vector as a list of Python floats (``tolist`` for arrays: ~10x cheaper than per-element float())."""
+    return v.tolist() if type(v) is np.ndarray else [float(c) for c in v]
 
 
 def _qmul(a: tuple[float, float, float, float], b: tuple[float, float, float, float]) -> tuple[float, ...]:

@@ -92,6 +92,7 @@ class Navigator:
         self._target = np.zeros(3)
         self._yaw = 0.0
         self._phase_t_s = 0.0
+        self._hold_sp: TrajectorySetpoint | None = None
         self.takeoff_done = False
 
     # --- entering modes -------------------------------------------------------------------------------------
@@ -143,6 +144,7 @@ class Navigator:
     def _enter(self, phase: NavPhase, t_s: float) -> None:
         self.phase = phase
         self._phase_t_s = t_s
+        self._hold_sp: TrajectorySetpoint | None = None  # HOLD's setpoint, built once per entry
 
     # --- the setpoint of the current phase --------------------------------------------------------------------
     def update(self, est: EstimatedState, dt_s: float) -> TrajectorySetpoint:
@@ -159,7 +161,9 @@ class Navigator:
             return TrajectorySetpoint(pos_ned_m=self._carrot.copy(), vel_ned_mps=np.array([nan, nan, vz]),
                                       yaw_rad=self._yaw)
         if self.phase == NavPhase.HOLD:
-            return TrajectorySetpoint(pos_ned_m=self._target.copy(), yaw_rad=self._yaw)
+            if self._hold_sp is None:
+                self._hold_sp = TrajectorySetpoint(pos_ned_m=self._target.copy(), yaw_rad=self._yaw)
+            return self._hold_sp
         if self.phase == NavPhase.GOTO:
             xy = move_toward(self._carrot[:2], self._target[:2], self._goto_speed * dt_s)
             dz = self._target[2] - self._carrot[2]

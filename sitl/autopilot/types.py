@@ -15,12 +15,15 @@ NAN3 = (float("nan"),) * 3
 
 
 def _nan3() -> np.ndarray:
-    return np.full(3, np.nan)
+    return np.array(NAN3)
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class EstimatedState:
     """The autopilot's estimate of the vehicle (what it controls on and what MAVLink telemetry reports).
+
+    Read-only by convention (a new object every IMU sample; slots rather than frozen because a frozen dataclass
+    costs ~1.5 us more to build, at 400 Hz).
 
     ``t_s``: autopilot time since boot (the simulator clock). ``pos_ned_m`` about home.
     """
@@ -75,9 +78,11 @@ class RatesSetpoint:
 Setpoint = TrajectorySetpoint | AttitudeSetpoint | RatesSetpoint
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class ControllerOutput:
-    """What the controller produced this step: motor commands 0..1 (PX4 quad-X order) and diagnostics."""
+    """What the controller produced this step: motor commands 0..1 (PX4 quad-X order) and diagnostics.
+
+    Read-only by convention (built every rate-loop step, as :class:`EstimatedState`)."""
 
     motor_cmd_norm: np.ndarray
     thrust_norm: float

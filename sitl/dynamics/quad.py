@@ -16,16 +16,17 @@ from configs.vehicle import VehicleConfig
 from configs.world import Home
 from sitl.dynamics.loader import create_fdm, write_root
 from sitl.dynamics.model_xml import MOTOR_COUNT
-from sitl.dynamics.rotation import quat_from_euler, wrap_pi
+from sitl.dynamics.rotation import quat_from_euler_f, wrap_pi
 from sitl.geo import NedFrame, normal_gravity_mps2
 
 FT_M = 0.3048
 LBF_N = 4.4482216152605
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class RigidBodyState:
-    """Truth state of the vehicle after a step.
+    """Truth state of the vehicle after a step (treat as read-only: a new object every step; not frozen only
+    because a frozen dataclass costs ~1.5 us more to build, at 400 Hz).
 
     ``pos_ned_m`` about home (home = ground at the home point), ``vel_ned_mps`` ground velocity,
     ``q_wxyz`` body(FRD)->NED, ``euler_rad`` (roll, pitch, yaw) ZYX with yaw in (-pi, pi],
@@ -47,6 +48,45 @@ class RigidBodyState:
     alt_amsl_m: float
     on_ground: bool
     motor_out_norm: np.ndarray
+
+
+class _ReadBack(RigidBodyState):
+    """A :class:`RigidBodyState` read back from JSBSim whose position, velocity, attitude and motor outputs are
+    converted to SI arrays on first access (most steps read only the time, the IMU quantities and ``on_ground``;
+    the conversions are ~3 us a step at 400 Hz). Values are those of the step that produced it."""
+
+    __slots__ = ("_raw", "_conv")
+
+    @classmethod
+    def make(cls, t_s: float, rates: tuple[float, float, float], sf: tuple[float, float, float], lat: float,
+             lon: float, alt: float, on_ground: bool, raw: tuple[float, ...],
+             conv: "QuadDynamics") -> "_ReadBack":
+        st = cls.__new__(cls)
+        st.t_s = t_s
+        st.rates_frd_radps = np.array(rates)
+        st.specific_force_frd_mps2 = np.array(sf)
+        st.lat_deg, st.lon_deg, st.alt_amsl_m, st.on_ground = lat, lon, alt, on_ground
+        st._raw, st._conv = raw, conv
+        return st
+
+    def __getattr__(self, name: str):  # called only for a field not set yet
+        if name in ("_raw", "_conv"):
+            raise AttributeError(name)
+        (ex, ey, ez, vn, ve, vd, phi, theta, psi, o0, o1, o2, o3) = self._raw
+        psi = wrap_pi(psi)
+        ox, oy, oz = self._conv._origin_f
+        dx, dy, dz = ex * FT_M - ox, ey * FT_M - oy, ez * FT_M - oz
+        R = self._conv._r_e2n_f
+        self.pos_ned_m = np.array((R[0] * dx + R[1] * dy + R[2] * dz, R[3] * dx + R[4] * dy + R[5] * dz,
+                                   R[6] * dx + R[7] * dy + R[8] * dz))
+        self.vel_ned_mps = np.array((vn * FT_M, ve * FT_M, vd * FT_M))
+        self.q_wxyz = np.array(quat_from_euler_f(phi, theta, psi))
+        self.euler_rad = np.array((phi, theta, psi))
+        self.motor_out_norm = np.array((o0, o1, o2, o3))
+        try:
+            return object.__getattribute__(self, name)
+        except AttributeError:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}") from None
 
 
 class QuadDynamics:
@@ -92,6 +132,16 @@ class QuadDynamics:
                 raise RuntimeError(f"JSBSim property for {path} missing in model {vehicle.name!r}")
         self._hold = self.spawn_height_m == 0.0
         self._wind_ned_mps = np.zeros(3)
+        # read-back in one pass: bound getters in the order _read unpacks them
+        read_nodes = [self._n_time, *self._n_ecef, *self._n_vel, *self._n_rate, *self._n_force, *self._n_geod,
+                      *self._n_euler, *self._n_out]
+        self._getters = [n.get_double_value for n in read_nodes]
+        self._wow_getters = [n.get_double_value for n in self._n_wow]
+        self._cmd_setters = [n.set_double_value for n in self._n_cmd]
+        o = self.ned.origin_ecef_m
+        self._origin_f = (float(o[0]), float(o[1]), float(o[2]))
+        self._r_e2n_f = tuple(float(v) for v in self.ned.R_ecef2ned.reshape(9))
+        self._sf_scale = LBF_N / vehicle.mass_kg
         self._apply_ic()
         self._state = self._read()
 
@@ -128,9 +178,10 @@ class QuadDynamics:
         """Apply four motor commands (clipped to 0..1, NaN -> 0) for one ``dt_s`` and return the new state."""
         if len(motor_cmd_norm) != MOTOR_COUNT:
             raise ValueError(f"motor_cmd_norm must have {MOTOR_COUNT} values, got {len(motor_cmd_norm)}")
-        for n, c in zip(self._n_cmd, motor_cmd_norm):
+        for setter, c in zip(self._cmd_setters, motor_cmd_norm.tolist() if type(motor_cmd_norm) is np.ndarray
+                             else motor_cmd_norm):
             c = float(c)
-            n.set_double_value(c if 0.0 <= c <= 1.0 else (1.0 if c > 1.0 else 0.0))  # NaN and < 0 -> 0
+            setter(c if 0.0 <= c <= 1.0 else (1.0 if c > 1.0 else 0.0))  # NaN and < 0 -> 0
         if not self._fdm.run():
             raise RuntimeError("JSBSim run() failed")
         self._state = self._read()
@@ -165,22 +216,10 @@ class QuadDynamics:
 
     # -- the unit boundary -----------------------------------------------------------------------------------
     def _read(self) -> RigidBodyState:
-        ecef_m = np.array([n.get_double_value() for n in self._n_ecef]) * FT_M
-        lat, lon, alt_ft = (n.get_double_value() for n in self._n_geod)  # JSBSim's own: within 0.1 mm of ECEF's
-        euler = np.array([n.get_double_value() for n in self._n_euler])
-        euler[2] = wrap_pi(euler[2])
-        return RigidBodyState(
-            t_s=self._n_time.get_double_value(),
-            pos_ned_m=self.ned.ecef_to_ned(ecef_m),
-            vel_ned_mps=np.array([n.get_double_value() for n in self._n_vel]) * FT_M,
-            q_wxyz=quat_from_euler(euler[0], euler[1], euler[2]),
-            euler_rad=euler,
-            rates_frd_radps=np.array([n.get_double_value() for n in self._n_rate]),
-            specific_force_frd_mps2=np.array([n.get_double_value() for n in self._n_force])
-            * (LBF_N / self.vehicle.mass_kg),
-            lat_deg=lat,
-            lon_deg=lon,
-            alt_amsl_m=alt_ft * FT_M,
-            on_ground=any(n.get_double_value() > 0.5 for n in self._n_wow),
-            motor_out_norm=np.array([n.get_double_value() for n in self._n_out]),
-        )
+        (t, ex, ey, ez, vn, ve, vd, p, q, r, fx, fy, fz, lat, lon, alt_ft, phi, theta, psi,
+         o0, o1, o2, o3) = [g() for g in self._getters]
+        k = self._sf_scale
+        # lat/lon/alt: JSBSim's own geodetic position (within 0.1 mm of the ECEF inversion)
+        return _ReadBack.make(t, (p, q, r), (fx * k, fy * k, fz * k), lat, lon, alt_ft * FT_M,
+                              any(g() > 0.5 for g in self._wow_getters),
+                              (ex, ey, ez, vn, ve, vd, phi, theta, psi, o0, o1, o2, o3), self)

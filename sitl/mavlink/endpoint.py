@@ -1,8 +1,9 @@
 """The autopilot's MAVLink endpoint: heartbeat, streams, commands with ACKs, parameters, setpoints, PING.
 
 Dialect-free: everything PX4- or ArduPilot-specific comes from the :class:`~sitl.autopilot.personality.Personality`.
-Single-threaded: the simulation calls :meth:`MavlinkEndpoint.poll` from its loop with a fresh snapshot; nothing
-here blocks. Stream rates and time stamps use the simulator clock; the heartbeat also goes out at least once per
+Single-threaded: the simulation calls :meth:`MavlinkEndpoint.poll` from its loop with a fresh snapshot (or a
+function that builds one: then it is built only when something is due or has arrived); nothing here blocks. A
+poll with nothing due and nothing readable (one ``select`` on the links' sockets) returns at once. Stream rates and time stamps use the simulator clock; the heartbeat also goes out at least once per
 wall-clock second so that a slow simulation never looks disconnected, and at once on every link when the mode,
 arming or failsafe state changes.
 
@@ -22,6 +23,7 @@ ACK again without running twice; a refused command is evaluated afresh.
 from __future__ import annotations
 
 import math
+import select
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -107,6 +109,9 @@ class MavlinkEndpoint:
         self._last_cmd: dict[tuple[int, int], tuple[float, tuple, int, MavResult]] = {}
         self._last_reject_text: dict[str, float] = {}
         self._snap: VehicleSnapshot | None = None
+        self._socks = [ls.link.sock for ls in self.links]
+        self._next_due_t = -math.inf  # simulator time at which the next stream or heartbeat is due
+        self._next_wall_hb = -math.inf  # wall time at which a heartbeat is due on some link
         self.rx_count = 0
         self.setpoints_rejected = 0
         self.build_errors = 0
@@ -120,35 +125,67 @@ class MavlinkEndpoint:
             ls.link.close()
 
     # --- main entry ---------------------------------------------------------------------------------------
-    def poll(self, snap: VehicleSnapshot) -> None:
-        """Handle every pending frame, then send what is due (heartbeat, streams, status texts)."""
+    def poll(self, snap: VehicleSnapshot | Callable[[], VehicleSnapshot], t_s: float | None = None) -> None:
+        """Handle every pending frame, then send what is due (heartbeat, streams, status texts).
+
+        ``snap``: the snapshot, or a function returning it (called only when there is something to do); ``t_s``:
+        the simulator time, needed with a function.
+        """
+        c = self.commander
+        if callable(snap):
+            t = float(t_s) if t_s is not None else snap().t_s
+        else:
+            t = snap.t_s
+        state = (c.mode, c.armed, c.failsafe is not None)
+        readable = self._readable()
+        if (not readable and t + 1e-9 < self._next_due_t and state == self._hb_state and not c._texts
+                and time.monotonic() < self._next_wall_hb):
+            return  # nothing arrived, nothing due
+        if callable(snap):
+            snap = snap()
         self._snap = snap
-        for ls in self.links:
-            for msg, addr in ls.link.recv():
-                self.rx_count += 1
-                try:
-                    self._handle(ls, msg, snap)
-                except Exception as exc:  # a message we fail to handle is dropped, never fatal
-                    self._log(f"mavlink: dropped {msg.get_type()}: {type(exc).__name__}: {exc}")
+        if readable:
+            for ls in self.links:
+                for msg, addr in ls.link.recv():
+                    self.rx_count += 1
+                    try:
+                        self._handle(ls, msg, snap)
+                    except Exception as exc:  # a message we fail to handle is dropped, never fatal
+                        self._log(f"mavlink: dropped {msg.get_type()}: {type(exc).__name__}: {exc}")
         for sev, text in self.commander.pop_status_texts():
             self.statustext(sev, text)
-        t = snap.t_s
         wall = time.monotonic()
         hb = None
         state = (snap.mode, snap.armed, snap.in_failsafe)
         changed = state != self._hb_state  # a mode / arming / failsafe change goes out at once
         self._hb_state = state
+        next_due = math.inf
         for ls in self.links:
             if changed or t >= ls.hb_next_t or wall - ls.hb_wall >= 1.0:
                 ls.hb_next_t = t + ls.hb_interval_s
                 ls.hb_wall = wall
                 hb = hb or self._heartbeat(snap)
                 ls.link.send(hb)
+            next_due = min(next_due, ls.hb_next_t)
         for ls in self.links:
             for name, st in ls.streams.items():
                 if t + 1e-9 >= st.next_t_s:
                     st.next_t_s = st.next_t_s + st.interval_s if t - st.next_t_s < st.interval_s else t + st.interval_s
                     self._send_built(ls, name, snap)
+                if st.next_t_s < next_due:
+                    next_due = st.next_t_s
+        self._next_due_t = next_due
+        self._next_wall_hb = min(ls.hb_wall for ls in self.links) + 1.0 if self.links else math.inf
+
+    def _readable(self) -> bool:
+        """Is a datagram waiting on any link (one ``select`` with zero timeout)?"""
+        if not self._socks:
+            return False
+        try:
+            r, _, _ = select.select(self._socks, [], [], 0.0)
+        except (OSError, ValueError):  # a closed socket: let recv() report what it can
+            return True
+        return bool(r)
 
     # --- outgoing helpers ---------------------------------------------------------------------------------
     def _send_built(self, ls: _LinkState, name: str, snap: VehicleSnapshot) -> None:
