@@ -2,6 +2,7 @@
 
   dataset detector --out DIR --n N --seed S [--world-set train|novel]   render a randomised YOLO dataset
   train detector --data DIR [--out DIR] [--epochs E] [--batch B] [--seed S] [--device cpu|cuda] [--resume]
+                 [--init W --lr LR --full-size]                          (fine-tune from weights W)
   eval detector --data DIR [--weights W] [--split test] [--json] [--png P]
   dataset apnet --out DIR --n-views N --seed S [--detector W]             hover sequences -> crops, dt labels
   train apnet --data DIR [--out DIR] [--epochs E] [--seed S] [--device cpu|cuda]
@@ -38,6 +39,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--batch", type=int)
     p.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
     p.add_argument("--resume", action="store_true")
+    p.add_argument("--init", type=Path, help="train detector: start from these weights (fine-tuning), fresh schedule")
+    p.add_argument("--lr", type=float, help="override train.lr / apnet.lr")
+    p.add_argument("--full-size", action="store_true", help="train detector on the whole input every epoch (no windows)")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--weights", type=Path)
     p.add_argument("--detector", type=Path, help="detector weights for apnet data (default: shipped)")
@@ -49,6 +53,11 @@ def main(argv: list[str] | None = None) -> int:
     from configs.detector import load_detector_config
 
     cfg = load_detector_config(a.config)
+    if a.lr is not None:
+        cfg.train.lr = a.lr
+        cfg.apnet.lr = a.lr
+    if a.full_size:
+        cfg.train.crop = None
     if a.action == "dataset":
         if a.out is None:
             p.error("--out is required")
@@ -70,7 +79,8 @@ def main(argv: list[str] | None = None) -> int:
         if a.what == "detector":
             from companion.training.detector_train import train_detector
 
-            r = train_detector(a.data, a.out or Path("runs/detector"), cfg, a.epochs, a.batch, a.seed, a.device, a.resume, a.threads, _cmdline())
+            r = train_detector(a.data, a.out or Path("runs/detector"), cfg, a.epochs, a.batch, a.seed, a.device, a.resume, a.threads,
+                               _cmdline(), init=a.init)
             print(json.dumps(r["meta"], indent=1))
         elif a.what == "apnet":
             from companion.training.apnet_train import train_apnet

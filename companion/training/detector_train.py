@@ -86,6 +86,7 @@ def train_detector(
     threads: int = 2,
     command: str = "",
     log=print,
+    init: str | Path | None = None,
 ) -> dict:
     """Train on ``data`` (YOLO layout, splits train and val); write checkpoints and ``detector.pt`` to ``out``.
     Returns a summary (epochs, losses, validation metrics, wall time)."""
@@ -110,6 +111,14 @@ def train_detector(
     log(f"loaded {len(tr_imgs)} train / {0 if va_imgs is None else len(va_imgs)} val images in {time.time() - t_load:.1f} s")
     spec = spec_from_config(cfg, len(classes))
     model = YoloDetector(spec).to(dev).to(memory_format=torch.channels_last)
+    if init is not None:  # fine-tune from shipped-format weights with a fresh schedule
+        from companion.perception.detector.infer import load_weights
+
+        m0, c0, _, _ = load_weights(init)
+        if c0 != classes or m0.spec != spec:
+            raise ValueError(f"{init}: classes {c0} / architecture differ from this run's {classes}")
+        model.load_state_dict(m0.state_dict())
+        log(f"initialised from {init}")
     log(f"model: {count_params(model)} parameters, input {in_w}x{in_h}, classes {classes}")
     decay, no_decay = [], []
     for n_, p in model.named_parameters():
@@ -197,6 +206,7 @@ def train_detector(
         "train_images": n,
         "val": metrics_last,
         "best_val_map50_95": best,
+        "init": str(init) if init else None,
         "date_utc": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "params": count_params(final),
     }

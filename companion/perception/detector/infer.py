@@ -17,7 +17,7 @@ import torch
 from torch import nn
 
 from companion.perception.detector.letterbox import letterbox
-from companion.perception.detector.model import ConvBnAct, ModelSpec, YoloDetector, decode
+from companion.perception.detector.model import ConvBnAct, ModelSpec, YoloDetector, decode, make_anchors
 from companion.perception.detector.nms import batched_nms
 
 WEIGHTS_FORMAT = "uav-yolo-detector/1"
@@ -116,6 +116,7 @@ class Detector:
         self.max_det = max_det
         self.min_std = min_std
         self.meta = meta or {}
+        self._anchors = make_anchors(input_wh[1], input_wh[0], self.spec.strides)
 
     @classmethod
     def load(cls, path: str | Path | None = None, config: str = "default", **overrides: Any) -> "Detector":
@@ -151,7 +152,7 @@ class Detector:
             maps.append(m)
         x = torch.from_numpy(np.stack(boxed)).permute(0, 3, 1, 2).float().div_(255.0)
         raw = self.model(x)
-        boxes, probs = decode(raw, self.spec, h_in, w_in)
+        boxes, probs = decode(raw, self.spec, h_in, w_in, self._anchors)
         out = []
         for b in range(len(images_rgb)):
             det = batched_nms(boxes[b], probs[b], self.conf_thres, self.iou_thres, self.max_det).numpy().astype(np.float64)

@@ -181,9 +181,12 @@ def dist2bbox(dist_ltrb: torch.Tensor, anchors_xy: torch.Tensor) -> torch.Tensor
     return torch.cat((anchors_xy - lt, anchors_xy + rb), -1)
 
 
-def decode(raw: torch.Tensor, spec: ModelSpec, h: int, w: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """Raw (B, A, 4R+nc) -> boxes xyxy in input pixels (B, A, 4) and class probabilities (B, A, nc)."""
-    anchors, strides = make_anchors(h, w, spec.strides, raw.device)
+def decode(
+    raw: torch.Tensor, spec: ModelSpec, h: int, w: int, anchors_strides: tuple[torch.Tensor, torch.Tensor] | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Raw (B, A, 4R+nc) -> boxes xyxy in input pixels (B, A, 4) and class probabilities (B, A, nc).
+    ``anchors_strides``: the result of :func:`make_anchors` for (h, w), if the caller keeps it."""
+    anchors, strides = anchors_strides if anchors_strides is not None else make_anchors(h, w, spec.strides, raw.device)
     R = spec.reg_max
     dist = dfl_expect(raw[..., : 4 * R], R) * strides
     return dist2bbox(dist, anchors), raw[..., 4 * R :].sigmoid()
