@@ -32,7 +32,8 @@ import numpy as np  # noqa: E402
 
 from companion.estimation.camera_model import PinholeCamera  # noqa: E402
 from companion.estimation.ekf import TargetEKF  # noqa: E402
-from companion.estimation.geometry import camera_from_world, rotation_from_euler_zyx  # noqa: E402
+from companion.estimation.geometry import camera_from_world  # noqa: E402
+from companion.frames import matrix_from_euler_zyx  # noqa: E402
 from companion.perception.blades import BladeFitter  # noqa: E402
 from companion.perception.edges import masked_canny, to_gray  # noqa: E402
 from companion.perception.motion import MotionDetector  # noqa: E402
@@ -126,14 +127,14 @@ def _approach_ekf(seed: int, cfg, timed: list[float] | None = None) -> float:
     def att(t):
         return 0.03 * math.sin(0.7 * t), 0.02 * math.sin(0.5 * t), 0.1 * math.sin(0.3 * t)
 
-    R = rotation_from_euler_zyx(*att(0.0))
+    R = matrix_from_euler_zyx(*att(0.0))
     ekf = TargetEKF(CAM, cfg)
     x_true = camera_from_world(target, pos, R)
     ekf.initialise(CAM.project(x_true)[0] + rng.normal(0, 1.0, 2), 1.1 * x_true[0])
     for k in range(1, int(round(15.0 / DT)) + 1):
         R_prev = R
         pos = pos + v * DT
-        R = rotation_from_euler_zyx(*att(k * DT))
+        R = matrix_from_euler_zyx(*att(k * DT))
         dR = R_prev.T @ R
         angle = math.acos(max(-1.0, min(1.0, (np.trace(dR) - 1) / 2)))
         axis = np.array([dR[2, 1] - dR[1, 2], dR[0, 2] - dR[2, 0], dR[1, 0] - dR[0, 1]])

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from companion.control.rotation import cross3, norm3
+from companion.frames import cross3, norm3
 from companion.control.types import ControlFlags
 
 G_MPS2 = 9.80665

@@ -26,7 +26,7 @@ import numpy as np
 from companion.control.attitude import G_MPS2, attitude_thrust_setpoint, feedforward_rates
 from companion.control.config import GeometricControlConfig
 from companion.control.hover_thrust import HoverThrustEstimator
-from companion.control.rotation import dcm_to_quat, norm3, quat_to_dcm
+from companion.frames import quaternion_from_matrix, norm3, matrix_from_quaternion
 from companion.control.types import ControlFlags, ControlOutput, OutputMode
 from companion.planning.reference import Reference, frenet_frame
 
@@ -107,7 +107,7 @@ class GeometricController:
             z = np.zeros(3)
             ref = Reference(ref.t_s, self._hold_pos, z, z, z)
             if not yaw_ok:
-                R_now = quat_to_dcm(q_wxyz)
+                R_now = matrix_from_quaternion(q_wxyz)
                 yaw_rad, yawspeed_radps = math.atan2(R_now[1, 0], R_now[0, 0]), 0.0
         else:
             self._hold_pos = None
@@ -141,7 +141,7 @@ class GeometricController:
             return self._position_output(ref, yaw_rad, yawspeed, ControlFlags(flags), e_tnb, tnb)
 
         R_d, thrust, f, lim_flags = attitude_thrust_setpoint(
-            a_cmd, yaw_rad, quat_to_dcm(q_wxyz), self.hover_thrust, cfg.thrust_min, cfg.thrust_max, cfg.tilt_max_rad)
+            a_cmd, yaw_rad, matrix_from_quaternion(q_wxyz), self.hover_thrust, cfg.thrust_min, cfg.thrust_max, cfg.tilt_max_rad)
         flags |= lim_flags.value
         self._saturated = bool(lim_flags)
         self._last_thrust = thrust
@@ -152,7 +152,7 @@ class GeometricController:
         else:
             rates = np.full(3, np.nan)
         return ControlOutput(
-            mode=OutputMode.ATTITUDE, q_wxyz=dcm_to_quat(R_d), thrust_norm=thrust, rates_ff_frd_radps=rates,
+            mode=OutputMode.ATTITUDE, q_wxyz=quaternion_from_matrix(R_d), thrust_norm=thrust, rates_ff_frd_radps=rates,
             pos_ned_m=ref.pos_ned_m, vel_ned_mps=ref.vel_ned_mps, acc_ned_mps2=ref.acc_ned_mps2, yaw_rad=yaw_rad,
             yawspeed_radps=yawspeed, flags=ControlFlags(flags), err_tnb_m=e_tnb,
         )

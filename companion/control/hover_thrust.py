@@ -14,12 +14,12 @@ import math
 import numpy as np
 
 from companion.control.attitude import G_MPS2
-from companion.control.rotation import quat_to_dcm
+from companion.frames import matrix_from_quaternion
 
 
 def specific_force_z_frd(acc_ned_mps2: np.ndarray, q_wxyz: np.ndarray) -> float:
     """Body-z specific force (m/s^2) from a world NED acceleration and the attitude: ``e3 . R^T (a - g e3)``."""
-    R = quat_to_dcm(q_wxyz)
+    R = matrix_from_quaternion(q_wxyz)
     f_ned = np.asarray(acc_ned_mps2, dtype=float) - np.array([0.0, 0.0, G_MPS2])
     return float(R[:, 2] @ f_ned)
 

@@ -19,7 +19,7 @@ import numpy as np
 from companion.control.attitude import attitude_thrust_setpoint
 from companion.control.config import GeometricControlConfig, HoverPidConfig
 from companion.control.hover_thrust import HoverThrustEstimator
-from companion.control.rotation import dcm_to_quat, quat_to_dcm
+from companion.frames import quaternion_from_matrix, matrix_from_quaternion
 from companion.control.types import ControlFlags, ControlOutput, OutputMode
 
 
@@ -116,7 +116,7 @@ class HoverPid:
             return ControlOutput(mode=self.mode, q_wxyz=np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]),
                                  thrust_norm=self.hover_thrust, rates_ff_frd_radps=np.zeros(3), yaw_rad=yaw,
                                  flags=flags)
-        R_now = quat_to_dcm(q)
+        R_now = matrix_from_quaternion(q)
         if not (math.isfinite(float(sp.sum())) and math.isfinite(yaw_sp_rad)):
             flags |= ControlFlags.NAN_REFERENCE  # hold where the vehicle was when the setpoint went bad
             if self._hold is None:
@@ -142,7 +142,7 @@ class HoverPid:
                                                         cfg.thrust_max, cfg.tilt_max_rad)
         flags |= lim
         self._last_thrust = thrust
-        return ControlOutput(mode=self.mode, q_wxyz=dcm_to_quat(R_d), thrust_norm=thrust,
+        return ControlOutput(mode=self.mode, q_wxyz=quaternion_from_matrix(R_d), thrust_norm=thrust,
                              rates_ff_frd_radps=np.zeros(3), pos_ned_m=sp, vel_ned_mps=np.zeros(3),
                              acc_ned_mps2=a_cmd, yaw_rad=yaw_sp_rad, yawspeed_radps=0.0, flags=flags,
                              err_tnb_m=pos - sp)

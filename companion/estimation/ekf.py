@@ -28,7 +28,7 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
 from companion.estimation.camera_model import PinholeCamera
-from companion.estimation.geometry import skew
+from companion.frames import skew
 from configs.perception import EkfConfig
 
 

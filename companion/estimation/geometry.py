@@ -12,38 +12,6 @@ import math
 import numpy as np
 
 
-def skew(w: np.ndarray) -> np.ndarray:
-    """``Omega = w^``: the 3x3 skew-symmetric matrix with ``skew(w) @ p == cross(w, p)`` (eq. 12)."""
-    x, y, z = (float(a) for a in np.asarray(w, dtype=float).reshape(3))
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-
-
-def rotation_from_q_wxyz(q_wxyz: np.ndarray) -> np.ndarray:
-    """Unit quaternion ``[w, x, y, z]`` (body -> NED, normalised here) -> rotation matrix ``R`` (body -> NED)."""
-    q = np.asarray(q_wxyz, dtype=float).reshape(4)
-    n = float(np.linalg.norm(q))
-    if not math.isfinite(n) or n < 1e-12:
-        raise ValueError(f"quaternion must be finite and non-zero, got {q}")
-    w, x, y, z = q / n
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
-
-
-def rotation_from_euler_zyx(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.ndarray:
-    """ZYX Euler angles -> ``R = Rz(yaw) Ry(pitch) Rx(roll)`` (body -> NED)."""
-    cr, sr = math.cos(roll_rad), math.sin(roll_rad)
-    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
-    cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
-
-
 def yaw_to_target(pos_ned_m: np.ndarray, target_ned_m: np.ndarray) -> float:
     """Eq. (2): heading (rad, from north towards east) that faces the target from the vehicle; atan2 form."""
     d = np.asarray(target_ned_m, dtype=float)[:2] - np.asarray(pos_ned_m, dtype=float)[:2]
@@ -74,9 +42,6 @@ def yaw_offset_from_pixel(u_px: float, cx_px: float, f_px: float) -> float:
     return math.atan((u_px - cx_px) / f_px)
 
 
-def wrap_pi(angle_rad: float) -> float:
-    """Wrap an angle to [-pi, pi)."""
-    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def lambda_from_step(y_p_px: float, dz_des_m: float) -> float:

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from companion.control.rotation import cross3
+from companion.frames import cross3
 from companion.planning.cubic import cubic_eval
 
 

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from companion.control.rotation import dcm_to_quat, quat_to_dcm
+from companion.frames import quaternion_from_matrix, matrix_from_quaternion
 
 G = 9.80665
 
@@ -29,10 +29,10 @@ class PointMassQuad:
 
     @property
     def q_wxyz(self) -> np.ndarray:
-        return dcm_to_quat(self.R)
+        return quaternion_from_matrix(self.R)
 
     def step(self, q_sp_wxyz: np.ndarray, thrust_norm: float, dt_s: float) -> None:
-        R_sp = quat_to_dcm(q_sp_wxyz)
+        R_sp = matrix_from_quaternion(q_sp_wxyz)
         alpha = 1.0 - math.exp(-dt_s / self.tau)
         z = self.R[:, 2] + alpha * (R_sp[:, 2] - self.R[:, 2])
         z /= np.linalg.norm(z)

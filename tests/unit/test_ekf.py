@@ -9,7 +9,8 @@ from scipy.spatial.transform import Rotation
 from companion.estimation.camera_model import PinholeCamera
 from companion.estimation.ekf import (TargetEKF, measurement_jacobian, measurement_model, process_matrices,
                                       process_model)
-from companion.estimation.geometry import camera_from_world, rotation_from_euler_zyx, skew
+from companion.estimation.geometry import camera_from_world
+from companion.frames import matrix_from_euler_zyx, skew
 from configs.camera import load_camera
 from configs.perception import load_perception
 
@@ -65,7 +66,7 @@ def _approach(seed: int, cfg=CFG, duration_s: float = 15.0):
     def att(t):
         return 0.03 * math.sin(0.7 * t), 0.02 * math.sin(0.5 * t), 0.1 * math.sin(0.3 * t)
 
-    R = rotation_from_euler_zyx(*att(0.0))
+    R = matrix_from_euler_zyx(*att(0.0))
     ekf = TargetEKF(CAM, cfg)
     x_true = camera_from_world(target, pos, R)
     uv = CAM.project(x_true)[0] + rng.normal(0, 1.0, 2)
@@ -74,7 +75,7 @@ def _approach(seed: int, cfg=CFG, duration_s: float = 15.0):
     for k in range(1, int(round(duration_s / dt)) + 1):
         R_prev = R
         pos = pos + v * dt
-        R = rotation_from_euler_zyx(*att(k * dt))
+        R = matrix_from_euler_zyx(*att(k * dt))
         omega = Rotation.from_matrix(R_prev.T @ R).as_rotvec() / dt
         x_true = camera_from_world(target, pos, R)
         uv = CAM.project(x_true)[0] + rng.normal(0, 1.0, 2)

@@ -11,7 +11,7 @@ from companion.control.attitude import G_MPS2, attitude_from_force, limit_specif
 from companion.control.config import ControlConfigFile, load_control_config
 from companion.control.geometric import GeometricController, tnb_feedback
 from companion.control.hover_thrust import HoverThrustEstimator, make_hover_thrust_estimator, specific_force_z_frd
-from companion.control.rotation import euler_zyx_from_dcm, quat_to_dcm
+from companion.frames import euler_zyx_from_matrix, matrix_from_quaternion
 from companion.control.types import ControlFlags, OutputMode
 from companion.planning.planner import plan_trajectory
 from companion.planning.reference import Reference, frenet_frame, sample
@@ -33,7 +33,7 @@ def _hover_ref(p=(0.0, 0.0, -5.0), v=Z3, a=Z3, j=Z3) -> Reference:
 
 
 def _euler(out) -> tuple[float, float, float]:
-    return euler_zyx_from_dcm(quat_to_dcm(out.q_wxyz))
+    return euler_zyx_from_matrix(matrix_from_quaternion(out.q_wxyz))
 
 
 @pytest.mark.parametrize("yaw_deg", [0.0, 90.0, -135.0])
@@ -133,7 +133,7 @@ def test_thrust_and_tilt_limits_clamp_and_flag():
     assert down.thrust_norm == pytest.approx(c.thrust_min) and down.flags & ControlFlags.THRUST_LIMITED_LOW
     np.testing.assert_allclose(down.q_wxyz, LEVEL, atol=1e-12)  # never inverted for a downward request
     side = ctrl.step(pos, Z3, LEVEL, _hover_ref((0, 100, -5)), 0.0, 0.02)
-    R = quat_to_dcm(side.q_wxyz)
+    R = matrix_from_quaternion(side.q_wxyz)
     tilt = math.acos(R[2, 2])
     assert tilt == pytest.approx(c.tilt_max_rad, abs=1e-9) and side.flags & ControlFlags.TILT_LIMITED
     assert not side.is_fault

@@ -4,28 +4,14 @@ import math
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 
 from companion.estimation import geometry as g
+from companion.frames import matrix_from_euler_zyx
 from companion.estimation.camera_model import PinholeCamera
 from configs.camera import load_camera
 
 CAM = PinholeCamera.from_config(load_camera())
 
-
-def test_rotation_helpers_agree_with_scipy():
-    rng = np.random.default_rng(1)
-    for _ in range(20):
-        r = Rotation.random(random_state=rng)
-        x, y, z, w = r.as_quat()
-        np.testing.assert_allclose(g.rotation_from_q_wxyz([w, x, y, z]), r.as_matrix(), atol=1e-12)
-        yaw, pitch, roll = r.as_euler("ZYX")
-        np.testing.assert_allclose(g.rotation_from_euler_zyx(roll, pitch, yaw), r.as_matrix(), atol=1e-12)
-    with pytest.raises(ValueError):
-        g.rotation_from_q_wxyz([0, 0, 0, 0])
-    w = np.array([0.3, -1.2, 0.7])
-    p = np.array([2.0, 5.0, -1.0])
-    np.testing.assert_allclose(g.skew(w) @ p, np.cross(w, p))
 
 
 def test_yaw_to_target_eq2():
@@ -45,7 +31,7 @@ def test_eq3_eq4_eq5_eq6_chain():
     assert g.lateral_from_pixel(uv[0], 100.0, CAM.cx, CAM.fx) == pytest.approx(40.0)
     assert g.yaw_offset_from_pixel(uv[0], CAM.cx, CAM.fx) == pytest.approx(g.yaw_to_target(pos, target))
     # any attitude: eq. (3) and its inverse
-    R = g.rotation_from_euler_zyx(0.1, -0.2, 2.0)
+    R = matrix_from_euler_zyx(0.1, -0.2, 2.0)
     np.testing.assert_allclose(g.world_from_camera(g.camera_from_world(target, pos, R), pos, R), target)
 
 
@@ -59,7 +45,7 @@ def test_depth_from_height():
     assert g.depth_from_top_row(31.88, 20.0, v_top, 240.0, 320.0) == pytest.approx(90.0)
     assert math.isnan(g.depth_from_top_row(31.88, 20.0, 250.0, 240.0, 320.0))  # top seen below the centre
     # along a pixel ray with a pitched-down camera
-    R = g.rotation_from_euler_zyx(0.0, -0.3, 0.5)
+    R = matrix_from_euler_zyx(0.0, -0.3, 0.5)
     pos = np.array([0.0, 0.0, -30.0])
     target = pos + R @ np.array([40.0, 3.0, 2.0])
     uv, _ = CAM.project(g.camera_from_world(target, pos, R))

@@ -8,7 +8,7 @@ import pytest
 from companion.control.config import load_control_config
 from companion.control.hover_thrust import make_hover_thrust_estimator
 from companion.control.pid import HoverPid, Pid
-from companion.control.rotation import euler_zyx_from_dcm, quat_to_dcm
+from companion.frames import euler_zyx_from_matrix, matrix_from_quaternion
 from companion.control.types import ControlFlags, OutputMode
 from tests.unit.point_mass_quad import PointMassQuad
 
@@ -65,7 +65,7 @@ def test_hover_pid_signs_and_hover():
     up = ctrl.step(pos, Z3, LEVEL, pos + [0, 0, -1.0], 0.0, 0.02)  # climb 1 m (NED: -z)
     assert up.thrust_norm > CFG.control.hover_thrust + 0.05
     ctrl.reset()
-    roll, pitch, _ = euler_zyx_from_dcm(quat_to_dcm(ctrl.step(pos, Z3, LEVEL, pos + [0.5, 0, 0], 0.0, 0.02).q_wxyz))
+    roll, pitch, _ = euler_zyx_from_matrix(matrix_from_quaternion(ctrl.step(pos, Z3, LEVEL, pos + [0.5, 0, 0], 0.0, 0.02).q_wxyz))
     assert pitch < -0.05 and abs(roll) < 1e-9
 
 
