@@ -224,6 +224,8 @@ class Simulation:
 
     # --- MAVLink ------------------------------------------------------------------------------------------
     def snapshot(self) -> VehicleSnapshot:
+        """What telemetry reports now, stamped with the estimate's own time (``est.t_s``: the sensor sample it
+        fused), so that MAVLink time T carries the pose of time T, as a camera frame stamped T shows it."""
         est = self.est
         if est is None:
             s = self.state
@@ -233,7 +235,7 @@ class Simulation:
         frame = self._frame
         sp = self.setpoint
         return VehicleSnapshot(
-            t_s=self.t_s, est=est, armed=c.armed, mode=c.mode, landed_state=c.landed_state,
+            t_s=est.t_s, est=est, armed=c.armed, mode=c.mode, landed_state=c.landed_state,
             in_failsafe=c.failsafe is not None, health=self.health(), armable=c.prearm_failure(self.t_s) is None,
             home_lat_deg=self.home.lat_deg, home_lon_deg=self.home.lon_deg, home_alt_amsl_m=self.home.alt_amsl_m,
             imu=frame.imu if frame is not None else None, gps=self._last_gps, baro=self._last_baro,
@@ -244,7 +246,8 @@ class Simulation:
 
     def poll_mavlink(self) -> None:
         if self.endpoint is not None:
-            self.endpoint.poll(self.snapshot, self.t_s)  # the snapshot is built only when something is due
+            # the snapshot (stamped with the estimate's time) is built only when something is due
+            self.endpoint.poll(self.snapshot, self.est.t_s if self.est is not None else self.t_s)
 
     # --- loops --------------------------------------------------------------------------------------------
     def run_for(self, sim_s: float) -> None:

@@ -178,8 +178,9 @@ def test_corrupted_frames_are_rejected_by_the_decoder():
 
 def test_frame_stamp_matches_mavlink_time_of_the_same_pose():
     """The SITL with its camera: a frame's stamp and the MAVLink ``time_boot_ms`` at which LOCAL_POSITION_NED
-    reports the same pose agree within one physics step (ms rounding of ``time_boot_ms`` aside). The vehicle
-    climbs after a MAVLink takeoff so that the pose changes with time; perfect sensors (zero_noise)."""
+    reports the same pose agree to within half the 1 ms resolution of ``time_boot_ms`` (telemetry carries the
+    estimate's own time; measured ~0.03 ms once the estimator has settled). The vehicle climbs after a MAVLink
+    takeoff so that the pose changes with time; perfect sensors (zero_noise)."""
     from pymavlink import mavutil
 
     from configs.sensors import load_sensors
@@ -245,7 +246,7 @@ def test_frame_stamp_matches_mavlink_time_of_the_same_pose():
         deltas.append(t_star - stamp)
     deltas = np.abs(np.array(deltas))
     assert len(deltas) >= 20, f"only {len(deltas)} frames during the climb"
-    tol = dt + 0.5e-3  # one physics step, plus the 1 ms resolution of time_boot_ms
+    tol = 0.5e-3  # half the 1 ms resolution of time_boot_ms (a stamp a physics step late would be 2.5 ms off)
     assert np.median(deltas) <= tol, f"median |stamp - MAVLink time| = {np.median(deltas) * 1e3:.2f} ms"
     # the first frames of the climb carry the autopilot estimator's transient (mm of height error at 2 m/s
     # look like ms); once it has settled every frame agrees

@@ -77,3 +77,52 @@ def test_flight_termination_in_air_falls_and_is_held_down_only_on_the_ground(sim
     sim.run_for(2.0)
     assert sim.state.on_ground and abs(sim.state.vel_ned_mps[2]) < 0.05
     assert sim.dynamics.hold_down
+
+
+def test_telemetry_is_stamped_with_the_estimates_own_time():
+    """MAVLink time T carries the estimate of time T (the sensor sample it fused), as a camera frame stamped T
+    shows the pose of time T: the snapshot taken after a step is stamped one physics step before the state."""
+    s = Simulation(load_world("empty"), sensors=load_sensors("zero_noise"))
+    try:
+        s.run_for(0.5)
+        snap = s.snapshot()
+        assert snap.t_s == s.est.t_s == pytest.approx(s.t_s - s.dt_s, abs=1e-12)
+        assert snap.est is s.est
+        assert abs(float(snap.est.pos_ned_m[2]) - float(s.dynamics.state().pos_ned_m[2])) < 1e-3
+    finally:
+        s.close()
+
+
+def test_land_detector_drives_the_controllers_in_air_gate():
+    """The commander's land detector tells the controller when it flies (velocity integrators and hover-thrust
+    learning only then): false on the ground after arming, true once the takeoff has lifted off, false again
+    after landing."""
+    s = Simulation(load_world("empty"), sensors=load_sensors("zero_noise"))
+    try:
+        c, ctl = s.commander, s.controller
+        s.run_for(1.0)
+        assert c.arm(s.t_s).ok
+        s.run_for(0.2)
+        assert ctl.in_air is False and ctl._vel_int == [0.0, 0.0, 0.0]
+        assert c.takeoff(s.t_s).ok
+        seen_air = False
+        for _ in range(400):  # <= 20 s
+            s.run_for(0.05)
+            if c.landed_state == LandedState.ON_GROUND:
+                assert ctl.in_air is False and ctl._vel_int == [0.0, 0.0, 0.0]
+            else:
+                assert ctl.in_air is True
+                seen_air = True
+            if c.mode == FlightMode.AUTO_LOITER:
+                break
+        assert seen_air and c.mode == FlightMode.AUTO_LOITER
+        s.run_for(3.0)
+        assert any(v != 0.0 for v in ctl._vel_int)  # integrating in the air
+        assert c.land(s.t_s).ok
+        for _ in range(300):  # <= 30 s
+            s.run_for(0.1)
+            if c.landed_state == LandedState.ON_GROUND:
+                break
+        assert c.landed_state == LandedState.ON_GROUND and ctl.in_air is False
+    finally:
+        s.close()
