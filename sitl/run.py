@@ -1,11 +1,17 @@
 """``python -m sitl run``: the SITL until SIGINT/SIGTERM (exits within 2 s), one log line per state change.
 
     python -m sitl run --world configs/worlds/empty.yaml [--speedup X] [--autopilot px4] [--no-camera]
-        [--seed N] [--mavlink-out udp:HOST:PORT[:onboard|normal] ...] [--sysid N] [--param NAME=VALUE ...]
-        [--signing-key HEX64 | --signing-key-file PATH [--require-signing]] [--sensors NAME]
+        [--camera NAME] [--seed N] [--mavlink-out udp:HOST:PORT[:onboard|normal] ...] [--sysid N]
+        [--param NAME=VALUE ...] [--signing-key HEX64 | --signing-key-file PATH [--require-signing]]
+        [--sensors NAME] [--zenoh-connect ENDPOINT ...] [--zenoh-listen ENDPOINT ...] [--no-zenoh-scouting]
 
 Default links are PX4 SITL's: API/companion link to udp:127.0.0.1:14540 (onboard profile) and ground station to
 udp:127.0.0.1:14550 (normal profile). Any ``--mavlink-out`` replaces both.
+
+Camera frames and truth go out on Zenoh (peer mode; multicast scouting unless ``--no-zenoh-scouting``;
+``--zenoh-connect`` / ``--zenoh-listen`` take endpoints such as ``tcp/127.0.0.1:7447``). A camera that cannot
+start (no EGL, a bad camera config, a Zenoh session that cannot open) stops the command before flight with exit
+code 2 and the reason; ``--no-camera`` flies without one.
 """
 
 from __future__ import annotations
@@ -28,6 +34,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second (default 1)")
     p.add_argument("--autopilot", default="px4", help="autopilot personality: px4 or ardupilot")
     p.add_argument("--no-camera", action="store_true", help="do not start the camera publisher")
+    p.add_argument("--camera", default="default", help="camera config (configs/camera/NAME.yaml or a path)")
+    p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT",
+                   help="Zenoh endpoint to connect to (a router or peer, e.g. tcp/127.0.0.1:7447), repeatable")
+    p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
+                   help="Zenoh endpoint to listen on (e.g. tcp/0.0.0.0:7447), repeatable")
+    p.add_argument("--no-zenoh-scouting", action="store_true",
+                   help="no Zenoh multicast scouting (peers only through --zenoh-connect / --zenoh-listen)")
     p.add_argument("--seed", type=int, default=None, help="sensor noise seed (default: the world's seed)")
     p.add_argument("--mavlink-out", action="append", default=None, metavar="udp:HOST:PORT",
                    help="MAVLink link target, repeatable (default 14540 onboard + 14550 normal)")
@@ -55,6 +68,31 @@ def _parse_params(items: list[str]) -> dict[str, float]:
         except ValueError:
             raise ValueError(f"--param {it!r}: value is not a number") from None
     return out
+
+
+def _start_camera(args: argparse.Namespace, world):
+    """The Zenoh session (from the --zenoh-* options) and the camera publisher on it; raises if either fails."""
+    from configs.camera import load_camera
+    from sitl.camera.publisher import CameraPublisher
+    from sitl.zenoh_link import open_session
+
+    cam_cfg = load_camera(args.camera)
+    session = open_session(connect=args.zenoh_connect, listen=args.zenoh_listen,
+                           multicast_scouting=not args.no_zenoh_scouting)
+    try:
+        return CameraPublisher(world, cam_cfg, args.vehicle_id, None, session=session), session
+    except BaseException:
+        session.close()
+        raise
+
+
+def _close_camera(camera, session) -> None:
+    for what, obj in (("camera", camera), ("zenoh session", session)):
+        if obj is not None:
+            try:
+                obj.close()
+            except Exception as exc:
+                log.error("%s close: %s", what, exc)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -89,25 +127,25 @@ def main(args: argparse.Namespace) -> int:
         log.error("%s", exc)
         return 2
     seed = world.seed if args.seed is None else args.seed
+    camera = session = None
+    if not args.no_camera:  # before flight: a camera that cannot start is an error, not a silent flight
+        try:
+            camera, session = _start_camera(args, world)
+        except Exception as exc:
+            log.error("camera cannot start: %s: %s (use --no-camera to fly without frames)",
+                      type(exc).__name__, exc)
+            return 2
+        log.info("camera publishing on uav/%s/camera/image", args.vehicle_id)
     try:
         sim = Simulation(world, vehicle, sensors, personality=args.autopilot, seed=seed, outs=outs,
                          sysid=args.sysid, autopilot_hz=args.autopilot_hz, signing_key=key,
                          accept_unsigned=not args.require_signing, param_overrides=params, on_log=log.info)
     except Exception as exc:  # a model or parameter that cannot be used: a clear error, not a traceback
         log.error("cannot start the simulation: %s: %s", type(exc).__name__, exc)
+        _close_camera(camera, session)
         return 2
-    camera = None
-    if not args.no_camera:
-        try:
-            from configs.camera import load_camera
-            from sitl.camera.publisher import CameraPublisher
-
-            camera = CameraPublisher(world, load_camera("default"), args.vehicle_id, None)
-            sim.add_step_hook(camera.on_step)
-            log.info("camera publishing on uav/%s/camera/image", args.vehicle_id)
-        except Exception as exc:
-            log.error("camera unavailable: %s: %s", type(exc).__name__, exc)
-            camera = None
+    if camera is not None:
+        sim.add_step_hook(camera.on_step)
     stop = threading.Event()
 
     def _stop(signum: int, _frame: object) -> None:
@@ -128,11 +166,7 @@ def main(args: argparse.Namespace) -> int:
         log.exception("simulation stopped by an error: %s", exc)
         return 1
     finally:
-        if camera is not None:
-            try:
-                camera.close()
-            except Exception as exc:
-                log.error("camera close: %s", exc)
+        _close_camera(camera, session)
         sim.close()
     log.info("stopped at t=%.2f s sim after %.1f s wall (real-time factor %.2f)", sim.t_s,
              time.monotonic() - t0, rtf)
