@@ -22,29 +22,17 @@ from companion.control.config import load_control_config
 from companion.control.geometric import GeometricController
 from companion.control.hover_thrust import make_hover_thrust_estimator
 from companion.control.pid import HoverPid
-from companion.control.types import ControlOutput, OutputMode
+from companion.io.setpoints import bridge_target
 from companion.demo import free_udp_port, start_sitl, stop_sitl
 from companion.planning.planner import plan_trajectory
 from companion.planning.reference import sample
-from mavlink_bridge import AttitudeTarget, PositionTarget, Vehicle
-from mavlink_bridge.setpoints import VelocityTarget
+from mavlink_bridge import PositionTarget, Vehicle
 
 pytestmark = pytest.mark.flight
 
 CFG = load_control_config()
 ALT_M = 5.0
 
-
-def to_target(out: ControlOutput):
-    """The bridge's setpoint for a controller output (fallbacks included)."""
-    if out.mode is OutputMode.ATTITUDE:
-        rates = out.rates_ff_frd_radps if np.all(np.isfinite(out.rates_ff_frd_radps)) else None
-        return AttitudeTarget(out.q_wxyz, thrust_norm=float(out.thrust_norm), rates_frd_radps=rates)
-    yaw = out.yaw_rad if math.isfinite(out.yaw_rad) else None
-    if not np.all(np.isfinite(out.pos_ned_m)):
-        return VelocityTarget(out.vel_ned_mps, yaw_rad=yaw, yaw_rate_radps=0.0)
-    return PositionTarget(out.pos_ned_m, out.vel_ned_mps, out.acc_ned_mps2, yaw_rad=yaw,
-                          yaw_rate_radps=out.yawspeed_radps if math.isfinite(out.yawspeed_radps) else None)
 
 
 @dataclass
@@ -94,7 +82,7 @@ def fly(v: Vehicle, ctrl, reference, duration_s: float, yaw_rad: float = 0.0) ->
         f_z = float(s.accel_frd_mps2[2]) if s.accel_frd_mps2 is not None else None
         ref_pos, out = reference(ctrl, s, t_rel, dt if dt > 0 else 0.02, f_z, yaw_rad)
         faults += int(out.is_fault)
-        v.set_setpoint(to_target(out))
+        v.set_setpoint(bridge_target(out))
         ts.append(t_rel)
         errs.append(float(np.linalg.norm(s.pos_ned_m - ref_pos)))
         ps.append(np.array(s.pos_ned_m))

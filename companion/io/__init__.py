@@ -1,0 +1,1 @@
+"""The companion's edges: camera sources, Zenoh publishing, flight records, and the hand-over to the bridge."""

@@ -1,0 +1,29 @@
+"""Hand-over of a controller output (``companion.control.ControlOutput``) to the MAVLink bridge's setpoint types.
+
+Attitude output -> ``AttitudeTarget`` (q body->NED + normalised thrust, feed-forward body rates when finite);
+position output -> ``PositionTarget`` (position + velocity + acceleration feed-forward, yaw). A position output
+whose position is not finite (the controller's fallback) becomes a velocity target, so nothing non-finite is
+ever offered to the bridge (which validates again before sending).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from companion.control.types import ControlOutput, OutputMode
+from mavlink_bridge import AttitudeTarget, PositionTarget, VelocityTarget
+
+
+def bridge_target(out: ControlOutput) -> AttitudeTarget | PositionTarget | VelocityTarget:
+    """The bridge setpoint that carries ``out`` (fallbacks included)."""
+    if out.mode is OutputMode.ATTITUDE:
+        rates = out.rates_ff_frd_radps if np.all(np.isfinite(out.rates_ff_frd_radps)) else None
+        return AttitudeTarget(out.q_wxyz, thrust_norm=float(out.thrust_norm), rates_frd_radps=rates)
+    yaw = out.yaw_rad if math.isfinite(out.yaw_rad) else None
+    if not np.all(np.isfinite(out.pos_ned_m)):
+        vel = out.vel_ned_mps if np.all(np.isfinite(out.vel_ned_mps)) else np.zeros(3)
+        return VelocityTarget(vel, yaw_rad=yaw, yaw_rate_radps=0.0)
+    return PositionTarget(out.pos_ned_m, out.vel_ned_mps, out.acc_ned_mps2, yaw_rad=yaw,
+                          yaw_rate_radps=out.yawspeed_radps if math.isfinite(out.yawspeed_radps) else None)
