@@ -514,7 +514,7 @@ class Commander:
         if m == FlightMode.AUTO_TAKEOFF:
             sp = self.nav.update(est, dt_s)
             if self.nav.takeoff_done:
-                self.nav.start_hold(est, at_ned_m=self.nav._target.copy())
+                self.nav.finish_takeoff(est)
                 self._set_mode_value(FlightMode.AUTO_LOITER, "takeoff complete")
             return sp
         if on_ground:

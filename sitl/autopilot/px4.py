@@ -244,7 +244,8 @@ class Px4Personality(Personality):
             z_vel_max_up_mps=g("MPC_Z_VEL_MAX_UP"), z_vel_max_dn_mps=g("MPC_Z_VEL_MAX_DN"),
             land_speed_mps=g("MPC_LAND_SPEED"), land_alt1_m=g("MPC_LAND_ALT1"), land_alt2_m=g("MPC_LAND_ALT2"),
             rtl_return_alt_m=g("RTL_RETURN_ALT"), rtl_descend_alt_m=g("RTL_DESCEND_ALT"),
-            rtl_land_delay_s=g("RTL_LAND_DELAY"), acc_hor_mps2=g("MPC_ACC_HOR"))
+            rtl_land_delay_s=g("RTL_LAND_DELAY"), acc_hor_mps2=g("MPC_ACC_HOR"), acc_up_mps2=g("MPC_ACC_UP_MAX"),
+            acc_down_mps2=g("MPC_ACC_DOWN_MAX"))
         return CommanderSettings(
             nav=nav,
             offboard_loss_timeout_s=g("COM_OF_LOSS_T"),
