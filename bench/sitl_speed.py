@@ -67,13 +67,14 @@ def breakdown(sim_s: float) -> dict[str, float]:
 
         setattr(obj, attr, timed)
 
-    for obj, attr, label in ((sim.dynamics, "step", "JSBSim dynamics (QuadDynamics.step)"),
-                             (sim.sensors, "sample", "sensors (SensorSuite.sample)"),
-                             (sim.estimator, "update", "estimator (Estimator.update)"),
-                             (sim.commander, "update", "commander + navigator (Commander.update)"),
-                             (sim.controller, "update", "controller + mixer (MulticopterController.update)"),
-                             (sim.controller, "_position_loop", "  of which position/velocity loop"),
-                             (sim, "poll_mavlink", "MAVLink endpoint (poll, onboard profile)")):
+    stages = ((sim.dynamics, "step", "JSBSim dynamics (QuadDynamics.step)"),
+              (sim.sensors, "sample", "sensors (SensorSuite.sample)"),
+              (sim.estimator, "update", "estimator (Estimator.update)"),
+              (sim.commander, "update", "commander + navigator (Commander.update)"),
+              (sim.controller, "update", "controller + mixer (MulticopterController.update)"),
+              (sim.controller, "_position_loop", "  of which position/velocity loop"),
+              (sim, "poll_mavlink", "MAVLink endpoint (poll, onboard profile)"))
+    for obj, attr, label in stages:
         wrap(obj, attr, label)
     steps0 = sim.steps
     t0 = clock()
@@ -82,12 +83,12 @@ def breakdown(sim_s: float) -> dict[str, float]:
     n = sim.steps - steps0
     sim.close()
     sink.close()
-    out = {k: 1e6 * v / n for k, v in spent.items()}
+    out = {label: 1e6 * spent.get(label, 0.0) / n for _, _, label in stages}
     out["total per step (timing wrappers included)"] = 1e6 * total / n
     return out
 
 
-def physics_only(sim_s: float) -> float:
+def physics_only(sim_s: float) -> tuple[float, float]:
     sim = Simulation(load_world("empty"))
     dyn = sim.dynamics
     dyn.set_hold_down(False)

@@ -26,7 +26,6 @@ from configs.vehicle import VehicleConfig, load_vehicle
 from configs.world import World
 from sitl.autopilot.commander import Commander, Health
 from sitl.autopilot.estimator import Estimator
-from sitl.autopilot.params import ParamStore
 from sitl.autopilot.personality import Personality, get_personality
 from sitl.autopilot.types import ControllerOutput, EstimatedState, Setpoint, TrajectorySetpoint
 from sitl.dynamics import QuadDynamics, RigidBodyState
