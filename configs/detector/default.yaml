@@ -27,7 +27,7 @@ train:
   dfl_gain: 1.5
   topk: 10
   crop: [160, 128]       # train on 160x128 windows of the 320x256 input (objects keep their pixel scale)
-  full_size_epochs: 2    # then the last epochs on the whole input (batch/4, a quarter of the images), so large boxes are learnt too
+  full_size_epochs: 4    # then the last epochs on the whole input (batch/4, a quarter of the images), so large boxes are learnt too
   augment:
     hsv_h: 0.015
     hsv_s: 0.5
