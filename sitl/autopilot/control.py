@@ -225,7 +225,9 @@ class MulticopterController:
         ]
         p = {n: self.params.get(n) for n in names}
         self.p = p
-        self._att_p_f = [p["MC_ROLL_P"], p["MC_PITCH_P"], p["MC_YAW_P"]]
+        self._att_rp_gain = 0.5 * (p["MC_ROLL_P"] + p["MC_PITCH_P"])
+        rp = self._att_rp_gain
+        self._att_yaw_w = min(max(p["MC_YAW_P"] / rp, 0.0), 1.0) if rp > 1e-6 else 0.0
         self._rate_max_f = [math.radians(p["MC_ROLLRATE_MAX"]), math.radians(p["MC_PITCHRATE_MAX"]),
                             math.radians(p["MC_YAWRATE_MAX"])]
         self._rate_p_f = [p["MC_ROLLRATE_P"], p["MC_PITCHRATE_P"], p["MC_YAWRATE_P"]]
@@ -495,9 +497,7 @@ class MulticopterController:
         part (2 sin(angle/2) * axis) times the gains is the rate setpoint, plus yaw-rate feed-forward.
         Plain floats: this runs at ``IMU_INTEG_RATE``.
         """
-        g_r, g_p, g_y = self._att_p_f
-        rp_gain = 0.5 * (g_r + g_p)
-        yaw_w = min(max(g_y / rp_gain, 0.0), 1.0) if rp_gain > 1e-6 else 0.0
+        rp_gain, yaw_w = self._att_rp_gain, self._att_yaw_w
         w, x, y, z = q
         n = math.sqrt(w * w + x * x + y * y + z * z)
         w, x, y, z = w / n, x / n, y / n, z / n
@@ -521,8 +521,8 @@ class MulticopterController:
         mix = _qmul((red[0], -red[1], -red[2], -red[3]), (dw, dx, dy, dz))
         if mix[0] < 0.0:
             mix = (-mix[0], -mix[1], -mix[2], -mix[3])
-        m0 = min(max(mix[0], -1.0), 1.0)
-        m3 = min(max(mix[3], -1.0), 1.0)
+        m0 = -1.0 if mix[0] < -1.0 else (1.0 if mix[0] > 1.0 else mix[0])
+        m3 = -1.0 if mix[3] < -1.0 else (1.0 if mix[3] > 1.0 else mix[3])
         qd = _qmul(red, (math.cos(yaw_w * math.acos(m0)), 0.0, 0.0, math.sin(yaw_w * math.asin(m3))))
         qe = _qmul((w, -x, -y, -z), qd)
         sgn = 2.0 if qe[0] >= 0.0 else -2.0
@@ -533,7 +533,8 @@ class MulticopterController:
             r_y += 2 * (y * z + w * x) * yawspeed_ff
             r_z += (1 - 2 * (x * x + y * y)) * yawspeed_ff
         l0, l1, l2 = self._rate_max_f
-        return [min(max(r_x, -l0), l0), min(max(r_y, -l1), l1), min(max(r_z, -l2), l2)]
+        return [-l0 if r_x < -l0 else (l0 if r_x > l0 else r_x), -l1 if r_y < -l1 else (l1 if r_y > l1 else r_y),
+                -l2 if r_z < -l2 else (l2 if r_z > l2 else r_z)]
 
     # -- rates (mc_rate_control) and allocation ----------------------------------------------------------------
     def _rates(self, rates: list[float], rates_sp: list[float], thrust_norm: float, dt: float) -> ControllerOutput:

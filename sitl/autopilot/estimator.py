@@ -210,7 +210,8 @@ class Estimator:
             R = _dcm(self._q)
             dt = 0.0
         else:
-            dt = min(max(0.0, t_s - self._t_s), 0.1)
+            dt = t_s - self._t_s
+            dt = 0.0 if dt < 0.0 else (0.1 if dt > 0.1 else dt)
         self._t_s = t_s
 
         # -- propagation with the previous sample (the one that drove the simulator over this step) ----------

@@ -215,11 +215,17 @@ class QuadDynamics:
         self._state = self._read()
 
     # -- the unit boundary -----------------------------------------------------------------------------------
+    def _on_ground(self) -> bool:
+        for g in self._wow_getters:
+            if g() > 0.5:
+                return True
+        return False
+
     def _read(self) -> RigidBodyState:
         (t, ex, ey, ez, vn, ve, vd, p, q, r, fx, fy, fz, lat, lon, alt_ft, phi, theta, psi,
          o0, o1, o2, o3) = [g() for g in self._getters]
         k = self._sf_scale
         # lat/lon/alt: JSBSim's own geodetic position (within 0.1 mm of the ECEF inversion)
         return _ReadBack.make(t, (p, q, r), (fx * k, fy * k, fz * k), lat, lon, alt_ft * FT_M,
-                              any(g() > 0.5 for g in self._wow_getters),
+                              self._on_ground(),
                               (ex, ey, ez, vn, ve, vd, phi, theta, psi, o0, o1, o2, o3), self)
