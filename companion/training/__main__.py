@@ -25,6 +25,15 @@ def _cmdline() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Entry point; a bad dataset, config or weights file prints one line naming the file and returns 2."""
+    try:
+        return _main(argv)
+    except (ValueError, FileNotFoundError) as exc:  # DatasetError, WeightsError, ConfigError are ValueErrors
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("JSBSIM_DEBUG", "0")
     p = argparse.ArgumentParser(prog="python -m companion.training", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("action", choices=["dataset", "train", "eval"])
