@@ -173,7 +173,7 @@ def train_detector(
             torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
             opt.step()
             ema.update(model)
-            run["loss"] += float(loss) / len(idx)
+            run["loss"] += float(loss.detach()) / len(idx)
             for k, v in parts.items():
                 run[k] += v
             bar.set_postfix(loss=f"{run['loss'] / (it + 1):.3f}", lr=f"{lr:.2e}")
