@@ -65,28 +65,9 @@ def start_sitl(tmp_path: Path, *extra: str, speedup: float = 1.0, port: int | No
     return SitlProcess(proc, port, log_path, args)
 
 
-@pytest.fixture
-def sitl_factory(tmp_path: Path) -> Iterator:
-    """``sitl_factory(*args, speedup=X)`` starts a SITL; every one started is stopped at teardown."""
+def _sitl_factory(tmp: Path) -> Iterator:
+    """Yield ``make(*args, speedup=X)`` that starts SITLs logging under ``tmp``; stop them all afterwards."""
     started: list[SitlProcess] = []
-
-    def make(*extra: str, speedup: float = 1.0, name: str = "sitl") -> SitlProcess:
-        s = start_sitl(tmp_path, *extra, speedup=speedup, name=f"{name}{len(started)}")
-        started.append(s)
-        return s
-
-    yield make
-    for s in started:
-        s.stop()
-        if s.proc.returncode not in (0, -signal.SIGTERM):
-            print(f"--- {s.log_path.name} (rc {s.proc.returncode}) ---\n{s.log()[-4000:]}")
-
-
-@pytest.fixture(scope="module")
-def module_sitl_factory(tmp_path_factory: pytest.TempPathFactory) -> Iterator:
-    """As :func:`sitl_factory`, shared by the tests of one module."""
-    started: list[SitlProcess] = []
-    tmp = tmp_path_factory.mktemp("sitl")
 
     def make(*extra: str, speedup: float = 1.0, name: str = "sitl") -> SitlProcess:
         s = start_sitl(tmp, *extra, speedup=speedup, name=f"{name}{len(started)}")
@@ -98,3 +79,15 @@ def module_sitl_factory(tmp_path_factory: pytest.TempPathFactory) -> Iterator:
         s.stop()
         if s.proc.returncode not in (0, -signal.SIGTERM):
             print(f"--- {s.log_path.name} (rc {s.proc.returncode}) ---\n{s.log()[-4000:]}")
+
+
+@pytest.fixture
+def sitl_factory(tmp_path: Path) -> Iterator:
+    """``sitl_factory(*args, speedup=X)`` starts a SITL; every one started is stopped at teardown."""
+    yield from _sitl_factory(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def module_sitl_factory(tmp_path_factory: pytest.TempPathFactory) -> Iterator:
+    """As :func:`sitl_factory`, shared by the tests of one module."""
+    yield from _sitl_factory(tmp_path_factory.mktemp("sitl"))
