@@ -17,7 +17,7 @@ def test_loss_falls_and_resume(tmp_path):
     cfg.train.val_every = 100  # validation only at the end
     cfg.train.crop = None  # whole images: the loss of window and full-size epochs are not on one scale
     logs = []
-    r = train_detector(data, tmp_path / "run", cfg, epochs=8, batch=4, seed=0, log=logs.append)
+    r = train_detector(data, tmp_path / "run", cfg, epochs=8, batch=4, seed=0, threads=1, log=logs.append)
     h = r["history"]
     assert len(h) == 8
     first, last = h[0]["loss"], h[-1]["loss"]
@@ -26,7 +26,8 @@ def test_loss_falls_and_resume(tmp_path):
     det = Detector.load(tmp_path / "run" / "detector.pt")
     assert det.classes == ["wind_turbine", "electric_tower"] and det.meta["epochs"] == 8
     # resume continues from the checkpoint's epoch, not from scratch
-    r2 = train_detector(data, tmp_path / "run", cfg, epochs=9, batch=4, seed=0, resume=True, log=logs.append)
+    r2 = train_detector(data, tmp_path / "run", cfg, epochs=9, batch=4, seed=0, resume=True, threads=1,
+                      log=logs.append)
     assert [e["epoch"] for e in r2["history"]] == list(range(1, 10))
     assert any("resumed from" in line for line in logs)
     json.dumps(r2["meta"])
