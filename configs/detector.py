@@ -87,6 +87,21 @@ class ApnetCfg(_Strict):
     peak_prominence: float = Field(0.002, ge=0.0, le=1.0, description="minimum prominence of a confidence peak")
     peak_min_separation_s: float = Field(0.3, ge=0.0, le=60.0)
     min_peak_to_trough: float = Field(0.01, ge=0.0, le=1.0, description="below: confidence is not periodic")
+    calib_window_s: float = Field(7.0, gt=0.0, le=120.0, description="hover recorded to calibrate at a viewpoint")
+    calib_steps: int = Field(400, ge=1, le=100000, description="fine-tuning steps of the calibration")
+    calib_lr: float = Field(1e-3, gt=0.0, le=1.0)
+    calib_batch: int = Field(32, ge=1, le=4096)
+    min_period_s: float = Field(0.5, gt=0.0, le=60.0, description="shortest blade period looked for (40 rpm)")
+    max_period_s: float = Field(3.5, gt=0.0, le=60.0, description="longest blade period looked for (5.7 rpm)")
+
+    @model_validator(mode="after")
+    def _window_covers_two_periods(self) -> "ApnetCfg":
+        if self.max_period_s <= self.min_period_s:
+            raise ValueError("max_period_s must exceed min_period_s")
+        if self.calib_window_s < 2 * self.max_period_s:
+            raise ValueError(f"calib_window_s {self.calib_window_s} must cover two of the longest blade periods "
+                             f"(2 x max_period_s = {2 * self.max_period_s})")
+        return self
 
 
 class DetectorConfig(_Strict):

@@ -87,12 +87,16 @@ def load_apnet(path: str | Path | None = None) -> tuple[ActivePerceptionNet, dic
 
 
 class ActivePerception:
-    """Inference wrapper: ``predict_dt(image_rgb, detection) -> seconds`` (clamped to [0, max_dt_s])."""
+    """Inference wrapper: ``predict_dt(image_rgb, detection) -> seconds``, clamped to [0, max_dt_s]; a network
+    calibrated at a viewpoint (:func:`companion.perception.apnet_calibration.calibrate_apnet`) carries the blade
+    period ``period_s`` and its output is read modulo that period instead."""
 
-    def __init__(self, net: ActivePerceptionNet, max_dt_s: float = 5.0, meta: dict | None = None) -> None:
+    def __init__(self, net: ActivePerceptionNet, max_dt_s: float = 5.0, meta: dict | None = None,
+                 period_s: float | None = None) -> None:
         self.net = net.eval()
         self.max_dt_s = max_dt_s
         self.meta = meta or {}
+        self.period_s = period_s
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> "ActivePerception":
@@ -103,6 +107,8 @@ class ActivePerception:
     def predict_crops(self, crops: np.ndarray) -> np.ndarray:
         """(N, 32, 32, 3) uint8 RGB crops -> (N,) seconds."""
         y = self.net(to_tensor(crops)).numpy().astype(np.float64)
+        if self.period_s is not None:
+            return np.mod(y, self.period_s)
         return np.clip(y, 0.0, self.max_dt_s)
 
     def predict_dt(self, image_rgb: np.ndarray, u: float, v: float, w: float, h: float) -> float:

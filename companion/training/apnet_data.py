@@ -27,44 +27,11 @@ from tqdm import tqdm
 
 from companion.perception.active_perception_net import crop_box
 from companion.perception.detector.boxes import box_iou_np
+from companion.perception.rotor_timing import fold_profile, peak_phase, time_to_peak
 from companion.training.scene_sampler import RANGES, _appearance, q_from_euler, turbine_dict
 
-N_BINS = 24
 FPS = 12.5
 N_PERIODS = 2.5
-
-
-def fold_profile(phase_rad: np.ndarray, conf: np.ndarray, n_bins: int = N_BINS) -> np.ndarray:
-    """Mean confidence per Mercedes-phase bin over [0, 2 pi / 3), circularly smoothed (3 bins); empty bins
-    are filled from their neighbours."""
-    period = 2 * math.pi / 3
-    idx = np.floor((np.mod(phase_rad, period) / period) * n_bins).astype(int) % n_bins
-    s = np.bincount(idx, conf, n_bins)
-    c = np.bincount(idx, None, n_bins)
-    prof = np.where(c > 0, s / np.maximum(c, 1), np.nan)
-    if np.isnan(prof).any():
-        ok = ~np.isnan(prof)
-        xs = np.arange(n_bins)
-        prof = np.interp(xs, xs[ok], prof[ok], period=n_bins)
-    return (np.roll(prof, 1) + prof + np.roll(prof, -1)) / 3.0
-
-
-def peak_phase(profile: np.ndarray) -> float:
-    """Phase (rad, in [0, 2 pi / 3)) of the profile's maximum, refined by a parabola through 3 bins."""
-    n = len(profile)
-    k = int(np.argmax(profile))
-    y0, y1, y2 = profile[(k - 1) % n], profile[k], profile[(k + 1) % n]
-    den = y0 - 2 * y1 + y2
-    off = 0.5 * (y0 - y2) / den if abs(den) > 1e-12 else 0.0
-    period = 2 * math.pi / 3
-    return float(np.mod((k + 0.5 + np.clip(off, -0.5, 0.5)) / n * period, period))
-
-
-def time_to_peak(phase_rad: np.ndarray, phi_star: float, omega_radps: float) -> np.ndarray:
-    """dt1 (s) from rotor phase to the next peak phase: ((phi* - phi) mod 120 deg) / |omega| (omega > 0 grows psi)."""
-    period = 2 * math.pi / 3
-    d = np.mod((phi_star - phase_rad) if omega_radps > 0 else (phase_rad - phi_star), period)
-    return d / abs(omega_radps)
 
 
 def sample_viewpoint(rng: np.random.Generator, name: str, world_set: str = "train") -> tuple[dict, np.ndarray, np.ndarray]:

@@ -14,6 +14,7 @@ import torch
 from tqdm import tqdm
 
 from companion.perception.active_perception_net import ActivePerception, ActivePerceptionNet, save_apnet, to_tensor
+from companion.perception.apnet_calibration import augment_crops
 
 
 def load_apnet_split(data: str | Path, split: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -25,15 +26,6 @@ def load_apnet_split(data: str | Path, split: str) -> tuple[np.ndarray, np.ndarr
     if not m.any():
         raise ValueError(f"{p}: no frames in split {split!r}")
     return z["crops"][m], z["dt_s"][m].astype(np.float32), z["view"][m]
-
-
-def _augment(x: torch.Tensor, g: torch.Generator) -> torch.Tensor:
-    B = x.shape[0]
-    a = 1 + 0.2 * (torch.rand(B, 1, 1, 1, generator=g) - 0.5) * 2
-    b = 0.08 * (torch.rand(B, 1, 1, 1, generator=g) - 0.5) * 2
-    x = (x * a + b).clamp(0, 1)
-    dx, dy = (int(v) for v in torch.randint(-1, 2, (2,), generator=g))
-    return torch.roll(x, (dy, dx), (2, 3))
 
 
 def mae_of(net: ActivePerceptionNet, crops: np.ndarray, dt: np.ndarray, max_dt: float) -> float:
@@ -68,7 +60,7 @@ def train_apnet(data: str | Path, out: str | Path, cfg, epochs: int | None = Non
         tot = 0.0
         for i in range(0, len(X), batch):
             idx = perm[i : i + batch]
-            x = _augment(X[idx], g).to(dev)
+            x = augment_crops(X[idx], g).to(dev)
             loss = torch.nn.functional.smooth_l1_loss(net(x), Y[idx].to(dev), beta=0.1)
             opt.zero_grad()
             loss.backward()
