@@ -8,8 +8,8 @@ model:
   neck_width: 32
   head_width: 32
 inference:
-  input_width: 320      # 640x480 -> 320x240 letterboxed into 320x256
-  input_height: 256
+  input_width: 384      # 640x480 -> 384x288 (scale 0.6, no padding); 320x256 missed more small objects
+  input_height: 288
   conf_thres: 0.25
   iou_thres: 0.5
   max_det: 50
