@@ -59,14 +59,17 @@ def _parabola_min(D: np.ndarray, k: int) -> float:
     return float(np.clip(0.5 * (y0 - y2) / den, -0.5, 0.5)) if den > 1e-12 else 0.0
 
 
-def appearance_period_s(crops: np.ndarray, frame_dt_s: float, min_s: float, max_s: float) -> tuple[float, float]:
+def appearance_period_s(crops: np.ndarray, frame_dt_s: float, min_s: float, max_s: float,
+                        dip: float = 0.5) -> tuple[float, float]:
     """Blade period (s) of a uniformly sampled crop sequence (N, h, w[, 3]) from the mean squared difference of
-    crops L frames apart, ``D(L) = mean_i |g_i - g_{i+L}|^2``. The fundamental is the first lag in
-    ``[min_s, max_s]`` within 1.5x of the smallest ``D`` there (not a multiple), taken down to its local minimum;
-    then the minimum of ``D`` near the largest multiple ``k T`` that still pairs 40 % of the frames is refined by a
-    parabola and divided by ``k`` (the error shrinks with ``k``). Returns (period_s, contrast): contrast is
-    ``1 - D(T) / median D`` (near 1: clearly periodic; near 0: no repetition). Raises ValueError if the series
-    is too short for the longest period."""
+    crops L frames apart, ``D(L) = mean_i |g_i - g_{i+L}|^2``, normalised by its median over the lags searched.
+    The fundamental is the first lag in ``[min_s, max_s]`` where ``D`` dips under ``dip`` (else the smallest
+    ``D``), taken down to its local minimum. A period is rarely a whole number of frames, so a multiple ``k T``
+    can lie nearer a whole lag and dip deeper than ``T`` itself: the first clear dip, not the deepest, is the
+    fundamental. The dips near ``k T`` for every multiple that still pairs 40 % of the frames are then located
+    to a fraction of a frame (parabola through three lags) and ``T`` is their least-squares slope over ``k``.
+    Returns (period_s, contrast): contrast is ``1 - D(T) / median D`` (near 1: clearly periodic; near 0: no
+    repetition). Raises ValueError if the series is too short for the longest period."""
     g = crops.astype(np.float32)
     if g.ndim == 4:
         g = g.mean(-1)
@@ -79,18 +82,25 @@ def appearance_period_s(crops: np.ndarray, frame_dt_s: float, min_s: float, max_
     top = max(hi, int(0.6 * n))
     lags = np.arange(lo, top + 2)
     D = np.array([float(np.mean((g[L:] - g[:-L]) ** 2)) for L in lags])
+    D = D / max(float(np.median(D[: hi - lo + 1])), 1e-12)
     Df = D[: hi - lo + 1]
-    k = int(np.flatnonzero(Df <= 1.5 * Df.min() + 1e-9)[0])
+    under = np.flatnonzero(Df < dip)
+    k = int(under[0]) if len(under) else int(np.argmin(Df))
     while k + 1 < len(Df) and Df[k + 1] < Df[k]:
         k += 1
-    contrast = 1.0 - D[k] / max(float(np.median(Df)), 1e-12)
+    contrast = 1.0 - float(D[k])
     period = lags[k] + _parabola_min(D, k)
-    m = int((top + 0.5) // period)
-    if m >= 2:
+    ks, pos = [1.0], [period]
+    for m in range(2, int((top + 0.5) // period) + 1):
         j = int(round(m * period)) - lo
-        win = np.arange(max(j - 2, 0), min(j + 3, len(D) - 1))
+        win = np.arange(max(j - 1, 0), min(j + 2, len(D) - 1))
+        if len(win) == 0:
+            break
         j = int(win[np.argmin(D[win])])
-        period = (lags[j] + _parabola_min(D, j)) / m
+        ks.append(float(m))
+        pos.append(lags[j] + _parabola_min(D, j))
+    ks_a, pos_a = np.array(ks), np.array(pos)
+    period = float(np.dot(ks_a, pos_a) / np.dot(ks_a, ks_a))
     return float(period * frame_dt_s), float(contrast)
 
 

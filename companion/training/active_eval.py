@@ -132,6 +132,8 @@ def eval_active(data: str | Path, apnet_weights: str | Path | None = None, detec
         "period_abs_err_s_median": float(np.median(perr)), "period_abs_err_s_max": float(perr.max()),
         "calib_fit_s_median": float(np.median([c["fit_s"] for c in calib])),
         "peak_to_trough_median": float(np.median(p2t)), "peak_to_trough_min": float(p2t.min()), "peak_to_trough_max": float(p2t.max()),
+        "per_view": [{**c, "active_ratio_to_peak_mean": float(np.mean([r["c_act"] / r["peak"] for r in ok if r["view"] == c["view"]]))}
+                     for c in calib],
     }
     if fig_view is not None:
         png = Path(png) if png else data / "fig9_active_vs_standard.png"

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from companion.perception.active_perception_net import ActivePerceptionNet
+from companion.perception.active_perception_net import ActivePerception, ActivePerceptionNet
 from companion.perception.apnet_calibration import calibrate_apnet, wrapped_error_s
 from companion.perception.rotor_timing import (
     BLADE_PHASE_PERIOD_RAD, appearance_period_s, calibrate_timing, time_to_peak,
@@ -79,8 +79,8 @@ def test_wrapped_error_ignores_whole_periods():
 
 
 def test_calibration_learns_a_viewpoints_time_to_peak():
-    """Fine-tuned on one hover's crops labelled by the measured timing, the network predicts dt1 for phases it
-    has not seen (later times) to a fraction of the blade period."""
+    """Fine-tuned from the shipped weights on one hover's crops labelled by the measured timing, the network
+    predicts dt1 for phases it has not seen (later times) to a few percent of the blade period."""
     torch.manual_seed(0)
     rng = np.random.default_rng(5)
     omega = 2 * math.pi * 14 / 60
@@ -90,7 +90,7 @@ def test_calibration_learns_a_viewpoints_time_to_peak():
     conf = 0.9 + 0.04 * np.cos(3 * (psi - phi0))
     crops = rotor_crops(psi, rng=rng)
     timing = calibrate_timing(t, crops, conf, 0.5, 3.5)
-    ap = calibrate_apnet(ActivePerceptionNet(), crops, timing.dt1_s(t), timing.period_s, steps=250, lr=1e-3, seed=0)
+    ap = calibrate_apnet(ActivePerception.load().net, crops, timing.dt1_s(t), timing.period_s, steps=250, lr=1e-3, seed=0)
     t_new = 9.0 + rng.uniform(0, 4, 60)
     psi_new = 0.2 + omega * t_new
     pred = ap.predict_crops(rotor_crops(psi_new, rng=rng))
@@ -98,6 +98,7 @@ def test_calibration_learns_a_viewpoints_time_to_peak():
     err = np.abs(pred - true)
     err = np.minimum(err, timing.period_s - err)  # a whole period later is the same phase
     assert np.all((pred >= 0) & (pred < timing.period_s))
-    assert np.median(err) < 0.08 * timing.period_s, np.median(err)
+    assert np.median(err) < 0.03 * timing.period_s, np.median(err)
+    assert np.mean(err) < 0.08 * timing.period_s, np.mean(err)
     with pytest.raises(ValueError, match="need two or more"):
         calibrate_apnet(ActivePerceptionNet(), crops[:1], np.zeros(1), 1.0)
