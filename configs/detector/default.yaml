@@ -15,8 +15,8 @@ inference:
   max_det: 50
   min_std: 2.0
 train:
-  epochs: 40
-  batch: 32
+  epochs: 42            # the shipped detector.pt: 42 epochs from scratch on the whole 384x288 input, 43 min on 2 CPU cores
+  batch: 16
   lr: 0.002
   weight_decay: 0.0005
   warmup_epochs: 1.0
@@ -26,8 +26,8 @@ train:
   cls_gain: 0.5
   dfl_gain: 1.5
   topk: 10
-  crop: [160, 128]       # train on 160x128 windows of the 320x256 input (objects keep their pixel scale)
-  full_size_epochs: 4    # then the last epochs on the whole input (batch/4, a quarter of the images), so large boxes are learnt too
+  crop: null             # or [w, h]: train on windows of the input (objects keep their pixel scale), cheaper per step
+  full_size_epochs: 4    # with crop: the last epochs on the whole input (batch/4, a quarter of the images)
   augment:
     hsv_h: 0.015
     hsv_s: 0.5
