@@ -59,6 +59,11 @@ def _parabola_min(D: np.ndarray, k: int) -> float:
     return float(np.clip(0.5 * (y0 - y2) / den, -0.5, 0.5)) if den > 1e-12 else 0.0
 
 
+def clock_phase_rad(t_s: np.ndarray | float, t_ref_s: float, period_s: float) -> np.ndarray:
+    """Mercedes phase from the clock, ``2 pi / 3 * (t - t_ref) / T_b`` (rad; grows by 120 deg per blade period)."""
+    return BLADE_PHASE_PERIOD_RAD * (np.asarray(t_s, dtype=np.float64) - t_ref_s) / period_s
+
+
 def appearance_period_s(crops: np.ndarray, frame_dt_s: float, min_s: float, max_s: float,
                         dip: float = 0.5) -> tuple[float, float]:
     """Blade period (s) of a uniformly sampled crop sequence (N, h, w[, 3]) from the mean squared difference of
@@ -94,8 +99,6 @@ def appearance_period_s(crops: np.ndarray, frame_dt_s: float, min_s: float, max_
     for m in range(2, int((top + 0.5) // period) + 1):
         j = int(round(m * period)) - lo
         win = np.arange(max(j - 1, 0), min(j + 2, len(D) - 1))
-        if len(win) == 0:
-            break
         j = int(win[np.argmin(D[win])])
         ks.append(float(m))
         pos.append(lags[j] + _parabola_min(D, j))
@@ -116,7 +119,7 @@ class RotorTiming:
     contrast: float
 
     def phase_rad(self, t_s: np.ndarray | float) -> np.ndarray:
-        return BLADE_PHASE_PERIOD_RAD * (np.asarray(t_s, dtype=np.float64) - self.t_ref_s) / self.period_s
+        return clock_phase_rad(t_s, self.t_ref_s, self.period_s)
 
     def dt1_s(self, t_s: np.ndarray | float) -> np.ndarray:
         """Seconds from ``t_s`` to the next confidence peak, in [0, period_s)."""
@@ -141,6 +144,5 @@ def calibrate_timing(t_s: np.ndarray, crops: np.ndarray, conf: np.ndarray, min_p
                          f"{dt.min():.4f}-{dt.max():.4f} s")
     period, contrast = appearance_period_s(crops, step, min_period_s, max_period_s)
     t_ref = float(t_s[0])
-    phase = BLADE_PHASE_PERIOD_RAD * (t_s - t_ref) / period
-    prof = fold_profile(phase, conf)
+    prof = fold_profile(clock_phase_rad(t_s, t_ref, period), conf)
     return RotorTiming(period, peak_phase(prof), t_ref, float(prof.max() - prof.min()), contrast)

@@ -26,7 +26,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from companion.perception.active_perception_net import ActivePerception
+from companion.perception.active_perception_net import ActivePerception, crop_box
 from companion.perception.apnet_calibration import calibrate_apnet
 from companion.perception.rotor_timing import calibrate_timing, time_to_peak
 from companion.training.apnet_data import best_turbine_detection, record_viewpoint
@@ -89,17 +89,17 @@ def eval_active(data: str | Path, apnet_weights: str | Path | None = None, detec
             fr, d0 = _detect(renderer, det, pos, q, t0)
             dt_true = float(time_to_peak(np.array([tur.rotor_angle_rad(t0)]), v["phi_star_rad"], v["omega_radps"])[0])
             if d0 is None:
-                rows.append({"view": v["view"], "t0": t0, "c_std": 0.0, "c_act": float("nan"), "dt_pred": float("nan"),
+                rows.append({"view": v["view"], "t0": t0, "c_std": 0.0, "c_act": float("nan"), "dt_act": float("nan"),
                              "peak": peak})
                 continue
-            dts = {"act": cal.predict_dt(fr.rgb, d0.u, d0.v, d0.w, d0.h), "act_uncal": ap.predict_dt(fr.rgb, d0.u, d0.v, d0.w, d0.h),
+            crop = crop_box(fr.rgb, d0.u, d0.v, d0.w, d0.h)[None]
+            dts = {"act": float(cal.predict_crops(crop)[0]), "act_uncal": float(ap.predict_crops(crop)[0]),
                    "clock": float(timing.dt1_s(t0)), "oracle": dt_true}
             row = {"view": v["view"], "t0": t0, "c_std": d0.confidence, "peak": peak, "dt_true": dt_true,
                    "true_period_s": true_period}
             for k, dt in dts.items():
                 row[f"dt_{k}"] = dt
                 row[f"c_{k}"] = _conf(renderer, det, pos, q, t0 + dt)
-            row["dt_pred"] = row["dt_act"]
             rows.append(row)
         if fig_view is None:
             fig_view = (v, [r for r in rows if r["view"] == v["view"]])
@@ -145,13 +145,13 @@ def fig9_png(view: dict, trials: list[dict], path: Path) -> Path:
     """Confidence vs time of one viewpoint (grey: every frame = standard inference), with the active picks
     (red: at t0 + dt1 of the calibrated network) and where each started (blue: t0)."""
     W, H, m = 760, 320, 50
-    trials = [r for r in trials if not math.isnan(r["dt_pred"])]
+    trials = [r for r in trials if not math.isnan(r["dt_act"])]
     img = np.full((H, W, 3), 255, np.uint8)
     conf = np.array(view["conf"])
     t = view["t0_s"] + np.arange(len(conf)) / view["fps"]
     lo = min([float(conf.min())] + [r["c_std"] for r in trials]) - 0.01
     hi = max([float(conf.max())] + [r["c_act"] for r in trials]) + 0.01
-    t_hi = max([float(t[-1])] + [r["t0"] + r["dt_pred"] for r in trials])
+    t_hi = max([float(t[-1])] + [r["t0"] + r["dt_act"] for r in trials])
 
     def px(tt, cc):
         return int(m + (tt - t[0]) / (t_hi - t[0]) * (W - 2 * m)), int(H - m - (cc - lo) / (hi - lo) * (H - 2 * m))
@@ -162,7 +162,7 @@ def fig9_png(view: dict, trials: list[dict], path: Path) -> Path:
     for p in pts:
         cv2.circle(img, tuple(int(v) for v in p), 2, (120, 120, 120), -1)
     for r in trials:
-        a, b = px(r["t0"], r["c_std"]), px(r["t0"] + r["dt_pred"], r["c_act"])
+        a, b = px(r["t0"], r["c_std"]), px(r["t0"] + r["dt_act"], r["c_act"])
         cv2.circle(img, a, 4, (200, 60, 0), -1)
         cv2.arrowedLine(img, a, b, (0, 0, 200), 1, tipLength=0.05)
         cv2.circle(img, b, 5, (0, 0, 230), -1)

@@ -6,9 +6,9 @@ the rotor's picture repeats every blade period ``T_b = 2 pi / (3 |omega|)`` (thr
 detector's confidence, a function of the picture, repeats with it. Per viewpoint the confidence series is folded
 onto the Mercedes phase ``phi = psi(t) mod 120 deg`` (``psi`` the rotor angle, from the simulator: labelling only),
 averaged in 24 phase bins, circularly smoothed over 3 bins; the peak phase ``phi*`` is the maximum of that
-profile, refined by a parabola through the three bins around it (:mod:`companion.perception.rotor_timing`). The label of a frame at phase ``phi`` is
-``dt1 = ((phi* - phi) mod 120 deg) / |omega|`` (seconds). The profile's peak-to-trough tells whether the
-confidence varies with the rotor at all; ``min_peak_to_trough`` (config) marks viewpoints where it does not.
+profile, refined by a parabola through the three bins around it (:mod:`companion.perception.rotor_timing`). The
+label of a frame at phase ``phi`` is ``dt1 = ((phi* - phi) mod 120 deg) / |omega|`` (seconds). The profile's
+peak-to-trough tells whether the confidence varies with the rotor at all; ``min_peak_to_trough`` (config) marks viewpoints where it does not.
 As a check, raw local maxima of the unfolded series (scipy ``find_peaks``) are counted and their mean spacing
 compared with ``T_b``.
 """

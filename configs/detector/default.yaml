@@ -15,7 +15,7 @@ inference:
   max_det: 50
   min_std: 2.0
 train:
-  epochs: 42            # the shipped detector.pt: 42 epochs from scratch on the whole 384x288 input, 43 min on 2 CPU cores
+  epochs: 42            # from scratch on the whole 384x288 input: 43 min on 2 CPU cores (model card step 9; not the shipped weights)
   batch: 16
   lr: 0.002
   weight_decay: 0.0005
