@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import os
+import socket
 import struct
 import time
 
@@ -25,7 +26,15 @@ KEY = bytes(range(32))
 
 
 def connect(port: int, signing_key: bytes | None = None, sysid: int = 1):
+    """A ground-station link on ``port``.
+
+    The socket gets a 4 MiB receive buffer: the SITL streams a few hundred datagrams a second to a ground station,
+    and the kernel's default buffer (208 KiB, counted per datagram at ~1 KiB each) holds well under a second of
+    them. A test that paused reading for a second (a sleep, a slow step on a busy machine) then lost the reply it
+    was about to wait for, which arrived while the buffer was still full (``RcvbufErrors`` in /proc/net/snmp).
+    """
     m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=GCS_SYS, source_component=GCS_COMP)
+    m.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
     if signing_key is not None:
         m.setup_signing(signing_key, sign_outgoing=True)
     hb = m.wait_heartbeat(timeout=30)
@@ -36,12 +45,35 @@ def connect(port: int, signing_key: bytes | None = None, sysid: int = 1):
 
 
 def recv(m, mtype: str, pred=lambda msg: True, timeout_s: float = 3.0):
+    """The first ``mtype`` message matching ``pred``, or None after ``timeout_s`` of wall time.
+
+    The SITL answers within one loop (a few ms); 3 s of wall time leaves room for a loaded machine's scheduling.
+    """
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout_s:
         msg = m.recv_match(type=mtype, blocking=True, timeout=0.2)
         if msg is not None and pred(msg):
             return msg
     return None
+
+
+def sim_time_s(m, timeout_s: float = 3.0) -> float:
+    """The SITL's clock (SYSTEM_TIME.time_boot_ms, seconds since boot)."""
+    msg = recv(m, "SYSTEM_TIME", timeout_s=timeout_s)
+    assert msg is not None, "no SYSTEM_TIME from the SITL"
+    return msg.time_boot_ms * 1e-3
+
+
+def wait_sim(m, duration_s: float) -> None:
+    """Let ``duration_s`` of simulator time pass, reading (and dropping) what arrives meanwhile, as a ground
+    station does; bounded by 10x the duration in wall time plus 5 s (a SITL slowed to a tenth by a busy machine)."""
+    t_end = sim_time_s(m) + duration_s
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 10 * duration_s + 5.0:
+        msg = m.recv_match(type="SYSTEM_TIME", blocking=True, timeout=0.2)
+        if msg is not None and msg.time_boot_ms * 1e-3 >= t_end:
+            return
+    raise AssertionError(f"the SITL's clock did not advance {duration_s} s")
 
 
 def gather(m, types: list[str], duration_s: float = 1.0) -> list:
@@ -271,9 +303,7 @@ def test_timesync_answers_with_simulator_time(gcs):
 
 def test_bad_input_never_crashes(sitl, gcs):
     """Garbage, truncated and corrupted frames, unknown ids, NaN/absurd setpoints: ignored or refused."""
-    import socket
-
-    time.sleep(1.0)  # valid setpoints of earlier tests are older than the 0.5 s freshness rule by now
+    wait_sim(gcs, 1.0)  # valid setpoints of earlier tests are older than the 0.5 s freshness rule by now
     raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     addr = next(iter(gcs.clients))  # where the SITL's frames come from
     good = gcs.mav.command_long_encode(1, 1, 176, 0, 1, 3, 0, 0, 0, 0, 0).pack(gcs.mav)

@@ -1,10 +1,9 @@
-"""The Simulation loop: step hooks, pacing to ``speedup``, hold-down only on the ground, bounded hooks."""
+"""The Simulation loop: step hooks, hold-down only on the ground, bounded hooks (pacing and the MAVLink endpoint
+on a socket: ``tests/integration/test_sim_loop_io.py``)."""
 
 from __future__ import annotations
 
 import os
-import threading
-import time
 
 import pytest
 
@@ -46,19 +45,6 @@ def test_step_hooks_every_physics_step_and_a_failing_hook_is_dropped(sim):
     assert seen[0] == pytest.approx(t0 + 0.0025) and seen[-1] == pytest.approx(t0 + 0.5)
     assert all(b - a == pytest.approx(0.0025) for a, b in zip(seen, seen[1:]))
     assert calls["bad"] == 1 and any("hook" in line and "removed" in line for line in sim.logs)
-
-
-def test_run_is_paced_to_the_speedup(sim):
-    stop = threading.Event()
-    t0 = time.monotonic()
-    rtf = sim.run(stop, speedup=4.0, max_sim_s=1.0)
-    wall = time.monotonic() - t0
-    assert wall >= 1.0 / 4.0 * 0.95  # never faster than asked
-    assert rtf <= 4.0 * 1.05
-    stop.set()
-    t_sim = sim.t_s
-    sim.run(stop, speedup=4.0)  # a set event: returns at once, no step taken
-    assert sim.t_s == t_sim
 
 
 def test_flight_termination_in_air_falls_and_is_held_down_only_on_the_ground(sim):
@@ -126,58 +112,3 @@ def test_land_detector_drives_the_controllers_in_air_gate():
         assert c.landed_state == LandedState.ON_GROUND and ctl.in_air is False
     finally:
         s.close()
-
-
-def test_endpoint_builds_telemetry_only_when_due_and_keeps_stream_rates():
-    """The MAVLink endpoint, polled at 100 Hz of simulator time, builds a snapshot only when a stream or the
-    heartbeat is due (or a frame arrived), and every stream still goes out at its PX4 onboard rate."""
-    import socket
-
-    from pymavlink.dialects.v20 import common as mavlink
-
-    from sitl.autopilot.px4 import ONBOARD_STREAMS
-    from sitl.mavlink.link import LinkSpec
-
-    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sink.bind(("127.0.0.1", 0))
-    sink.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
-    sink.settimeout(0.0)
-    s = Simulation(load_world("empty"), sensors=load_sensors("zero_noise"),
-                   outs=[LinkSpec("127.0.0.1", sink.getsockname()[1], "onboard")])
-    builds = {"n": 0}
-    real = s.snapshot
-
-    def counted():
-        builds["n"] += 1
-        return real()
-
-    s.snapshot = counted
-    parser = mavlink.MAVLink(None)
-    counts: dict[str, int] = {}
-    try:
-        s.run_for(1.0)  # warm-up: first messages of every stream
-        while True:  # drain
-            try:
-                sink.recvfrom(65535)
-            except BlockingIOError:
-                break
-        b0, t0 = builds["n"], s.t_s
-        for _ in range(20):  # 2 s in 0.1 s chunks, draining as we go
-            s.run_for(0.1)
-            while True:
-                try:
-                    data, _ = sink.recvfrom(65535)
-                except BlockingIOError:
-                    break
-                for m in parser.parse_buffer(data) or []:
-                    counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
-        polls = round((s.t_s - t0) * 100)
-    finally:
-        s.close()
-        sink.close()
-    built = builds["n"] - b0
-    # idle polls skipped: the 50 Hz streams are due at every other poll, the 30 Hz ones at others (~61 % in all)
-    assert 0 < built <= polls * 0.7
-    for name in ("ATTITUDE", "LOCAL_POSITION_NED", "GPS_RAW_INT", "SYS_STATUS"):
-        assert counts.get(name, 0) == pytest.approx(2.0 * ONBOARD_STREAMS[name], abs=1.5), name
-    assert counts.get("HEARTBEAT", 0) in (2, 3)
