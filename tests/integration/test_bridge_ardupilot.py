@@ -98,11 +98,12 @@ def test_guid_timeout_and_thrust_options(ap):
         v.start_offboard(VelocityTarget([1.5, 0, 0], yaw_rad=0.0))
         v.wait_for(lambda s: s.vel_ned_mps[0] > 1.3, 10)
         v.stop_offboard(hold=False)  # no more updates: GUID_TIMEOUT runs
-        t0 = time.monotonic()
-        time.sleep(0.5)
+        t0 = v.state.stamp_s  # autopilot time: the SITL's clock, whatever the machine's load
+        time.sleep(0.5)  # at --speedup 1 the SITL's clock runs at most as fast as the wall clock
         assert v.state.vel_ned_mps[0] > 1.2  # still flying the velocity before the timeout
-        s = v.wait_for(lambda s: np.linalg.norm(s.vel_ned_mps) < 0.2, 8)
-        assert 0.9 < time.monotonic() - t0 < 5.0 and s.mode == "GUIDED"  # stopped, no failsafe
+        s = v.wait_for(lambda s: np.linalg.norm(s.vel_ned_mps) < 0.2, 20)
+        # GUID_TIMEOUT 3 s after the last target (velocity targets go out every tick), then a braking stop
+        assert 2.5 < s.stamp_s - t0 < 5.0 and s.mode == "GUIDED"  # stopped, no failsafe
         # thrust is a climb rate by default: the bridge refuses a normalised thrust, accepts after GUID_OPTIONS 8
         q = quat_from_euler(0, 0, s.yaw_rad)
         with pytest.raises(SetpointError, match="climb-rate"):

@@ -38,6 +38,9 @@ class Client:
         self.param = Param(system)
 
     def wait(self, what: str, pred, timeout_s: float, period_s: float = 0.05):
+        """Poll ``pred`` for ``timeout_s`` of wall time. MAVSDK's API gives no autopilot clock to wait on; each
+        timeout is at least twice what its step takes at ``--speedup 2``, so a SITL that a busy machine slows to
+        real time still passes."""
         t0 = time.monotonic()
         while time.monotonic() - t0 < timeout_s:
             v = pred()
@@ -111,9 +114,7 @@ def test_takeoff_offboard_square_land(vehicle):
     for n, e in corners:
         target = (n0 + n, e0 + e, -alt)
         c.offboard.set_position_ned(PositionNedYaw(*target, 0.0))
-        t0 = time.monotonic()
         c.wait(f"corner {target} within 0.3 m", lambda: math.dist(c.ned(), target) < 0.3, 10.0)
-        assert time.monotonic() - t0 < 10.0
     c.offboard.stop()
     c.wait("HOLD after offboard stop", lambda: c.telemetry.flight_mode() == FlightMode.HOLD, 3.0)
     land_and_disarm(c)
