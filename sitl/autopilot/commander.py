@@ -510,7 +510,10 @@ class Commander:
         on_ground = self.landed_state == LandedState.ON_GROUND
         m = self.mode
         if m == FlightMode.OFFBOARD:
-            return self.stream.setpoint
+            sp = self.stream.setpoint
+            if on_ground and isinstance(sp, TrajectorySetpoint) and not self._wants_takeoff(sp, est):
+                return None  # landed: motors idle until the stream asks to climb (PX4's takeoff handling)
+            return sp
         if m == FlightMode.AUTO_TAKEOFF:
             sp = self.nav.update(est, dt_s)
             if self.nav.takeoff_done:
@@ -529,6 +532,20 @@ class Commander:
             nan = float("nan")
             return replace(sp, pos_ned_m=np.array([nan, nan, sp.pos_ned_m[2]]), vel_ned_mps=np.array([0.0, 0.0, nan]))
         return self.nav.update(est, dt_s)
+
+    @staticmethod
+    def _wants_takeoff(sp: TrajectorySetpoint, est: EstimatedState) -> bool:
+        """Does a position / velocity / acceleration setpoint ask a landed vehicle to lift off? As PX4's
+        multicopter takeoff handling: a position more than 0.2 m above, or an upward velocity or acceleration.
+        A setpoint at or below the ground (how an offboard landing ends) keeps the motors idle, so the vehicle
+        settles on its feet and auto-disarms as after a LAND."""
+        z = float(est.pos_ned_m[2])
+        pz, vz, az = float(sp.pos_ned_m[2]), float(sp.vel_ned_mps[2]), float(sp.acc_ned_mps2[2])
+        if math.isfinite(pz):
+            return pz < z - 0.2
+        if math.isfinite(vz):
+            return vz < -0.1
+        return math.isfinite(az) and az < -0.5
 
     def _hold_on_ground(self, est: EstimatedState) -> None:
         if self.nav.phase != NavPhase.HOLD:

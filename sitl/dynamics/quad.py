@@ -8,6 +8,8 @@ Attitude: the quaternion is built from JSBSim's Euler angles (JSBSim has no quat
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -131,6 +133,7 @@ class QuadDynamics:
             if n is None:
                 raise RuntimeError(f"JSBSim property for {path} missing in model {vehicle.name!r}")
         self._hold = self.spawn_height_m == 0.0
+        self._g_held: float | None = None  # gravity where the vehicle is held down (it does not move meanwhile)
         self._wind_ned_mps = np.zeros(3)
         # read-back in one pass: bound getters in the order _read unpacks them
         read_nodes = [self._n_time, *self._n_ecef, *self._n_vel, *self._n_rate, *self._n_force, *self._n_geod,
@@ -192,6 +195,8 @@ class QuadDynamics:
 
     def set_hold_down(self, hold: bool) -> None:
         """Pin the vehicle to the ground (True, before arming) or release it (False)."""
+        if not hold:
+            self._g_held = None
         self._hold = bool(hold)
         self._n_hold.set_double_value(1.0 if self._hold else 0.0)
 
@@ -211,6 +216,7 @@ class QuadDynamics:
     def reset(self) -> None:
         """Back to the spawn state (t = 0, at rest on the feet, motors 0); keeps hold-down and wind settings."""
         self._fdm.reset_to_initial_conditions(0)
+        self._g_held = None
         self._write_inputs(np.zeros(MOTOR_COUNT))
         self._state = self._read()
 
@@ -225,7 +231,20 @@ class QuadDynamics:
         (t, ex, ey, ez, vn, ve, vd, p, q, r, fx, fy, fz, lat, lon, alt_ft, phi, theta, psi,
          o0, o1, o2, o3) = [g() for g in self._getters]
         k = self._sf_scale
+        if self._hold:
+            # Held down, JSBSim freezes the body where it is and keeps the gear compression of that instant: held
+            # while the motors still carried most of the weight (a landing under OFFBOARD that disarms at hover
+            # thrust), the total force read -2.6 m/s^2 once the motors stopped, and the estimator fell through
+            # the ground at 7 m/s. A body at rest on the ground measures the reaction to gravity, whatever the
+            # gear's state: -R^T [0, 0, g].
+            g = self._g_held
+            if g is None:  # WGS84 normal gravity (gravitation + centrifugal): what an IMU at rest on Earth reads
+                g = self._g_held = normal_gravity_mps2(lat, alt_ft * FT_M)
+            ct = math.cos(theta)
+            sf = (g * math.sin(theta), -g * math.sin(phi) * ct, -g * math.cos(phi) * ct)
+        else:
+            sf = (fx * k, fy * k, fz * k)
         # lat/lon/alt: JSBSim's own geodetic position (within 0.1 mm of the ECEF inversion)
-        return _ReadBack.make(t, (p, q, r), (fx * k, fy * k, fz * k), lat, lon, alt_ft * FT_M,
+        return _ReadBack.make(t, (p, q, r), sf, lat, lon, alt_ft * FT_M,
                               self._on_ground(),
                               (ex, ey, ez, vn, ve, vd, phi, theta, psi, o0, o1, o2, o3), self)
