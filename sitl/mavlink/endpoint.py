@@ -17,7 +17,8 @@ Everything else, and frames addressed to another system or component, is ignored
 
 Commands are acknowledged to the sender (target ids = sender ids). A retransmission of an accepted command (same
 sender, command and params within :data:`DUPLICATE_WINDOW_S` wall seconds, or ``confirmation`` > 0) gets the first
-ACK again without running twice; a refused command is evaluated afresh.
+ACK again without running twice; a refused command is evaluated afresh. Requests without side effects
+(:data:`ALWAYS_ANSWERED`: REQUEST_MESSAGE, SET_MESSAGE_INTERVAL and their legacy forms) are answered every time.
 """
 
 from __future__ import annotations
@@ -44,6 +45,11 @@ from sitl.mavlink.telemetry import BUILDER_IDS, BUILDERS, VehicleSnapshot
 
 DUPLICATE_WINDOW_S = 1.5
 MAV_CMD_GET_HOME_POSITION = 410
+# Requests whose only effect is an answer (or a stream rate): run every time, retransmission or not, as PX4 does.
+# MAVSDK asks for AUTOPILOT_VERSION twice within a second from two plugins; answering the second with an ACK only
+# left the plugin that waited for the message without it.
+ALWAYS_ANSWERED = frozenset({MAV_CMD_SET_MESSAGE_INTERVAL, MAV_CMD_REQUEST_MESSAGE,
+                             MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, MAV_CMD_GET_HOME_POSITION})
 MAV_STATE_STANDBY, MAV_STATE_ACTIVE, MAV_STATE_CRITICAL = 3, 4, 5
 
 
@@ -281,7 +287,8 @@ class MavlinkEndpoint:
         key = (req.command, tuple(np.nan_to_num(req.params, nan=1.2345e-30)))  # NaN == NaN for duplicates
         wall = time.monotonic()
         last = self._last_cmd.get(src)
-        if last is not None and last[1] == key and wall - last[0] <= DUPLICATE_WINDOW_S \
+        if req.command not in ALWAYS_ANSWERED and last is not None and last[1] == key \
+                and wall - last[0] <= DUPLICATE_WINDOW_S \
                 and (last[3] == MavResult.ACCEPTED or getattr(msg, "confirmation", 0) > 0):
             # a retransmission of a command already run: the same ACK, not a second run. A refused command is
             # evaluated again (its condition may have cleared), which is what a sender retrying it wants.

@@ -76,6 +76,13 @@ def wait_sim(m, duration_s: float) -> None:
     raise AssertionError(f"the SITL's clock did not advance {duration_s} s")
 
 
+def drain(m) -> None:
+    """Read and drop every message already queued (bounded: a few thousand at most)."""
+    for _ in range(10000):
+        if m.recv_match(blocking=False) is None:
+            return
+
+
 def gather(m, types: list[str], duration_s: float = 1.0) -> list:
     out = []
     t0 = time.monotonic()
@@ -244,6 +251,22 @@ def test_request_message_autopilot_version_and_home(gcs):
     assert home.latitude == round(world["lat_deg"] * 1e7) and home.longitude == round(world["lon_deg"] * 1e7)
     assert home.altitude == round(world["alt_amsl_m"] * 1e3)
     assert command(gcs, 512, 12345).result == 3
+
+
+def test_repeated_requests_are_all_answered(gcs):
+    """MAVSDK asks for AUTOPILOT_VERSION twice from two plugins; each request gets its ACK and its message, as
+    PX4 answers them (the duplicate filter guards only commands with side effects)."""
+    drain(gcs)  # what is queued now is older than both requests
+    for _ in range(2):
+        gcs.mav.command_long_send(1, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0)
+        time.sleep(0.05)  # the second request 50 ms after the first: well inside the 1.5 s duplicate window
+    got = gather(gcs, ["AUTOPILOT_VERSION", "COMMAND_ACK"], duration_s=1.5)
+    assert sum(1 for g in got if g.get_type() == "AUTOPILOT_VERSION") == 2
+    assert [g.result for g in got if g.get_type() == "COMMAND_ACK" and g.command == 512] == [0, 0]
+    # SET_MESSAGE_INTERVAL repeated: acknowledged and applied each time
+    assert command(gcs, 511, 30, 500000).result == 0
+    assert command(gcs, 511, 30, 500000).result == 0
+    assert command(gcs, 511, 30, 0).result == 0
 
 
 def test_set_message_interval(gcs):
