@@ -75,6 +75,9 @@ class Personality(ABC):
     capabilities: int = 0
     #: AUTOPILOT_VERSION.flight_sw_version (major<<24 | minor<<16 | patch<<8 | type)
     flight_sw_version: int = 0
+    #: answer a read or write of an unknown parameter with PARAM_ERROR (MAV_PARAM_ERROR_DOES_NOT_EXIST), as PX4
+    #: does; False: a STATUSTEXT only
+    sends_param_error: bool = False
 
     # --- modes --------------------------------------------------------------------------------------------
     @abstractmethod

@@ -45,6 +45,7 @@ from sitl.autopilot.personality import (
     int_of_float_bits,
     register,
 )
+from sitl.dynamics.rotation import wrap_pi
 from sitl.geo import NedFrame
 
 MAV_AUTOPILOT_PX4 = 12
@@ -103,6 +104,7 @@ class Px4Personality(Personality):
     # MISSION_FLOAT | MISSION_INT | COMMAND_INT | PARAM_ENCODE_BYTEWISE | SET_ATTITUDE_TARGET |
     # SET_POSITION_TARGET_LOCAL_NED | FLIGHT_TERMINATION | MAVLINK2
     capabilities = 1 | 4 | 8 | 16 | 64 | 128 | 2048 | 8192
+    sends_param_error = True
     flight_sw_version = (1 << 24) | (15 << 16) | (0 << 8) | 255  # v1.15.0 official
 
     # --- modes --------------------------------------------------------------------------------------------
@@ -182,8 +184,11 @@ class Px4Personality(Personality):
         return None
 
     def _reposition(self, cmd: CommandRequest, commander: Commander, t_s: float) -> Outcome:
-        """DO_REPOSITION: p1 ground speed (m/s, <= 0 default), p4 yaw (deg, NaN keep), x/y lat/lon (deg, 1e7 in
-        COMMAND_INT; NaN keep), z altitude (AMSL, or above home in the GLOBAL_RELATIVE frames; NaN keep)."""
+        """DO_REPOSITION: p1 ground speed (m/s, <= 0 default), p4 yaw (NaN keep), x/y lat/lon (deg, 1e7 in
+        COMMAND_INT; NaN keep), z altitude (AMSL, or above home in the GLOBAL_RELATIVE frames; NaN keep).
+
+        Yaw is read as PX4's navigator reads it: radians, copied into the position setpoint's yaw. The MAVLink
+        text says degrees; MAVSDK's ``goto_location`` follows PX4 and sends radians."""
         p = cmd.params
         est, home = commander._est, commander.home_lla
         if est is None or home is None:
@@ -201,7 +206,7 @@ class Px4Personality(Personality):
         else:
             alt_amsl = est.alt_amsl_m
         target = NedFrame(*home).geodetic_to_ned(lat, lon, alt_amsl)
-        yaw = math.radians(p[3]) if math.isfinite(p[3]) else float("nan")
+        yaw = wrap_pi(p[3]) if math.isfinite(p[3]) else float("nan")
         speed = p[0] if math.isfinite(p[0]) and p[0] > 0 else None
         return commander.reposition(t_s, np.asarray(target, float), yaw, speed)
 

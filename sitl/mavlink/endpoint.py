@@ -247,7 +247,7 @@ class MavlinkEndpoint:
                 self._param_read(ls, msg)
         elif t == "PARAM_SET":
             if self._for_us(msg):
-                self._param_set(msg)
+                self._param_set(ls, msg)
         elif t == "HEARTBEAT":
             if msg.type == mavlink.MAV_TYPE_GCS:
                 self.commander.gcs_heartbeat(snap.t_s)
@@ -387,20 +387,34 @@ class MavlinkEndpoint:
         return str(raw).split("\x00", 1)[0]
 
     def _param_read(self, ls: _LinkState, msg: mavlink.MAVLink_message) -> None:
+        name = "" if msg.param_index >= 0 else self._param_name(msg.param_id)
         try:
             if msg.param_index >= 0:
                 name = self.params.name_at(msg.param_index)
             else:
-                name = self._param_name(msg.param_id)
                 self.params.index(name)
         except ParamError:
-            return  # PX4 stays silent for unknown parameters; the requester times out
+            if self.personality.sends_param_error:  # ArduPilot stays silent; its requester times out
+                self._unknown_param(ls, msg, name, int(msg.param_index) if msg.param_index >= 0 else -1)
+            return
         ls.link.send(self._param_value(ls.link.mav, name))
 
-    def _param_set(self, msg: mavlink.MAVLink_message) -> None:
+    def _unknown_param(self, ls: _LinkState, msg: mavlink.MAVLink_message, name: str, index: int) -> None:
+        """PX4: PARAM_ERROR (DOES_NOT_EXIST) to the requester at once, so it need not time out; otherwise (and
+        for the log) a STATUSTEXT. The name goes back as received, non-ASCII bytes replaced, at most 16."""
+        what = name if index < 0 else f"#{index}"
+        if self.personality.sends_param_error:
+            ls.link.send(ls.link.mav.param_error_encode(msg.get_srcSystem(), msg.get_srcComponent(),
+                                                        name.encode("ascii", errors="replace")[:16], index,
+                                                        mavlink.MAV_PARAM_ERROR_DOES_NOT_EXIST))
+            self._log(f"param {what}: does not exist")
+        else:
+            self.statustext(SEV_WARNING, f"Unknown parameter {what}"[:50])
+
+    def _param_set(self, ls: _LinkState, msg: mavlink.MAVLink_message) -> None:
         name = self._param_name(msg.param_id)
         if name not in self.params:
-            self.statustext(SEV_WARNING, f"Unknown parameter {name}")
+            self._unknown_param(ls, msg, name, -1)
             return
         try:
             value = self.personality.decode_param(msg.param_value, msg.param_type)

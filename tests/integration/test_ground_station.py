@@ -187,6 +187,28 @@ def test_param_set_and_read_back(gcs):
     assert v.param_value == pytest.approx(4.25)
 
 
+def test_unknown_parameter_gets_param_error_at_once(gcs):
+    """As PX4: a read or write of a parameter the autopilot does not have is answered with PARAM_ERROR
+    (DOES_NOT_EXIST) to the sender, so a client does not retry until it times out; nothing is created."""
+    for name in (b"SYS_FAILURE_EN", b"FLW_TGT_HT", "N\u00e4me".encode()):
+        gcs.mav.param_set_send(1, 1, name, 1.0, 6)
+        err = recv(gcs, "PARAM_ERROR", timeout_s=1.0)
+        assert err is not None and err.error == 1 and err.param_index == -1, name
+        assert (err.target_system, err.target_component) == (GCS_SYS, GCS_COMP)
+        assert err.param_id.startswith(name[:1].decode())
+    assert err.param_id.startswith("N") and len(err.param_id) <= 16
+    gcs.mav.param_request_read_send(1, 1, b"SYS_FAILURE_EN", -1)
+    err = recv(gcs, "PARAM_ERROR", timeout_s=1.0)
+    assert err is not None and err.error == 1 and err.param_id == "SYS_FAILURE_EN"
+    gcs.mav.param_request_read_send(1, 1, b"", 10000)  # index past the end
+    err = recv(gcs, "PARAM_ERROR", timeout_s=1.0)
+    assert err is not None and err.error == 1 and err.param_index == 10000
+    # the table is unchanged: the next full list has the same count
+    gcs.mav.param_request_read_send(1, 1, b"MIS_TAKEOFF_ALT", -1)
+    v = recv(gcs, "PARAM_VALUE", lambda p: p.param_id == "MIS_TAKEOFF_ALT")
+    assert v is not None and v.param_count == len(TABLE)
+
+
 def heartbeat_mode(m, custom_mode: int, timeout_s: float = 3.0):
     return recv(m, "HEARTBEAT", lambda h: h.get_srcComponent() == 1 and h.custom_mode == custom_mode, timeout_s)
 

@@ -342,8 +342,9 @@ def test_do_reposition_command_int_flies_there_at_cruise_speed_and_holds():
     t = fly_to(c, t, (0.0, 0.0, -5.0), steps=4)
     frame = NedFrame(*home)
     lat, lon, alt = frame.ned_to_geodetic(np.array([30.0, -20.0, -8.0]))
-    req = CommandRequest(192, (-1.0, 1.0, 0.0, 90.0, float(round(lat * 1e7)), float(round(lon * 1e7)), alt),
-                         is_int=True, frame=0)  # MAV_FRAME_GLOBAL: AMSL
+    # yaw in radians, as PX4's navigator reads param 4 (and MAVSDK's goto_location sends it); 3 pi/2 wraps
+    req = CommandRequest(192, (-1.0, 1.0, 0.0, 1.5 * math.pi, float(round(lat * 1e7)), float(round(lon * 1e7)),
+                               alt), is_int=True, frame=0)  # MAV_FRAME_GLOBAL: AMSL
     assert PX4.handle_command(req, c, t).result == MavResult.ACCEPTED
     assert c.mode == FlightMode.AUTO_LOITER
     pos, track = np.array([0.0, 0.0, -5.0]), []
@@ -356,7 +357,7 @@ def test_do_reposition_command_int_flies_there_at_cruise_speed_and_holds():
     np.testing.assert_allclose(track[-1], [30.0, -20.0, -8.0], atol=0.02)  # 1e-7 deg ~ 1 cm
     v = np.diff(track, axis=0) / DT
     assert np.hypot(v[:, 0], v[:, 1]).max() <= 4.0 + 1e-6
-    assert sp.yaw_rad == pytest.approx(math.radians(90.0))
+    assert sp.yaw_rad == pytest.approx(-0.5 * math.pi)  # facing west
     assert c.nav.phase.value == "hold"
 
 
