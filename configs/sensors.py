@@ -63,6 +63,8 @@ class EstimatorGains(_Strict):
     gps_pos_gain: float = Field(ge=0.0, le=1.0, description="share of the horizontal GPS position error per fix")
     gps_vel_gain: float = Field(ge=0.0, le=1.0, description="share of the GPS velocity error per fix")
     baro_gain: float = Field(ge=0.0, le=1.0, description="share of the baro height error per sample")
+    accel_bias_gain: float = Field(ge=0.0, le=0.1, description="accelerometer bias update per GPS fix, body axes "
+                                   "(m/s^2 per m/s of GPS velocity error)")
 
 
 class SensorConfig(_Strict):

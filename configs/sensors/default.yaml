@@ -34,3 +34,4 @@ estimator:
   gps_pos_gain: 0.05
   gps_vel_gain: 0.1
   baro_gain: 0.05
+  accel_bias_gain: 0.01      # ~10 s time constant; without it a 0.03 m/s^2 bias held vz 0.027 m/s off

@@ -11,10 +11,15 @@ What it is (deliberately simple, exact with perfect sensors):
     an accelerometer-levelling filter it is unbiased while the vehicle accelerates.
   - *magnetometer heading*: the horizontal angle between the body field rotated to NED and the known declination
     is removed at ``mag_gain_per_s`` and feeds the gyro bias (``mag_bias_gain_per_s2``).
-- **Velocity / position**: NED integration of ``R f + g`` (WGS84 normal gravity at the home), corrected at each
-  GPS fix (horizontal position share ``gps_pos_gain``, velocity share ``gps_vel_gain``) and at each baro sample
+- **Velocity / position**: NED integration of ``R (f - b_a) + g`` (WGS84 normal gravity at the home), corrected at
+  each GPS fix (horizontal position share ``gps_pos_gain``, velocity share ``gps_vel_gain``) and at each baro sample
   (height share ``baro_gain``; the baro is referred to the GPS height by the mean of the first 50 fixes,
   then followed with a 50 s time constant).
+- **Accelerometer bias** ``b_a`` (body FRD, z only), the integral term of the velocity loop: each GPS fix moves
+  it by ``accel_bias_gain`` times the velocity error along body z (PX4's EKF2 estimates it likewise, as delta
+  velocity bias). Without it a constant bias leaves the velocity off by ``b dt_gps / gps_vel_gain`` (0.027 m/s for
+  0.03 m/s^2), and a vehicle under velocity control climbs or sinks by that much (1.6 m a minute). Horizontal
+  biases are not estimated: without manoeuvres they cannot be told from a tilt, which the tilt correction takes.
 
 With ``configs/sensors/zero_noise.yaml`` it stays within a few millimetres and 0.01 deg of the truth (bench:
 2.5 mm, 0.004 deg through a 5 m position step).
@@ -121,6 +126,7 @@ class Estimator:
         self._q = [1.0, 0.0, 0.0, 0.0]
         self._R = _dcm(self._q)  # as of the end of the last update
         self._bias = [0.0, 0.0, 0.0]
+        self._acc_bias = [0.0, 0.0, 0.0]
         self._p = [0.0, 0.0, 0.0]
         self._v = [0.0, 0.0, 0.0]
         self._t_s: float | None = None
@@ -159,6 +165,11 @@ class Estimator:
     def gyro_bias(self) -> np.ndarray:
         """Estimated gyro bias (rad/s, FRD)."""
         return np.array(self._bias)
+
+    @property
+    def accel_bias(self) -> np.ndarray:
+        """Estimated accelerometer bias (m/s^2, FRD)."""
+        return np.array(self._acc_bias)
 
     # ------------------------------------------------------------------------------------------------------
     def _set_anchor(self, lat_deg: float, lon_deg: float, alt_m: float) -> None:
@@ -272,7 +283,8 @@ class Estimator:
 
         if imu_ok:
             self._gyro_prev = gyr
-            self._f_prev = acc
+            ab = self._acc_bias
+            self._f_prev = [acc[0] - ab[0], acc[1] - ab[1], acc[2] - ab[2]]
         elif self._gyro_prev is None:
             self._gyro_prev = [0.0, 0.0, 0.0]
             self._f_prev = [0.0, 0.0, -self.g_mps2]
@@ -325,8 +337,14 @@ class Estimator:
             p[1] += g.gps_pos_gain * (p_gps[1] - p[1])
             self._refer_baro(gps.alt_amsl_m, t_s)
             v = self._v
-            for i in range(3):
-                v[i] += g.gps_vel_gain * (v_gps[i] - v[i])
+            e0, e1, e2 = v_gps[0] - v[0], v_gps[1] - v[1], v_gps[2] - v[2]
+            for i, e in enumerate((e0, e1, e2)):
+                v[i] += g.gps_vel_gain * e
+            # a velocity that runs ahead of GPS's (e < 0) is a specific force read too high: b_z -= k (R^T e)_z.
+            # Body z only: a horizontal bias looks like a tilt while the vehicle does not manoeuvre, and
+            # estimating both let them wander together; the GPS-aided tilt correction absorbs it instead.
+            R = self._R
+            self._acc_bias[2] -= g.accel_bias_gain * (R[2] * e0 + R[5] * e1 + R[8] * e2)
             if self._win_t0 is not None and t_s - self._win_t0 >= g.att_window_s - 1e-9:
                 self._attitude_from_gps([a - b for a, b in zip(v_gps, self._win_v0)], t_s - self._win_t0)
                 self._win_t0, self._win_v0, self._win_dv = t_s, list(v_gps), [0.0, 0.0, 0.0]
