@@ -20,13 +20,41 @@ import argparse
 import logging
 import signal
 import sys
-import threading
 import time
 from pathlib import Path
 
 log = logging.getLogger("sitl")
 
 DEFAULT_OUTS = ["udp:127.0.0.1:14540:onboard", "udp:127.0.0.1:14550:normal"]
+
+
+class SignalStop:
+    """A stop flag that a signal handler may set: a plain attribute, no lock.
+
+    ``threading.Event.set()`` takes the condition lock that ``Event.wait()`` holds for a few bytecodes after it
+    wakes; a signal handled in that window (Python runs handlers in the main thread, between bytecodes) blocks
+    forever on a lock its own thread holds. That was the stop that hung once in about 45: "signal 2: stopping"
+    logged, the process still running. ``wait`` sleeps in slices of at most 50 ms, so a stop takes effect within
+    one slice.
+    """
+
+    def __init__(self) -> None:
+        self._flag = False
+
+    def set(self) -> None:
+        self._flag = True
+
+    def is_set(self) -> bool:
+        return self._flag
+
+    def wait(self, timeout_s: float) -> bool:
+        end = time.monotonic() + max(0.0, timeout_s)
+        while not self._flag:
+            left = end - time.monotonic()
+            if left <= 0.0:
+                break
+            time.sleep(min(left, 0.05))
+        return self._flag
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -97,6 +125,16 @@ def _close_camera(camera, session) -> None:
 
 def main(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", stream=sys.stderr)
+    # handlers first: a SIGINT/SIGTERM during start-up stops the run cleanly (exit 0) once it starts, instead of a
+    # KeyboardInterrupt traceback from the middle of an import
+    stop = SignalStop()
+
+    def _stop(signum: int, _frame: object) -> None:
+        stop.set()  # first, and lock-free (see SignalStop)
+        log.info("signal %d: stopping", signum)
+
+    signal.signal(signal.SIGINT, _stop)
+    signal.signal(signal.SIGTERM, _stop)
     import os
 
     os.environ.setdefault("JSBSIM_DEBUG", "0")
@@ -146,14 +184,6 @@ def main(args: argparse.Namespace) -> int:
         return 2
     if camera is not None:
         sim.add_step_hook(camera.on_step)
-    stop = threading.Event()
-
-    def _stop(signum: int, _frame: object) -> None:
-        log.info("signal %d: stopping", signum)
-        stop.set()
-
-    signal.signal(signal.SIGINT, _stop)
-    signal.signal(signal.SIGTERM, _stop)
     ports = sim.endpoint.local_ports if sim.endpoint else []
     log.info("world %s, autopilot %s, sysid %d, speedup %g, links %s (local ports %s)", world.name,
              args.autopilot, args.sysid, args.speedup, ", ".join(str(o) for o in outs), ports)

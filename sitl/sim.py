@@ -259,7 +259,10 @@ class Simulation:
                 self.poll_mavlink()
 
     def run(self, stop: threading.Event, speedup: float = 1.0, max_sim_s: float = math.inf) -> float:
-        """Run paced at ``speedup`` x real time until ``stop`` is set; returns the achieved real-time factor."""
+        """Run paced at ``speedup`` x real time until ``stop`` is set; returns the achieved real-time factor.
+
+        ``stop``: anything with ``is_set()`` and ``wait(timeout)`` (a ``threading.Event``, or ``sitl.run``'s
+        lock-free ``SignalStop`` where a signal handler sets it)."""
         if not speedup > 0:
             raise ValueError("speedup must be > 0")
         wall0, sim0 = time.monotonic(), self.t_s

@@ -1,0 +1,60 @@
+"""``python -m sitl run`` stops within 2 s of SIGINT or SIGTERM, every time: 50 stops in a row, alternating the
+two signals, at random moments (during start-up, or up to 1 s after the first MAVLink frame).
+
+The stop that hung (about once in 45) was the signal handler calling ``threading.Event.set()`` while the main
+thread held that event's lock on its way out of ``Event.wait()``; the handler now sets a lock-free flag.
+"""
+
+from __future__ import annotations
+
+import random
+import signal
+import socket
+import subprocess
+import time
+
+import pytest
+
+from tests.conftest import start_sitl
+
+pytestmark = [pytest.mark.integration, pytest.mark.timeout(600)]
+STOPS = 50
+# the README's promise; a stop takes about 0.1 s on an idle machine (interpreter and JSBSim teardown)
+STOP_BOUND_S = 2.0
+
+
+def test_fifty_stops_in_a_row_each_within_2_s(tmp_path):
+    rng = random.Random(20)
+    took: list[float] = []
+    for i in range(STOPS):
+        sig = signal.SIGINT if i % 2 else signal.SIGTERM
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx:
+            rx.bind(("127.0.0.1", 0))
+            rx.settimeout(60.0)  # start-up on a loaded machine: imports, JSBSim model load
+            s = start_sitl(tmp_path, port=rx.getsockname()[1], name=f"stop{i}")
+            try:
+                early = i % 5 == 4
+                if early:
+                    time.sleep(rng.uniform(0.0, 0.5))  # during start-up, before the main loop runs
+                else:
+                    rx.recvfrom(4096)  # the first MAVLink frame: the main loop runs
+                    time.sleep(rng.uniform(0.0, 1.0))
+                t0 = time.monotonic()
+                s.proc.send_signal(sig)
+                try:
+                    s.proc.wait(STOP_BOUND_S)
+                except subprocess.TimeoutExpired:
+                    pytest.fail(f"stop {i} ({sig.name}) still running {STOP_BOUND_S} s after the signal:\n"
+                                f"{s.log()[-3000:]}")
+                took.append(time.monotonic() - t0)
+                # before ``run`` installs its handlers (interpreter start-up, imports) the signal's default action
+                # ends the process (SIGTERM kills it, SIGINT's KeyboardInterrupt exits by SIGINT); from then on
+                # every stop is clean
+                ok = (0, -int(sig)) if early else (0,)
+                assert s.proc.returncode in ok, f"stop {i} ({sig.name}) exit {s.proc.returncode}:\n{s.log()[-3000:]}"
+                if s.proc.returncode == 0:
+                    assert f"signal {int(sig)}: stopping" in s.log()
+            finally:
+                s.stop()
+    assert len(took) == STOPS
+    print(f"{STOPS} stops: median {sorted(took)[STOPS // 2]:.3f} s, max {max(took):.3f} s")
