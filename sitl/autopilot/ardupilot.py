@@ -457,7 +457,8 @@ class ArduPilotPersonality(Personality):
             geofence_max_ver_m=g("FENCE_ALT_MAX") if fence else 0.0,
             disarm_land_s=min(delay, 2.0) if delay > 0 else -1.0, disarm_preflight_s=delay,
             arm_without_gps=params.get_int("ARMING_CHECK") == 0,
-            hover_thrust=g("MOT_THST_HOVER"), manual_control=False)
+            hover_thrust=g("MOT_THST_HOVER"), manual_control=False,
+            restore_mode_on_disarm=False)  # ArduPilot stays in the mode it disarmed in (LAND is not armable)
 
     # --- telemetry --------------------------------------------------------------------------------------------
     def default_streams(self, profile: str) -> dict[str, float]:

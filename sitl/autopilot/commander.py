@@ -132,9 +132,13 @@ class CommanderSettings:
     arm_without_gps: bool = False  # COM_ARM_WO_GPS
     hover_thrust: float = 0.5  # MPC_THR_HOVER
     manual_control: bool = False  # COM_RC_IN_MODE != 4: modes needing sticks are allowed
+    # PX4's user mode intention: a disarm returns to the last mode the user chose that allows arming (Land and
+    # Return do not), so a vehicle that landed in AUTO.LAND can be armed again without a mode change
+    restore_mode_on_disarm: bool = True
 
 
 _NEEDS_STICKS = {FlightMode.MANUAL, FlightMode.STABILIZED, FlightMode.ACRO}
+_PREVENTS_ARMING = {FlightMode.AUTO_RTL, FlightMode.AUTO_LAND, FlightMode.AUTO_MISSION}
 _UNSUPPORTED = {FlightMode.AUTO_MISSION}
 
 
@@ -190,6 +194,7 @@ class Commander:
         self.land_detector = LandDetector()
         self.armed = False
         self.mode = FlightMode.AUTO_LOITER
+        self._mode_after_disarm = FlightMode.AUTO_LOITER  # the last user-chosen mode that allows arming
         self.landed_state = LandedState.ON_GROUND
         self.failsafe: str | None = None
         self.health = Health()
@@ -270,7 +275,7 @@ class Commander:
             return "no local position"
         if self.in_air:
             return "vehicle in air"
-        if self.mode in (FlightMode.AUTO_RTL, FlightMode.AUTO_LAND, FlightMode.AUTO_MISSION):
+        if self.mode in _PREVENTS_ARMING:
             return f"mode {self.mode.value} not suitable for arming"
         if self.mode == FlightMode.OFFBOARD and not self.stream.alive(t_s, self.settings.offboard_stream_max_age_s):
             return "offboard setpoint stream missing"
@@ -289,6 +294,8 @@ class Commander:
         self.land_detector.landed = True
         why = reason or ("forced" if force else "")
         self._event("disarmed" + (f" ({why})" if why else ""))
+        if self.settings.restore_mode_on_disarm and self.mode != self._mode_after_disarm:
+            self._set_mode_value(self._mode_after_disarm, "disarmed")  # on the ground: the hold is re-anchored there
         return ACCEPTED
 
     def set_mode(self, t_s: float, mode: FlightMode, reason: str = "") -> Outcome:
@@ -307,6 +314,8 @@ class Commander:
             return self._refuse(MavResult.TEMPORARILY_REJECTED, "No position estimate yet")
         if not reason:
             self.failsafe = None
+            if mode not in _PREVENTS_ARMING:
+                self._mode_after_disarm = mode
         self._enter(t_s, mode, reason)
         return ACCEPTED
 

@@ -269,6 +269,34 @@ def test_land_detect_and_auto_disarm_after_com_disarm_land():
     assert any("auto: landed" in e for e in events)
 
 
+def _land_and_disarm(c: Commander, t: float) -> float:
+    assert cmd(c, t, 21) == MavResult.ACCEPTED and c.mode == FlightMode.AUTO_LAND
+    t = fly_to(c, t, (0.0, 0.0, -3.0), steps=4)
+    for _ in range(int(6.0 / DT)):
+        c.update(t, est(t, (0.0, 0.0, -0.1)), DT, thrust_norm=0.0)
+        t += DT
+        if not c.armed:
+            return t
+    raise AssertionError("did not auto-disarm")
+
+
+def test_disarm_returns_to_the_last_mode_that_allows_arming():
+    """PX4's user mode intention: after an auto-landing the vehicle is back in Hold (or the mode the user chose
+    last that allows arming), so the next arm is accepted without a mode change (MAVSDK's takeoff_and_land.py
+    run twice in a row)."""
+    c, _, _ = make(COM_DISARM_LAND=1.0)
+    t = airborne(c)
+    t = _land_and_disarm(c, t)
+    assert c.mode == FlightMode.AUTO_LOITER
+    assert cmd(c, t, 400, 1.0) == MavResult.ACCEPTED  # armed again where it landed
+    assert cmd(c, t, 22) == MavResult.ACCEPTED
+    t = fly_to(c, t + DT, (0.0, 0.0, -5.0))
+    assert cmd(c, t, 176, 1, 3, 0) == MavResult.ACCEPTED and c.mode == FlightMode.POSCTL  # the user picks POSCTL
+    assert cmd(c, t, 20) == MavResult.ACCEPTED and c.mode == FlightMode.AUTO_RTL  # RTL prevents arming: not kept
+    t = _land_and_disarm(c, t)
+    assert c.mode == FlightMode.POSCTL
+
+
 def test_no_landing_while_descending_fast_or_holding_thrust():
     c, _, _ = make()
     t = airborne(c)

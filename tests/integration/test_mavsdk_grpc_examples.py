@@ -1,0 +1,199 @@
+"""MAVSDK-Python's own example flows, through the ``mavsdk-grpc`` client and the ``mavsdk_server`` it ships,
+against ``python -m sitl run`` (PX4 personality): firmware version, parameters (an unknown one answered at once),
+takeoff and land, ``goto_location`` with a yaw, and the sequences of ``offboard_position_ned.py`` and
+``offboard_velocity_body.py``. The vehicle's pose is scored on the SITL's telemetry as MAVSDK reports it.
+
+Everything is bounded: each await has a wall-clock timeout (MAVSDK's API gives no autopilot clock), at least
+twice what the step takes with the SITL at ``--speedup 2`` and so enough for a SITL a busy machine slows to real
+time.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import socket
+import time
+from collections.abc import AsyncIterator
+
+import pytest
+
+from mavsdk_grpc import System
+from mavsdk_grpc.action import ActionError
+from mavsdk_grpc.offboard import PositionNedYaw, VelocityBodyYawspeed
+from mavsdk_grpc.param import ParamError
+
+pytestmark = [pytest.mark.integration, pytest.mark.timeout(420)]
+SPEEDUP = 2.0
+
+
+def free_tcp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def sitl(module_sitl_factory):
+    return module_sitl_factory("--param", "MIS_TAKEOFF_ALT=5", speedup=SPEEDUP)
+
+
+async def first(aiter, pred, timeout_s: float, what: str):
+    """The first item of a MAVSDK telemetry stream that satisfies ``pred`` (wall-clock bound)."""
+    async def scan():
+        async for item in aiter:
+            if pred(item):
+                return item
+    try:
+        return await asyncio.wait_for(scan(), timeout_s)
+    except asyncio.TimeoutError:
+        raise AssertionError(f"timed out after {timeout_s} s waiting for {what}") from None
+
+
+@contextlib.asynccontextmanager
+async def connect(port: int) -> AsyncIterator[System]:
+    """A ``System`` with its own ``mavsdk_server`` on a free gRPC port, connected and with a position.
+
+    The server is stopped on the way out: ``System`` only stops it when garbage-collected, and a server left
+    running keeps the client's (non-daemon) log thread alive, so pytest never exits."""
+    drone = System(port=free_tcp_port())
+    try:
+        await drone.connect(system_address=f"udpin://127.0.0.1:{port}")
+        await first(drone.core.connection_state(), lambda s: s.is_connected, 30.0, "connection")
+        await first(drone.telemetry.health(), lambda h: h.is_global_position_ok and h.is_home_position_ok, 60.0,
+                    "global position and home")
+        yield drone
+    finally:
+        drone._stop_mavsdk_server()  # no public close in mavsdk-grpc
+
+
+async def ned(drone: System) -> tuple[float, float, float]:
+    pv = await first(drone.telemetry.position_velocity_ned(), lambda _: True, 5.0, "position")
+    return pv.position.north_m, pv.position.east_m, pv.position.down_m
+
+
+async def yaw_deg(drone: System) -> float:
+    return (await first(drone.telemetry.attitude_euler(), lambda _: True, 5.0, "attitude")).yaw_deg
+
+
+async def land_and_disarm(drone: System) -> None:
+    await drone.action.land()
+    await first(drone.telemetry.armed(), lambda a: not a, 90.0, "disarm after landing")
+
+
+async def takeoff(drone: System) -> None:
+    await drone.action.arm()
+    await drone.action.takeoff()
+    await first(drone.telemetry.position(), lambda p: p.relative_altitude_m > 4.7, 40.0, "takeoff to 5 m")
+
+
+async def flown(port: int, flow) -> None:
+    async with connect(port) as drone:
+        await flow(drone)
+
+
+def run(coro, timeout_s: float = 300.0):
+    return asyncio.run(asyncio.wait_for(coro, timeout_s))
+
+
+def angle_diff_deg(a: float, b: float) -> float:
+    return abs((a - b + 180.0) % 360.0 - 180.0)
+
+
+def test_firmware_version_and_parameters(sitl):
+    async def flow(drone: System):
+        v = await drone.info.get_version()  # MAVSDK's info plugin waits for its own AUTOPILOT_VERSION
+        assert v.flight_sw_major == 1
+        assert await drone.param.get_param_float("MIS_TAKEOFF_ALT") == pytest.approx(5.0)
+        await drone.param.set_param_float("MIS_TAKEOFF_ALT", 6.5)
+        assert await drone.param.get_param_float("MIS_TAKEOFF_ALT") == pytest.approx(6.5)
+        await drone.param.set_param_float("MIS_TAKEOFF_ALT", 5.0)
+        for name in ("SYS_FAILURE_EN", "FLW_TGT_HT"):  # parameters this SITL does not have
+            t0 = time.monotonic()
+            with pytest.raises(ParamError):
+                await drone.param.set_param_int(name, 1)
+            # answered (PARAM_ERROR), not five retries into a timeout
+            assert time.monotonic() - t0 < 2.0, f"{name}: {time.monotonic() - t0:.1f} s"
+    run(flown(sitl.port, flow))
+
+
+def test_takeoff_goto_with_yaw_and_land(sitl):
+    async def flow(drone: System):
+        await takeoff(drone)
+        home = await first(drone.telemetry.home(), lambda _: True, 5.0, "home")
+        here = await first(drone.telemetry.position(), lambda _: True, 5.0, "position")
+        # 10 m north, facing south: yaw in degrees at the API, radians on the wire as PX4 reads DO_REPOSITION
+        lat = here.latitude_deg + 10.0 / 111_200.0
+        await drone.action.goto_location(lat, here.longitude_deg, here.absolute_altitude_m, 180.0)
+
+        def arrived(p) -> bool:
+            dn = (p.latitude_deg - lat) * 111_200.0
+            de = (p.longitude_deg - here.longitude_deg) * 111_200.0 * math.cos(math.radians(lat))
+            return math.hypot(dn, de) < 0.5
+        await first(drone.telemetry.position(), arrived, 40.0, "goto position")
+        await first(drone.telemetry.attitude_euler(), lambda a: angle_diff_deg(a.yaw_deg, 180.0) < 3.0, 20.0,
+                    "facing south")
+        await asyncio.sleep(2.0)
+        assert angle_diff_deg(await yaw_deg(drone), 180.0) < 3.0  # and holds it
+        assert home.latitude_deg == pytest.approx(here.latitude_deg, abs=2e-5)
+        await land_and_disarm(drone)
+    run(flown(sitl.port, flow))
+
+
+def test_offboard_position_ned_example_then_offboard_landing(sitl):
+    """``offboard_position_ned.py``'s square with yaws, then set down by an OFFBOARD setpoint below the ground
+    (the landing after which the estimate used to fall through the ground)."""
+    async def flow(drone: System):
+        await takeoff(drone)
+        n0, e0, _ = await ned(drone)
+        await drone.offboard.set_position_ned(PositionNedYaw(n0, e0, -5.0, 0.0))
+        await drone.offboard.start()
+        for dn, de, d, yaw in ((0, 0, -5, 90), (5, 0, -5, 90), (5, 10, -5, 90), (0, 10, -5, 180), (0, 0, -5, 0)):
+            await drone.offboard.set_position_ned(PositionNedYaw(n0 + dn, e0 + de, d, yaw))
+
+            async def there() -> bool:
+                n, e, dd = await ned(drone)
+                return math.dist((n, e, dd), (n0 + dn, e0 + de, d)) < 0.3 and angle_diff_deg(await yaw_deg(drone),
+                                                                                             yaw) < 3.0
+            t0 = time.monotonic()
+            while not await there():
+                assert time.monotonic() - t0 < 30.0, f"corner {(dn, de, d, yaw)} not reached"
+                await asyncio.sleep(0.1)
+        await drone.offboard.set_position_ned(PositionNedYaw(n0, e0, 0.5, 0.0))  # below the ground
+        await first(drone.telemetry.armed(), lambda a: not a, 60.0, "auto-disarm after the offboard landing")
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 10.0:  # reported pose stays on the ground (the SITL's truth: tests/unit)
+            _, _, d = await ned(drone)
+            a = await first(drone.telemetry.attitude_euler(), lambda _: True, 5.0, "attitude")
+            assert abs(d) < 0.3 and abs(a.roll_deg) < 1.5 and abs(a.pitch_deg) < 1.5, (d, a)
+            await asyncio.sleep(0.5)
+        try:
+            await drone.offboard.stop()
+        except Exception:  # disarmed: PX4 may refuse the mode change; nothing to stop on the ground
+            pass
+    run(flown(sitl.port, flow))
+
+
+def test_offboard_velocity_body_example_holds_altitude(sitl):
+    async def flow(drone: System):
+        await takeoff(drone)
+        await drone.offboard.set_velocity_body(VelocityBodyYawspeed(0.0, 0.0, 0.0, 0.0))
+        await drone.offboard.start()
+        _, _, d0 = await ned(drone)
+        for args, dur in (((0, 0, 0, 60), 5), ((0, 0, 0, -60), 5), ((5, 0, 0, 30), 15), ((0, -5, 0, 30), 15),
+                          ((0, 0, 0, 0), 3)):
+            await drone.offboard.set_velocity_body(VelocityBodyYawspeed(*args))
+            await asyncio.sleep(dur / SPEEDUP)
+        _, _, d1 = await ned(drone)
+        assert abs(d1 - d0) < 0.4, f"altitude changed {d0 - d1:+.2f} m under zero climb"
+        await drone.offboard.stop()
+        await land_and_disarm(drone)
+    run(flown(sitl.port, flow))
+
+
+def test_actions_refused_with_a_reason_not_a_hang(sitl):
+    async def flow(drone: System):
+        with pytest.raises(ActionError):
+            await drone.action.takeoff()  # disarmed: refused at once
+    run(flown(sitl.port, flow), 60.0)
