@@ -190,13 +190,13 @@ def test_param_set_and_read_back(gcs):
 def test_unknown_parameter_gets_param_error_at_once(gcs):
     """As PX4: a read or write of a parameter the autopilot does not have is answered with PARAM_ERROR
     (DOES_NOT_EXIST) to the sender, so a client does not retry until it times out; nothing is created."""
-    for name in (b"SYS_FAILURE_EN", b"FLW_TGT_HT", "N\u00e4me".encode()):
+    for name in (b"SYS_FAILURE_EN", b"FLW_TGT_HT", "N\u00e4me".encode(), b"P" * 16):  # 16: no terminator
         gcs.mav.param_set_send(1, 1, name, 1.0, 6)
         err = recv(gcs, "PARAM_ERROR", timeout_s=1.0)
         assert err is not None and err.error == 1 and err.param_index == -1, name
         assert (err.target_system, err.target_component) == (GCS_SYS, GCS_COMP)
         assert err.param_id.startswith(name[:1].decode())
-    assert err.param_id.startswith("N") and len(err.param_id) <= 16
+    assert err.param_id == "P" * 16
     gcs.mav.param_request_read_send(1, 1, b"SYS_FAILURE_EN", -1)
     err = recv(gcs, "PARAM_ERROR", timeout_s=1.0)
     assert err is not None and err.error == 1 and err.param_id == "SYS_FAILURE_EN"
@@ -207,6 +207,17 @@ def test_unknown_parameter_gets_param_error_at_once(gcs):
     gcs.mav.param_request_read_send(1, 1, b"MIS_TAKEOFF_ALT", -1)
     v = recv(gcs, "PARAM_VALUE", lambda p: p.param_id == "MIS_TAKEOFF_ALT")
     assert v is not None and v.param_count == len(TABLE)
+
+
+def test_setpoints_while_disarmed_on_the_ground_move_nothing(gcs):
+    """PX4 takes setpoints in any mode, but a disarmed vehicle does not arm or lift off for them: after a second
+    of a 5 m climb setpoint it is still disarmed, in Hold, on the ground."""
+    assert wait_msg(gcs, "HEARTBEAT", lambda h: False, 1.0, setpoint=(0.0, 0.0, -5.0)) is None
+    hb = recv(gcs, "HEARTBEAT", lambda h: h.get_srcComponent() == 1)
+    assert hb is not None and not hb.base_mode & 128 and hb.custom_mode == 50593792  # disarmed, AUTO.LOITER
+    pos = recv(gcs, "LOCAL_POSITION_NED")
+    assert pos is not None and abs(pos.z) < 0.3 and abs(pos.vz) < 0.2
+    wait_sim(gcs, 1.0)  # the stream goes stale (0.5 s) before the next test asks for OFFBOARD without one
 
 
 def heartbeat_mode(m, custom_mode: int, timeout_s: float = 3.0):
