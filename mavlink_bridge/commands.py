@@ -126,7 +126,8 @@ class CommandSender:
                     res = int(pend.ack.result)
                     if res == ACCEPTED:
                         return CommandResult(pend.command, res, attempts, self._clock() - t0, progress)
-                    raise CommandRefused(pend.command, name, res, MAV_RESULT.get(res, "UNKNOWN"))
+                    raise CommandRefused(pend.command, name, res, MAV_RESULT.get(res, "UNKNOWN"),
+                                         int(getattr(pend.ack, "result_param2", 0) or 0))
                 if pend.in_progress is not None:
                     progress = int(getattr(pend.in_progress, "progress", 255))
                     pend.in_progress = None

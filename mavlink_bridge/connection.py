@@ -7,6 +7,7 @@ or ``serial:/dev/ttyACM0:57600``). MAVSDK spellings (``udpin://0.0.0.0:14540``) 
 
 from __future__ import annotations
 
+import logging
 import os
 import re
 import struct
@@ -26,6 +27,7 @@ if mavutil.mavlink.WIRE_PROTOCOL_VERSION != "2.0":  # mavutil was imported earli
 from mavlink_bridge.errors import LinkError  # noqa: E402
 
 mavlink = mavutil.mavlink
+log = logging.getLogger("mavlink_bridge.link")
 
 _NET_SCHEMES = ("udpin", "udpout", "tcp", "tcpin")
 
@@ -105,7 +107,28 @@ class LinkStats:
     tx_frames: int = 0
     rx_bad: int = 0  # corrupted frames and frames refused by the signing policy
     rx_bad_signature: int = 0
-    rx_errors: int = 0  # exceptions from the transport (reconnects)
+    rx_errors: int = 0  # exceptions from the transport or from a message handler (by kind: Connection.errors)
+
+
+class ErrorLog:
+    """Exceptions the link survives, never swallowed silently: counted by kind (``where: ExceptionType``), the
+    first of each kind logged with its traceback, later ones only counted."""
+
+    def __init__(self, stats: LinkStats, logger: logging.Logger) -> None:
+        self._stats = stats
+        self._log = logger
+        self.by_kind: dict[str, int] = {}
+        self._lock = threading.Lock()
+
+    def note(self, where: str, exc: BaseException) -> None:
+        kind = f"{where}: {type(exc).__name__}"
+        with self._lock:
+            n = self.by_kind.get(kind, 0) + 1
+            self.by_kind[kind] = n
+            self._stats.rx_errors += 1
+        if n == 1:
+            self._log.warning("%s (first of its kind; later ones are counted in Connection.errors): %s", kind, exc,
+                              exc_info=(type(exc), exc, exc.__traceback__))
 
 
 class Connection:
@@ -138,6 +161,7 @@ class Connection:
         self._tlog_path = tlog_path
         self.tlog: TlogWriter | None = None
         self.stats = LinkStats()
+        self.errors = ErrorLog(self.stats, log)
         self._lock = threading.RLock()
         self._subs: list[Callable[[Any], None]] = []
         self._stop = threading.Event()
@@ -262,9 +286,11 @@ class Connection:
                     if msg is None:
                         break
                     self._handle(msg)
-            except Exception:
+            except Exception as exc:
+                if self._stop.is_set() or m is not self._m:
+                    continue  # closed or replaced by reopen() under this read: not a fault of the link
                 # a dead TCP peer or unplugged serial port: pymavlink reconnects (autoreconnect); back off a little
-                self.stats.rx_errors += 1
+                self.errors.note("transport", exc)
                 self._stop.wait(0.2)
             if self.tlog is not None and time.monotonic() - last_flush > 1.0:
                 self.tlog.flush()
@@ -282,5 +308,5 @@ class Connection:
         for fn in list(self._subs):
             try:
                 fn(msg)
-            except Exception:  # a subscriber's bug must not kill the link
-                self.stats.rx_errors += 1
+            except Exception as exc:  # a subscriber's bug must not kill the link: counted, first one logged
+                self.errors.note(f"handler of {msg.get_type()}", exc)

@@ -25,13 +25,41 @@ class CommandTimeout(BridgeError):
 
 
 class CommandRefused(BridgeError):
-    """The autopilot answered with a final result other than ACCEPTED."""
+    """The autopilot answered with a final result other than ACCEPTED.
 
-    def __init__(self, command: int, name: str, result: int, result_name: str) -> None:
+    ``result_param2``: the ACK's extra result (ArduPilot and PX4 put a reason code there for some commands);
+    ``reasons``: the autopilot's STATUSTEXTs received around the command (e.g. "Mode change to GUIDED failed:
+    requires position"), attached by :class:`~mavlink_bridge.vehicle.Vehicle`.
+    """
+
+    def __init__(self, command: int, name: str, result: int, result_name: str, result_param2: int = 0,
+                 reasons: tuple[str, ...] = ()) -> None:
         self.command = command
+        self.name = name
         self.result = result
         self.result_name = result_name
-        super().__init__(f"{name} ({command}) refused by the autopilot: {result_name} ({result})")
+        self.result_param2 = result_param2
+        self.reasons = tuple(reasons)
+        text = f"{name} ({command}) refused by the autopilot: {result_name} ({result})"
+        if result_param2:
+            text += f", result_param2 {result_param2}"
+        if self.reasons:
+            text += ": " + "; ".join(f'"{r}"' for r in self.reasons)
+        super().__init__(text)
+
+    def with_reasons(self, reasons: tuple[str, ...]) -> "CommandRefused":
+        """The same refusal with the autopilot's texts attached."""
+        return CommandRefused(self.command, self.name, self.result, self.result_name, self.result_param2, reasons)
+
+
+class NotReady(BridgeError, TimeoutError):
+    """The vehicle is not ready for an autonomous flight (``missing`` lists what is not there yet)."""
+
+    def __init__(self, missing: tuple[str, ...], waited_s: float | None = None, disarmed: bool = False) -> None:
+        self.missing = tuple(missing)
+        head = "not ready" if waited_s is None else f"not ready after {waited_s:.1f} s"
+        tail = "; the bridge disarmed the vehicle on the ground" if disarmed else ""
+        super().__init__(f"{head}: missing {', '.join(self.missing)}{tail}")
 
 
 class ParamFailure(BridgeError):
@@ -44,3 +72,7 @@ class SetpointError(BridgeError, ValueError):
 
 class ModeError(BridgeError, ValueError):
     """A flight-mode name the autopilot's dialect does not know."""
+
+
+class ModeNotConfirmed(BridgeError, TimeoutError):
+    """A mode change was accepted, but no heartbeat showed the new mode within the wait."""

@@ -23,7 +23,11 @@ class FakeAutopilot:
     ``results``: command id -> MAV_RESULT to answer, or ``None`` to stay silent; ``drop_first``: command id ->
     how many transmissions to ignore before answering; ``in_progress``: command id -> seconds of IN_PROGRESS acks
     before the final one. Commands not listed are ACCEPTED. DO_SET_MODE changes the reported mode, arm/disarm the
-    armed flag. ``params``: name -> (value, MAV_PARAM_TYPE); ``refuse_params``: names whose writes are refused.
+    armed flag; on PX4 NAV_TAKEOFF / NAV_LAND / NAV_RETURN_TO_LAUNCH switch to AUTO.TAKEOFF / AUTO.LAND / AUTO.RTL.
+    ``texts``: command id -> STATUSTEXT sent with a refusal (before the ACK, as ArduPilot does).
+    ``params``: name -> (value, MAV_PARAM_TYPE); ``refuse_params``: names whose writes are refused.
+    ``ready``: it streams GPS_RAW_INT (3D fix), SYS_STATUS (healthy) and answers HOME_POSITION requests; False
+    (before its estimator has a position): no LOCAL_POSITION_NED, GPS fix 0, no home.
     """
 
     def __init__(self, url: str, autopilot: str = "px4", sysid: int = 1, compid: int = 1,
@@ -49,6 +53,8 @@ class FakeAutopilot:
         self.received: list[tuple[float, Any]] = []
         self.rejected = 0  # frames refused by the signing check (BAD_DATA)
         self.pos_ned_m = [0.0, 0.0, 0.0]
+        self.ready = True
+        self.texts: dict[int, str] = {}
         self._seen_cmd: dict[int, int] = {}
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -102,9 +108,15 @@ class FakeAutopilot:
             if self.telemetry_hz > 0 and now >= next_tel:
                 next_tel += 1.0 / self.telemetry_hz
                 x, y, z = self.pos_ned_m
-                self._send(self.m.mav.local_position_ned_encode(tb, x, y, z, 0.0, 0.0, 0.0))
+                if self.ready:
+                    self._send(self.m.mav.local_position_ned_encode(tb, x, y, z, 0.0, 0.0, 0.0))
                 self._send(self.m.mav.attitude_encode(tb, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0))
                 self._send(self.m.mav.extended_sys_state_encode(0, 2 if self.armed else 1))
+                self._send(self.m.mav.gps_raw_int_encode(tb * 1000, 3 if self.ready else 0, 473977420, 85455940,
+                                                         488000, 50, 80, 0, 0, 16 if self.ready else 0))
+                sensors = 1 | 2 | 4 | 8 | 32  # gyro, accel, mag, baro, GPS
+                self._send(self.m.mav.sys_status_encode(sensors, sensors, sensors, 300, 16000, 1000, 80, 0, 0, 0,
+                                                        0, 0, 0))
 
     def _rx(self) -> None:
         while not self._stop.is_set():
@@ -151,6 +163,15 @@ class FakeAutopilot:
                     self._ack(msg, 5, 50)
                     time.sleep(0.4)
             result = self.results.get(cmd, 0)
+            if result != 0 and cmd in self.texts:
+                self._send(self.m.mav.statustext_encode(4, self.texts[cmd].encode()[:50]))
+            if result == 0 and cmd == 512 and int(msg.param1) == 242 and self.ready:
+                self._ack(msg, 0)
+                self._send(self.m.mav.home_position_encode(473977420, 85455940, 488000, 0, 0, 0, [1, 0, 0, 0],
+                                                           0, 0, 0))
+                return
+            if result == 0 and self.autopilot == "px4" and cmd in (20, 21, 22):
+                self.custom_mode = Px4Dialect.custom_mode({20: "AUTO.RTL", 21: "AUTO.LAND", 22: "AUTO.TAKEOFF"}[cmd])
             if result == 0:
                 if cmd == 176:
                     if self.autopilot == "px4":
@@ -161,7 +182,7 @@ class FakeAutopilot:
                 elif cmd == 400:
                     self.armed = msg.param1 >= 0.5
             self._ack(msg, result)
-            if result == 0 and cmd in (176, 400):
+            if result == 0 and cmd in (20, 21, 22, 176, 400):
                 self.send_heartbeat()
         elif t == "PARAM_REQUEST_READ":
             name = msg.param_id

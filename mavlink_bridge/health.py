@@ -13,12 +13,15 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class LinkEvent:
-    """``kind``: connected, link_lost, link_restored, mode_changed, offboard_lost, armed, disarmed."""
+    """``kind``: connected, link_lost, link_restored, mode_changed, offboard_lost, armed, disarmed, statustext
+    (``detail`` = the autopilot's text, ``severity`` = MAV_SEVERITY 0 emergency .. 7 debug), disarmed_on_ground
+    (the bridge disarmed after a failed step of its own)."""
 
     kind: str
     t_s: float  # monotonic time of detection
     detail: str
     mode: str = ""
+    severity: int | None = None
 
 
 class LinkHealth:

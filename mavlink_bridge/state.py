@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from mavlink_bridge.readiness import Readiness, assess
+
 G0_MPS2 = 9.80665
 
 
@@ -73,6 +75,10 @@ class VehicleState:
     battery_current_a: float = math.nan
     battery_remaining: float = math.nan  # 0..1
     sensors_health: int = 0  # SYS_STATUS onboard_control_sensors_health
+    sensors_present: int = 0  # SYS_STATUS onboard_control_sensors_present
+    sensors_enabled: int = 0  # SYS_STATUS onboard_control_sensors_enabled
+    sys_status_seen: bool = False
+    estimator_flags: int | None = None  # EKF_STATUS_REPORT / ESTIMATOR_STATUS flags; None = not streamed
 
     @property
     def yaw_rad(self) -> float:
@@ -81,6 +87,11 @@ class VehicleState:
     @property
     def in_air(self) -> bool:
         return self.landed_state in (LandedState.IN_AIR, LandedState.TAKEOFF, LandedState.LANDING)
+
+    @property
+    def readiness(self) -> "Readiness":
+        """Position estimate, GPS fix, home and sensor health, each from telemetry (:mod:`mavlink_bridge.readiness`)."""
+        return assess(self)
 
 
 def quat_from_euler(roll: float, pitch: float, yaw: float) -> np.ndarray:
@@ -249,8 +260,17 @@ class StateTracker:
             upd["battery_remaining"] = m.battery_remaining / 100.0
         return upd or {"battery_remaining": self._s.battery_remaining}
 
+    def _on_ekf_status_report(self, m: Any) -> dict[str, Any]:
+        return {"estimator_flags": int(m.flags)}
+
+    def _on_estimator_status(self, m: Any) -> dict[str, Any]:
+        return {"estimator_flags": int(m.flags), "_stamp": m.time_usec * 1e-6}
+
     def _on_sys_status(self, m: Any) -> dict[str, Any]:
-        upd: dict[str, Any] = {"sensors_health": int(m.onboard_control_sensors_health)}
+        upd: dict[str, Any] = {"sensors_health": int(m.onboard_control_sensors_health),
+                               "sensors_present": int(m.onboard_control_sensors_present),
+                               "sensors_enabled": int(m.onboard_control_sensors_enabled),
+                               "sys_status_seen": True}
         if not self._battery_status_seen:  # MAVSDK's rule: SYS_STATUS battery only without BATTERY_STATUS
             if m.voltage_battery != 65535:
                 upd["battery_voltage_v"] = m.voltage_battery * 1e-3

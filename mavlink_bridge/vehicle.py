@@ -14,6 +14,7 @@ monitor (heartbeat loss, reconnect, home requests). The application's thread onl
 from __future__ import annotations
 
 import collections
+import logging
 import math
 import sys
 import threading
@@ -26,12 +27,15 @@ from mavlink_bridge.commands import CommandResult, CommandSender
 from mavlink_bridge.connection import Connection, mavlink
 from mavlink_bridge.dialects import ArduPilotDialect, Dialect, dialect_for
 from mavlink_bridge.errors import (BridgeError, CommandRefused, CommandTimeout, LinkError, ModeError,
-                                   SetpointError, UnsupportedAutopilot)
+                                   ModeNotConfirmed, NotReady, SetpointError, UnsupportedAutopilot)
 from mavlink_bridge.health import LinkEvent, LinkHealth
 from mavlink_bridge.heartbeat import HeartbeatSender
 from mavlink_bridge.params import ParamClient, ParamValue
 from mavlink_bridge.setpoints import SetpointStreamer, Target, check_limits, encode
 from mavlink_bridge.state import StateTracker, VehicleState
+from mavlink_bridge.statustext import StatusTextAssembler
+
+log = logging.getLogger("mavlink_bridge")
 
 MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
 MAV_CMD_NAV_LAND = 21
@@ -46,6 +50,11 @@ MSG_ID_HOME_POSITION = 242
 _AP_STREAM_GROUPS = (1, 2, 6, 10, 11, 12)
 # heartbeat types that are not vehicles (pymavlink's probably_vehicle_heartbeat)
 _NOT_VEHICLE_TYPES = {6, 26, 27, 18}
+# a refusal's reason: STATUSTEXT from this long before the command was sent, or until this long after the ACK
+REASON_BEFORE_S = 0.2
+REASON_AFTER_S = 0.3
+# a mode change shows in the next heartbeat (requested at 5 Hz; real autopilots send 1-5 Hz)
+MODE_CONFIRM_S = 3.0
 
 
 class Vehicle:
@@ -81,6 +90,8 @@ class Vehicle:
         self._offboard_requested = False
         self._t0 = time.monotonic()
         self.unavailable_streams: list[str] = []
+        self.texts = StatusTextAssembler()
+        self._armed_by_us = False  # an arm() of ours that has not yet been followed by flight or a disarm
 
     # ------------------------------------------------------------------ connection
     def connect(self, timeout_s: float | None = None) -> "Vehicle":
@@ -185,6 +196,15 @@ class Vehicle:
                                        f"armed {s.armed}, landed {s.landed_state.name})")
                 self._state_cv.wait(min(left, 0.1))
 
+    def wait_ready(self, timeout_s: float) -> VehicleState:
+        """Block until the vehicle is ready for an autonomous flight (:attr:`VehicleState.readiness`: position
+        estimate, GPS fix, home, sensor health); raises :class:`NotReady` naming what is missing after
+        ``timeout_s``."""
+        try:
+            return self.wait_for(lambda s: s.readiness.ok, timeout_s)
+        except TimeoutError:
+            raise NotReady(self.state.readiness.missing, timeout_s) from None
+
     def withhold_heartbeat(self, withhold: bool = True) -> None:
         """Stop (True) or resume our heartbeat, e.g. while the application is unhealthy."""
         if self._heartbeat is not None:
@@ -195,7 +215,23 @@ class Vehicle:
         """Send COMMAND_LONG to the autopilot with acks and retries; unset parameters as the dialect wants."""
         if self._commands is None or self.dialect is None:
             raise LinkError("not connected")
-        return self._commands.command_long(command, self.dialect.params(*params), self.target, name)
+        t_sent = time.monotonic()
+        try:
+            return self._commands.command_long(command, self.dialect.params(*params), self.target, name)
+        except CommandRefused as exc:
+            raise exc.with_reasons(self._reasons_since(t_sent - REASON_BEFORE_S)) from None
+
+    def _reasons_since(self, t_s: float) -> tuple[str, ...]:
+        """The autopilot's texts since ``t_s``; if none yet, wait up to ``REASON_AFTER_S`` for one (ArduPilot
+        sends the text before the ACK, PX4 often after)."""
+        deadline = time.monotonic() + REASON_AFTER_S
+        with self._state_cv:
+            while True:
+                got = self.texts.since(t_s)
+                left = deadline - time.monotonic()
+                if got or left <= 0:
+                    return tuple(st.text for st in got)
+                self._state_cv.wait(left)
 
     def arm(self, force: bool = False) -> CommandResult:
         """Arm (only when asked). ``force`` skips the autopilot's checks (PX4 21196, ArduPilot 2989).
@@ -207,14 +243,31 @@ class Vehicle:
         s = self.state
         if not s.armed and s.mode in d.no_arm_modes:
             self._send_mode(d.hold_mode)
-            self.wait_for(lambda st: st.mode == d.hold_mode, 3.0)
-        return self.command_long(MAV_CMD_COMPONENT_ARM_DISARM, 1.0, d.force_arm_value if force else 0.0, name="ARM")
+            self.wait_for(lambda st: st.mode == d.hold_mode, MODE_CONFIRM_S)
+        res = self.command_long(MAV_CMD_COMPONENT_ARM_DISARM, 1.0, d.force_arm_value if force else 0.0, name="ARM")
+        self._armed_by_us = not s.armed and not s.in_air
+        return res
 
     def disarm(self, force: bool = False) -> CommandResult:
         d = self._d()
         self._stop_stream("disarm requested")
-        return self.command_long(MAV_CMD_COMPONENT_ARM_DISARM, 0.0, d.force_disarm_value if force else 0.0,
-                                 name="DISARM")
+        res = self.command_long(MAV_CMD_COMPONENT_ARM_DISARM, 0.0, d.force_disarm_value if force else 0.0,
+                                name="DISARM")
+        self._armed_by_us = False
+        return res
+
+    def _disarm_if_ours_on_ground(self, why: str) -> bool:
+        """After a failed step following an arm() of ours: disarm while still on the ground, and say so. Returns
+        whether it disarmed. Never in the air, never a vehicle someone else armed."""
+        s = self.state
+        if not (self._armed_by_us and s.armed and not s.in_air):
+            return False
+        try:
+            self.disarm()
+        except BridgeError:
+            return False
+        self._emit([LinkEvent("disarmed_on_ground", time.monotonic(), f"disarmed on the ground: {why}", s.mode)])
+        return True
 
     def takeoff(self, altitude_m: float | None = None) -> CommandResult:
         """Take off to ``altitude_m`` above home (default from the config).
@@ -226,14 +279,27 @@ class Vehicle:
         alt = self.config.takeoff_altitude_m if altitude_m is None else float(altitude_m)
         if not math.isfinite(alt) or not 0.5 <= alt <= 100.0:
             raise SetpointError(f"takeoff altitude must be finite in [0.5, 100] m, got {altitude_m!r}")
+        ready = self.state.readiness
+        if not ready.ok:  # checked before anything is sent: an arm of ours is undone on the ground
+            raise NotReady(ready.missing, disarmed=self._disarm_if_ours_on_ground("not ready for takeoff"))
         self._stop_stream("takeoff requested")
         self.streamer.clear()  # no old target may be resumed after the climb
-        if isinstance(d, ArduPilotDialect):
-            if self.state.mode != "GUIDED":
-                self._send_mode("GUIDED")  # holds where it is until the takeoff command
-            return self.command_long(MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt, name="NAV_TAKEOFF")
-        self.set_param("MIS_TAKEOFF_ALT", alt)
-        return self.command_long(MAV_CMD_NAV_TAKEOFF, name="NAV_TAKEOFF")
+        try:
+            if isinstance(d, ArduPilotDialect):
+                if self.state.mode != "GUIDED":
+                    self._send_mode("GUIDED")  # holds where it is until the takeoff command
+                res = self.command_long(MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt, name="NAV_TAKEOFF")
+                self.wait_for(lambda st: st.mode == "GUIDED", MODE_CONFIRM_S)
+            else:
+                self.set_param("MIS_TAKEOFF_ALT", alt)
+                res = self.command_long(MAV_CMD_NAV_TAKEOFF, name="NAV_TAKEOFF")
+                # AUTO.TAKEOFF, or already past it (a short climb ends in AUTO.LOITER)
+                self.wait_for(lambda st: st.mode == "AUTO.TAKEOFF" or st.in_air, MODE_CONFIRM_S)
+        except (BridgeError, TimeoutError) as exc:
+            if self._disarm_if_ours_on_ground(f"takeoff failed: {exc}"):
+                exc.add_note("the bridge disarmed the vehicle on the ground")
+            raise
+        return res
 
     def land(self) -> CommandResult:
         """Land where the vehicle is (PX4 NAV_LAND, keeping yaw; ArduPilot LAND mode)."""
@@ -241,14 +307,25 @@ class Vehicle:
         self._stop_stream("land requested")
         if isinstance(d, ArduPilotDialect):
             return self.set_mode("LAND")
-        return self.command_long(MAV_CMD_NAV_LAND, name="NAV_LAND")
+        res = self.command_long(MAV_CMD_NAV_LAND, name="NAV_LAND")
+        self._confirm_mode(d.canonical_mode("LAND"))
+        return res
 
     def hold(self) -> CommandResult:
-        """Hold position (PX4 AUTO.LOITER, ArduPilot LOITER)."""
+        """Hold position (PX4 AUTO.LOITER, ArduPilot LOITER); returns once a heartbeat shows the mode."""
         return self.set_mode(self._d().hold_mode)
 
     def return_to_launch(self) -> CommandResult:
+        """Return to launch; returns once a heartbeat shows the mode."""
         return self.set_mode(self._d().return_mode)
+
+    def _confirm_mode(self, canon: str) -> None:
+        """Wait (bounded) until a heartbeat shows ``canon``, so the state a caller reads next is the new one."""
+        try:
+            self.wait_for(lambda st: st.mode == canon, MODE_CONFIRM_S)
+        except TimeoutError:
+            raise ModeNotConfirmed(f"mode {canon} accepted, but no heartbeat showed it within {MODE_CONFIRM_S} s "
+                                   f"(still {self.state.mode})") from None
 
     def set_mode(self, name: str) -> CommandResult:
         """Switch flight mode by name (PX4 main/sub names or aliases HOLD/RTL/LAND; ArduPilot Copter names).
@@ -263,7 +340,9 @@ class Vehicle:
                 return self._send_mode(canon)  # GUIDED without a target: the vehicle holds (takeoff needs this)
             return self.start_offboard()
         self._stop_stream(f"mode {canon} requested")
-        return self._send_mode(canon)
+        res = self._send_mode(canon)
+        self._confirm_mode(canon)
+        return res
 
     def _send_mode(self, canon: str) -> CommandResult:
         p = self._d().set_mode_params(canon, self.state.armed)
@@ -334,8 +413,10 @@ class Vehicle:
                     self._stop.wait(self.config.setpoint.offboard_prestream_s)
                 res = self._send_mode(d.offboard_mode)
             self.wait_for(lambda s: d.is_offboard(s.mode), confirm_timeout_s)
-        except (CommandRefused, CommandTimeout, TimeoutError, LinkError):
+        except (CommandRefused, CommandTimeout, TimeoutError, LinkError) as exc:
             self._stop_stream("offboard entry failed")
+            if self._disarm_if_ours_on_ground(f"offboard entry failed: {exc}"):
+                exc.add_note("the bridge disarmed the vehicle on the ground")
             raise
         return res
 
@@ -372,11 +453,14 @@ class Vehicle:
     def _emit(self, events: list[LinkEvent]) -> None:
         for ev in events:
             self.events.append(ev)
+            if ev.kind == "disarmed_on_ground":
+                log.warning("%s", ev.detail)
             for fn in list(self._listeners):
                 try:
                     fn(ev)
-                except Exception:
-                    pass
+                except Exception as exc:  # a listener's bug must not stop the reader: counted, first one logged
+                    assert self.conn is not None
+                    self.conn.errors.note("event listener", exc)
 
     def _on_message(self, msg: Any) -> None:
         """Reader thread: discovery, state, acks, params, health and mode-change detection."""
@@ -408,6 +492,12 @@ class Vehicle:
             self._commands.on_message(msg)
         elif t == "PARAM_VALUE" and self._params is not None:
             self._params.on_message(msg)
+        elif t == "STATUSTEXT":
+            done = self.texts.feed(msg, time.monotonic())
+            if done:
+                with self._state_cv:  # a refusal may be waiting for its reason
+                    self._state_cv.notify_all()
+                self._emit([LinkEvent("statustext", st.t_s, st.text, self.health.mode, st.severity) for st in done])
         elif t == "HEARTBEAT" and self.dialect is not None:
             mode = self.dialect.mode_name(int(msg.custom_mode), int(msg.base_mode))
             evs = self.health.on_heartbeat(time.monotonic(), mode, bool(msg.base_mode & 128))
@@ -419,6 +509,8 @@ class Vehicle:
                     evs.append(LinkEvent("offboard_lost", time.monotonic(),
                                          f"left {self.dialect.offboard_mode} for {mode}; setpoint stream stopped",
                                          mode))
+            if any(e.kind == "disarmed" for e in evs):
+                self._armed_by_us = False
             if any(e.kind == "disarmed" for e in evs) and self._streamer is not None:
                 self._offboard_requested = self._offboard_engaged = False
                 self._streamer.clear()  # a landed vehicle keeps no setpoint to resume

@@ -1,4 +1,4 @@
-# The companion's MAVLink link (mavlink_bridge). Ports and ids as PX4 SITL's API link (design section 3).
+# The companion's MAVLink link (mavlink_bridge). Ports and ids as PX4 SITL's API link (udpin 14540, companion 1/191).
 url: "udpin:0.0.0.0:14540"      # udpin:/udpout:/tcp:/tcpin:HOST:PORT, or a serial device (/dev/ttyACM0) with baud
 baud: 921600                    # serial only
 source_system: 1                # the companion is a component of the vehicle's system ...
@@ -39,8 +39,10 @@ telemetry:
     BATTERY_STATUS: 1.0
   px4:
     HIGHRES_IMU: 50.0
+    ESTIMATOR_STATUS: 2.0       # estimator flags for readiness (where the autopilot streams it)
   ardupilot:
     SCALED_IMU: 50.0
+    EKF_STATUS_REPORT: 2.0      # EKF flags for readiness: real ArduCopter gives a position ~21 s after home
   ardupilot_stream_rate_hz: 10  # REQUEST_DATA_STREAM fallback when SET_MESSAGE_INTERVAL is refused
   home_request_interval_s: 2.0  # REQUEST_MESSAGE(HOME_POSITION) until one arrives
 signing:

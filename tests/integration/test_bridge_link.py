@@ -19,7 +19,7 @@ import time
 import numpy as np
 import pytest
 
-from mavlink_bridge import (AttitudeTarget, CommandRefused, CommandTimeout, LinkError, ParamFailure,
+from mavlink_bridge import (AttitudeTarget, CommandRefused, CommandTimeout, LinkError, NotReady, ParamFailure,
                             PositionTarget, SetpointError, UnsupportedAutopilot, Vehicle, VelocityTarget)
 from mavlink_bridge.commands import CommandSender
 from mavlink_bridge.fake_autopilot import FakeAutopilot, wait_until
@@ -49,6 +49,8 @@ def link(request, tmp_path):
     v = Vehicle(**overrides)
     try:
         v.connect()
+        if opts.get("ready", True):
+            v.wait_ready(5.0)  # as an application does before a flight (home comes on the first request)
         yield v, fake
     finally:
         v.close()
@@ -488,3 +490,97 @@ def test_setpoint_forgotten_after_disarm_and_takeoff(link):
     v.set_setpoint(PositionTarget([0, 0, -9]))
     v.takeoff(3.0)
     assert v.streamer.target is None and not v.streaming
+
+
+# --- readiness, refusal reasons, never armed on the ground -----------------------------------------------
+@pytest.mark.parametrize("link", [{"ready": False}], indirect=True)
+def test_wait_ready_names_what_is_missing(link):
+    v, fake = link
+    fake.ready = False  # before the estimator has a position: no LOCAL_POSITION_NED, no fix, no home
+    time.sleep(1.3)  # the last LOCAL_POSITION_NED grows older than 1 s of autopilot time
+    with pytest.raises(NotReady) as err:
+        v.wait_ready(0.5)
+    text = str(err.value)
+    assert "GPS 3D fix" in text and "home position" in text and "position estimate" in text
+    fake.ready = True
+    s = v.wait_ready(5.0)  # home comes with the next request (every 2 s)
+    assert s.readiness.ok and s.readiness.missing == ()
+
+
+@pytest.mark.parametrize("link", [{"ready": False}], indirect=True)
+def test_takeoff_when_not_ready_disarms_what_it_armed(link):
+    v, fake = link
+    fake.ready = False
+    time.sleep(0.3)
+    v.arm()
+    assert wait_until(lambda: v.state.armed, 2.0)
+    with pytest.raises(NotReady, match="disarmed the vehicle on the ground"):
+        v.takeoff(5.0)
+    assert not fake.armed and wait_until(lambda: not v.state.armed, 2.0)
+    assert any(e.kind == "disarmed_on_ground" for e in v.events)
+    assert not [m for _, m in fake.frames("COMMAND_LONG") if m.command == 22]  # no takeoff was sent
+
+
+@pytest.mark.parametrize("link", [{"autopilot": "ardupilot"}], indirect=True)
+def test_refusal_carries_the_autopilots_reason_and_nothing_stays_armed(link):
+    """Real ArduCopter before its EKF uses GPS: arming in STABILIZE accepted, GUIDED refused with FAILED and a
+    STATUSTEXT. The bridge raises with the reason and disarms the vehicle it armed."""
+    v, fake = link
+    fake.set_mode("STABILIZE")
+    assert wait_until(lambda: v.state.mode == "STABILIZE", 2.0)
+    fake.results[176] = 4  # FAILED
+    fake.texts[176] = "Mode change to GUIDED failed: requires position"
+    v.arm()
+    assert wait_until(lambda: v.state.armed, 2.0)
+    with pytest.raises(CommandRefused) as err:
+        v.takeoff(5.0)
+    e = err.value
+    assert e.result == 4 and e.result_name == "FAILED"
+    assert e.reasons == ("Mode change to GUIDED failed: requires position",)
+    assert "requires position" in str(e)
+    assert any("disarmed the vehicle on the ground" in n for n in getattr(e, "__notes__", []))
+    assert not fake.armed
+    texts = [ev for ev in v.events if ev.kind == "statustext"]
+    assert texts and texts[-1].detail.startswith("Mode change to GUIDED") and texts[-1].severity == 4
+
+
+def test_land_and_hold_return_once_the_heartbeat_shows_the_mode(link):
+    v, fake = link
+    v.arm()
+    v.land()
+    assert v.state.mode == "AUTO.LAND"  # no waiting needed by the caller
+    v.hold()
+    assert v.state.mode == "AUTO.LOITER"
+    v.return_to_launch()
+    assert v.state.mode == "AUTO.RTL"
+
+
+def test_statustext_events_long_texts_and_a_flood(link):
+    v, fake = link
+    n0 = len([e for e in v.events if e.kind == "statustext"])
+    long_text = "Preflight Fail: " + "x" * 90  # 106 characters: three chunks of one id
+    for i in range(0, len(long_text), 50):
+        fake._send(fake.m.mav.statustext_encode(3, long_text[i:i + 50].encode(), 7, i // 50))
+    assert wait_until(lambda: any(e.kind == "statustext" and e.detail == long_text for e in v.events), 2.0)
+    for i in range(500):  # a flood: every text an event, memory bounded by the deques
+        fake._send(fake.m.mav.statustext_encode(6, f"flood {i}".encode()))
+    assert wait_until(lambda: any(e.detail == "flood 499" for e in v.events), 5.0)
+    assert len(v.texts.recent) <= 64 and len(v.events) <= 1000
+    assert len([e for e in v.events if e.kind == "statustext"]) - n0 >= 400  # most arrived (UDP may drop some)
+    assert v.link_ok and v.conn.stats.rx_errors == 0
+
+
+def test_a_failing_listener_is_counted_and_logged_once(link, caplog):
+    v, fake = link
+
+    def bad(ev):
+        raise RuntimeError("listener bug")
+
+    v.on_event(bad)
+    with caplog.at_level("WARNING", logger="mavlink_bridge.link"):
+        for i in range(3):
+            fake._send(fake.m.mav.statustext_encode(6, f"hello {i}".encode()))
+        assert wait_until(lambda: v.conn.errors.by_kind.get("event listener: RuntimeError", 0) >= 3, 2.0)
+    logged = [r for r in caplog.records if "event listener: RuntimeError" in r.getMessage()]
+    assert len(logged) == 1 and logged[0].exc_info is not None  # the first with its traceback, then counted
+    assert v.link_ok
