@@ -89,8 +89,7 @@ def fly_square(v: Vehicle, plan: FlightPlan, log: Callable[[str], None] = lambda
     t0 = time.monotonic()
     phase = "preflight"
     try:
-        v.wait_for(lambda s: s.gps_fix_type >= 3 and s.home is not None and bool(np.isfinite(s.pos_ned_m).all()),
-                   60.0)
+        v.wait_ready(max(60.0, 60.0 * k))  # position estimate, GPS fix, home, sensors (names what is missing)
         sm.times_s["ready"] = time.monotonic() - t0
         phase = "arm"
         v.arm()

@@ -24,7 +24,7 @@ import numpy as np
 from configs.sensors import SensorConfig, load_sensors
 from configs.vehicle import VehicleConfig, load_vehicle
 from configs.world import World
-from sitl.autopilot.commander import Commander, Health
+from sitl.autopilot.commander import SEV_INFO, Commander, Health
 from sitl.autopilot.estimator import Estimator
 from sitl.autopilot.personality import Personality, get_personality
 from sitl.autopilot.types import ControllerOutput, EstimatedState, Setpoint, TrajectorySetpoint
@@ -119,7 +119,10 @@ class Simulation:
         self._next_nav_t = 0.0
         self._nav_period_s = self._commander_period()
         self._health: Health | None = None
-        self._health_key: tuple[bool, bool, bool] | None = None
+        self._health_key: tuple[bool, ...] | None = None
+        self._first_fix_t: float | None = None
+        self._origin_said = False
+        self._pos_usable_said = False
         self._next_mav_t = 0.0
         self._prev_armed = False
         self.steps = 0
@@ -152,11 +155,25 @@ class Simulation:
     def health(self) -> Health:
         """Sensor health now (the same object while nothing changes)."""
         fresh_gps = self._last_gps is not None and self.t_s - self._last_gps_t < 1.0 and self._last_gps.fix_type >= 3
-        key = (self._last_baro is not None, fresh_gps, self.est is not None)
+        pers = self.personality
+        if fresh_gps and self._first_fix_t is None:
+            self._first_fix_t = self.t_s
+        since_fix = self.t_s - self._first_fix_t if self._first_fix_t is not None else -1.0
+        origin = fresh_gps and since_fix >= pers.origin_delay_s  # the boot timeline: origin (and home) set
+        if origin and not self._origin_said:
+            self._origin_said = True
+            if pers.origin_set_text:
+                self.commander._text(SEV_INFO, pers.origin_set_text)
+        pos_usable = origin and self.est is not None and since_fix >= pers.position_delay_s
+        if pos_usable and not self._pos_usable_said:
+            self._pos_usable_said = True
+            if pers.gps_in_use_text:
+                self.commander._text(SEV_INFO, pers.gps_in_use_text)
+        key = (self._last_baro is not None, fresh_gps, pos_usable, origin)
         h = self._health
         if h is None or self._health_key != key:
             h = self._health = Health(gyro=True, accel=True, mag=self.sensor_cfg.mag.enabled, baro=key[0],
-                                      gps=fresh_gps, local_position=key[2] and fresh_gps, global_position=fresh_gps)
+                                      gps=fresh_gps, local_position=pos_usable, global_position=origin)
             self._health_key = key
         return h
 

@@ -270,6 +270,14 @@ class ArduPilotPersonality(Personality):
     # | SET_POSITION_TARGET_GLOBAL_INT | MAVLINK2 | PARAM_ENCODE_C_CAST
     capabilities = 1 | 2 | 4 | 8 | 64 | 128 | 256 | 8192 | 131072
     flight_sw_version = (4 << 24) | (5 << 16) | (0 << 8) | 255  # 4.5.0 official
+    # Boot as real ArduCopter: origin set (and home) some seconds after the first 3D fix, "using GPS" later (21 s
+    # later on real ArduCopter SITL; 7 s here), LOCAL_POSITION_NED and GUIDED only from then; arming in STABILIZE
+    # accepted in between, refused for the first GYRO_SETTLE_S while the gyros settle.
+    origin_delay_s = 3.0
+    position_delay_s = 10.0
+    origin_set_text = "EKF3 IMU0 origin set"
+    gps_in_use_text = "EKF3 IMU0 is using GPS"
+    GYRO_SETTLE_S = 2.0
 
     def __init__(self) -> None:
         self.guid_options = 0
@@ -323,7 +331,12 @@ class ArduPilotPersonality(Personality):
         if c == MAV_CMD_COMPONENT_ARM_DISARM:
             magic = int(round(p[1])) if math.isfinite(p[1]) else 0
             if p[0] == 1.0:
-                return commander.arm(t_s, force=magic == FORCE_ARM_MAGIC)
+                if magic != FORCE_ARM_MAGIC and t_s < self.GYRO_SETTLE_S and not commander.armed:
+                    return Outcome(MavResult.FAILED, "Arm: Gyros inconsistent")
+                out = commander.arm(t_s, force=magic == FORCE_ARM_MAGIC)
+                if out.result == MavResult.TEMPORARILY_REJECTED:  # ArduPilot refuses arming with FAILED
+                    return Outcome(MavResult.FAILED, out.text.replace("Arming denied: ", "PreArm: "))
+                return out
             if p[0] == 0.0:
                 return commander.disarm(t_s, force=magic == FORCE_DISARM_MAGIC)
             return Outcome(MavResult.DENIED, f"Arm/disarm: param1 {p[0]!r} must be 0 or 1")
@@ -343,8 +356,8 @@ class ArduPilotPersonality(Personality):
     def enter(self, commander: Commander, t_s: float, mode: FlightMode) -> Outcome:
         """A mode change; GUIDED starts by holding the current position."""
         if mode == FlightMode.OFFBOARD and commander.mode != FlightMode.OFFBOARD:
-            if commander._est is None:
-                return Outcome(MavResult.TEMPORARILY_REJECTED, "Mode change to GUIDED failed: no position")
+            if commander._est is None or not commander.health.local_position:
+                return Outcome(MavResult.FAILED, "Mode change to GUIDED failed: requires position")
             if isinstance(commander.stream, GuidedStream):
                 commander.stream.hold_here(commander._est)
         return commander.set_mode(t_s, mode)
@@ -457,8 +470,12 @@ class ArduPilotPersonality(Personality):
             geofence_max_ver_m=g("FENCE_ALT_MAX") if fence else 0.0,
             disarm_land_s=min(delay, 2.0) if delay > 0 else -1.0, disarm_preflight_s=delay,
             arm_without_gps=params.get_int("ARMING_CHECK") == 0,
-            hover_thrust=g("MOT_THST_HOVER"), manual_control=False,
-            restore_mode_on_disarm=False)  # ArduPilot stays in the mode it disarmed in (LAND is not armable)
+            hover_thrust=g("MOT_THST_HOVER"),
+            manual_control=True,  # ArduPilot's SITL simulates RC: sticks centred, throttle low
+            restore_mode_on_disarm=False,  # ArduPilot stays in the mode it disarmed in (LAND is not armable)
+            boot_mode=FlightMode.STABILIZED,
+            arm_without_position_in=frozenset({FlightMode.STABILIZED, FlightMode.ALTCTL, FlightMode.ACRO,
+                                               FlightMode.MANUAL}))
 
     # --- telemetry --------------------------------------------------------------------------------------------
     def default_streams(self, profile: str) -> dict[str, float]:

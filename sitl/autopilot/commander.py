@@ -135,6 +135,9 @@ class CommanderSettings:
     # PX4's user mode intention: a disarm returns to the last mode the user chose that allows arming (Land and
     # Return do not), so a vehicle that landed in AUTO.LAND can be armed again without a mode change
     restore_mode_on_disarm: bool = True
+    boot_mode: FlightMode = FlightMode.AUTO_LOITER  # the mode after power-on (ArduCopter: STABILIZE)
+    # modes that arm without a position estimate or GPS (ArduCopter's manual modes; PX4 needs a position always)
+    arm_without_position_in: frozenset = frozenset()
 
 
 _NEEDS_STICKS = {FlightMode.MANUAL, FlightMode.STABILIZED, FlightMode.ACRO}
@@ -193,8 +196,8 @@ class Commander:
         self.stream = OffboardStream()
         self.land_detector = LandDetector()
         self.armed = False
-        self.mode = FlightMode.AUTO_LOITER
-        self._mode_after_disarm = FlightMode.AUTO_LOITER  # the last user-chosen mode that allows arming
+        self.mode = self.settings.boot_mode
+        self._mode_after_disarm = self.settings.boot_mode  # the last user-chosen mode that allows arming
         self.landed_state = LandedState.ON_GROUND
         self.failsafe: str | None = None
         self.health = Health()
@@ -269,9 +272,10 @@ class Commander:
             return "barometer not healthy"
         if not h.mag:
             return "compass not healthy"
-        if not self.settings.arm_without_gps and not (h.gps and h.global_position):
+        needs_position = self.mode not in self.settings.arm_without_position_in
+        if needs_position and not self.settings.arm_without_gps and not (h.gps and h.global_position):
             return "no 3D GPS fix"
-        if not h.local_position:
+        if needs_position and not h.local_position:
             return "no local position"
         if self.in_air:
             return "vehicle in air"

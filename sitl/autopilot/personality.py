@@ -78,6 +78,13 @@ class Personality(ABC):
     #: answer a read or write of an unknown parameter with PARAM_ERROR (MAV_PARAM_ERROR_DOES_NOT_EXIST), as PX4
     #: does; False: a STATUSTEXT only
     sends_param_error: bool = False
+    #: boot timeline (simulator seconds after the first 3D fix): the origin and home are set after
+    #: ``origin_delay_s``, the estimator's position is usable (LOCAL_POSITION_NED sent, GUIDED / OFFBOARD possible)
+    #: after ``position_delay_s``; the texts are said at those moments
+    origin_delay_s: float = 0.0
+    position_delay_s: float = 0.0
+    origin_set_text: str = ""
+    gps_in_use_text: str = ""
 
     # --- modes --------------------------------------------------------------------------------------------
     @abstractmethod

@@ -112,7 +112,9 @@ def global_position_int(s: VehicleSnapshot, mav: mavlink.MAVLink) -> mavlink.MAV
                                           _i16(v[0] * 100), _i16(v[1] * 100), _i16(v[2] * 100), _hdg_cdeg(e.q_wxyz))
 
 
-def local_position_ned(s: VehicleSnapshot, mav: mavlink.MAVLink) -> mavlink.MAVLink_message:
+def local_position_ned(s: VehicleSnapshot, mav: mavlink.MAVLink) -> mavlink.MAVLink_message | None:
+    if not s.health.local_position:  # as PX4 and ArduPilot: only once the estimator's position is usable
+        return None
     p, v = s.est.pos_ned_m, s.est.vel_ned_mps
     return mav.local_position_ned_encode(_ms(s.t_s), *(float(c) for c in p), *(float(c) for c in v))
 
@@ -155,7 +157,9 @@ def battery_status(s: VehicleSnapshot, mav: mavlink.MAVLink) -> mavlink.MAVLink_
                                      int(s.battery_consumed_mah), -1, int(s.battery_remaining_pct))
 
 
-def home_position(s: VehicleSnapshot, mav: mavlink.MAVLink) -> mavlink.MAVLink_message:
+def home_position(s: VehicleSnapshot, mav: mavlink.MAVLink) -> mavlink.MAVLink_message | None:
+    if not s.health.global_position:  # home is set with the first 3D fix (ArduPilot: "origin set")
+        return None
     return mav.home_position_encode(_i32(s.home_lat_deg * 1e7), _i32(s.home_lon_deg * 1e7),
                                     _i32(s.home_alt_amsl_m * 1e3), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
                                     0.0, 0.0, 0.0, _us(s.t_s))

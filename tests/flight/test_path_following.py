@@ -114,8 +114,7 @@ def vehicle():
     try:
         v = Vehicle(url=f"udpin:127.0.0.1:{port}")
         v.connect(timeout_s=60.0)
-        v.wait_for(lambda s: s.gps_fix_type >= 3 and s.home is not None and bool(np.isfinite(s.pos_ned_m).all()),
-                   60.0)
+        v.wait_ready(60.0)
         v.arm()
         v.wait_for(lambda s: s.armed, 5.0)
         v.takeoff(ALT_M)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from companion.demo import FlightPlan, connect_to_sitl, fly_square
-from mavlink_bridge import AttitudeTarget, SetpointError, VelocityTarget
+from mavlink_bridge import AttitudeTarget, CommandRefused, NotReady, PositionTarget, SetpointError, VelocityTarget
 from mavlink_bridge.connection import mavutil
 from mavlink_bridge.state import LandedState, quat_from_euler
 from tests.conftest import free_udp_port
@@ -37,7 +37,15 @@ def test_streams_only_on_request_and_numeric_params(ap):
     try:
         hb = gcs.wait_heartbeat(timeout=60)
         assert hb is not None and hb.autopilot == 3 and hb.type == 2
-        assert hb.custom_mode == 5  # LOITER before anything is asked
+        assert hb.custom_mode == 0  # STABILIZE after boot, as real ArduCopter
+        # LOCAL_POSITION_NED exists only once the EKF uses GPS: wait for it to say so (8 s of simulator time)
+        t_end = time.monotonic() + 60.0  # wall bound for a start-up on a loaded machine
+        while time.monotonic() < t_end:
+            st = gcs.recv_match(type="STATUSTEXT", blocking=True, timeout=0.5)
+            if st is not None and "is using GPS" in st.text:
+                break
+        else:
+            raise AssertionError("no 'EKF3 IMU0 is using GPS' within 60 s")
         types = set()
         t_end = time.monotonic() + 2.5
         while time.monotonic() < t_end:
@@ -88,7 +96,8 @@ def test_flight_square_attitude_hold_guided(ap):
 def test_guid_timeout_and_thrust_options(ap):
     v = connect(ap)
     try:
-        v.wait_for(lambda s: s.home is not None and not s.armed and s.landed_state == LandedState.ON_GROUND, 60)
+        v.wait_ready(60)
+        v.wait_for(lambda s: not s.armed and s.landed_state == LandedState.ON_GROUND, 60)
         assert v.set_param("GUID_TIMEOUT", 1.0) == pytest.approx(1.0)
         v.arm()
         v.takeoff(6.0)
@@ -102,8 +111,9 @@ def test_guid_timeout_and_thrust_options(ap):
         time.sleep(0.5)  # at --speedup 1 the SITL's clock runs at most as fast as the wall clock
         assert v.state.vel_ned_mps[0] > 1.2  # still flying the velocity before the timeout
         s = v.wait_for(lambda s: np.linalg.norm(s.vel_ned_mps) < 0.2, 20)
-        # GUID_TIMEOUT 3 s after the last target (velocity targets go out every tick), then a braking stop
-        assert 2.5 < s.stamp_s - t0 < 5.0 and s.mode == "GUIDED"  # stopped, no failsafe
+        # GUID_TIMEOUT (set to 1 s above) after the last target (velocity targets go out every tick), then a
+        # braking stop from 1.5 m/s
+        assert 0.9 < s.stamp_s - t0 < 5.0 and s.mode == "GUIDED"  # stopped, no failsafe
         # thrust is a climb rate by default: the bridge refuses a normalised thrust, accepts after GUID_OPTIONS 8
         q = quat_from_euler(0, 0, s.yaw_rad)
         with pytest.raises(SetpointError, match="climb-rate"):
@@ -116,5 +126,43 @@ def test_guid_timeout_and_thrust_options(ap):
         v.land()
         v.wait_for(lambda s: not s.armed, 60)
         v.set_param("GUID_OPTIONS", 0)
+    finally:
+        v.close()
+
+
+def test_cold_start_readme_example(sitl_factory):
+    """The README's example against the ArduPilot personality from a cold start, as it fails on real ArduCopter
+    without a wait for a position: between "origin set" and "using GPS" arming in STABILIZE is accepted, GUIDED
+    refused with FAILED and the autopilot's reason, and the bridge's takeoff refuses and disarms what it armed.
+    After ``wait_ready`` the example flies."""
+    s = sitl_factory("--autopilot", "ardupilot", name="cold")
+    v = connect_to_sitl(s.proc, {"url": f"udpin:127.0.0.1:{s.port}"}, 60.0)
+    try:
+        # origin set: fix and home known, but no position estimate yet
+        st = v.wait_for(lambda st: st.gps_fix_type >= 3 and st.home is not None, 30.0)
+        assert not st.readiness.position_estimate and "position estimate" in " ".join(st.readiness.missing)
+        assert st.mode == "STABILIZE" and not np.isfinite(st.pos_ned_m).any()  # no LOCAL_POSITION_NED yet
+        with pytest.raises(CommandRefused) as err:
+            v.set_mode("GUIDED")
+        assert err.value.result_name == "FAILED"
+        assert err.value.reasons == ("Mode change to GUIDED failed: requires position",)
+        v.arm()  # accepted in STABILIZE, as real ArduCopter does in this gap
+        assert v.wait_for(lambda st: st.armed, 5.0).mode == "STABILIZE"
+        with pytest.raises(NotReady, match="disarmed the vehicle on the ground"):
+            v.takeoff(5.0)
+        v.wait_for(lambda st: not st.armed, 5.0)
+        # the README's example
+        v.wait_ready(60)
+        log = s.log()  # the SITL logs every STATUSTEXT it sends
+        assert log.index("statustext: EKF3 IMU0 origin set") < log.index("statustext: EKF3 IMU0 is using GPS")
+        assert any(e.kind == "statustext" and e.detail == "EKF3 IMU0 is using GPS" for e in v.events)
+        v.arm()
+        v.takeoff(5.0)
+        v.wait_for(lambda st: -st.pos_ned_m[2] > 4.7, 30)
+        v.start_offboard(PositionTarget([10, 0, -5], yaw_rad=0.0))
+        v.wait_for(lambda st: np.linalg.norm(st.pos_ned_m - np.array([10.0, 0.0, -5.0])) < 0.5, 30)
+        v.land()
+        assert v.state.mode == "LAND"
+        v.wait_for(lambda st: not st.armed, 60)
     finally:
         v.close()

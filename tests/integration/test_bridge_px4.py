@@ -77,8 +77,8 @@ def test_pilot_mode_change_stops_the_stream(px4):
     v = connect(px4)
     gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{px4.gcs_port}", source_system=255, source_component=190)
     try:
-        v.wait_for(lambda s: s.gps_fix_type >= 3 and s.home is not None and not s.armed
-                   and s.landed_state == LandedState.ON_GROUND, 60.0)
+        v.wait_ready(60.0)
+        v.wait_for(lambda s: not s.armed and s.landed_state == LandedState.ON_GROUND, 60.0)
         v.arm()
         v.takeoff(4.0)
         v.wait_for(lambda s: -s.pos_ned_m[2] > 3.7, 30.0)

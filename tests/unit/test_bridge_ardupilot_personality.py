@@ -133,3 +133,47 @@ def test_takeoff_rules(ap):
     assert isinstance(sp, TrajectorySetpoint) and sp.pos_ned_m.tolist() == [0, 0, -5.0]  # metres above home
     bad = CommandRequest(22, (0, 0, 0, 0, 0, 0, float("nan")))
     assert p.handle_command(bad, c, 1.0).result == MavResult.DENIED
+
+
+def test_boot_timeline_as_real_arducopter():
+    """In simulator time: STABILIZE after boot; arming refused while the gyros settle (FAILED), then accepted in
+    STABILIZE before any position; "origin set" (home) before "using GPS"; GUIDED refused with FAILED and
+    "requires position" until then; LOCAL_POSITION_NED built only from then on."""
+    import os
+
+    os.environ.setdefault("JSBSIM_DEBUG", "0")
+    from configs.world import load_world
+    from sitl.mavlink.telemetry import local_position_ned
+    from sitl.sim import Simulation
+
+    sim = Simulation(load_world("empty"), personality="ardupilot")
+    c, p = sim.commander, sim.personality
+    texts: list[tuple[float, str]] = []
+
+    def run(t_end: float) -> None:
+        while sim.t_s < t_end:
+            sim.run_for(0.1)
+            texts.extend((sim.t_s, t) for _, t in c.pop_status_texts())
+
+    try:
+        assert c.mode == FlightMode.STABILIZED
+        run(1.0)
+        out = p.handle_command(CommandRequest(400, (1, 0, 0, 0, 0, 0, 0)), c, sim.t_s)
+        assert out.result == MavResult.FAILED and "Gyros" in out.text and not c.armed
+        run(2.0 + p.origin_delay_s)
+        assert not sim.health().local_position and sim.health().global_position  # origin set, no position yet
+        assert local_position_ned(sim.snapshot(), MAV) is None
+        out = p.handle_command(CommandRequest(176, (1, 4, 0, 0, 0, 0, 0)), c, sim.t_s)  # GUIDED
+        assert (out.result, out.text) == (MavResult.FAILED, "Mode change to GUIDED failed: requires position")
+        assert p.handle_command(CommandRequest(400, (1, 0, 0, 0, 0, 0, 0)), c, sim.t_s).ok and c.armed
+        assert p.handle_command(CommandRequest(400, (0, 0, 0, 0, 0, 0, 0)), c, sim.t_s).ok and not c.armed
+        run(p.position_delay_s + 1.0)
+        assert sim.health().local_position and local_position_ned(sim.snapshot(), MAV) is not None
+        said = [t for _, t in texts]
+        assert said.index("EKF3 IMU0 origin set") < said.index("EKF3 IMU0 is using GPS")
+        t_gps = next(t for t, s in texts if s == "EKF3 IMU0 is using GPS")
+        assert p.position_delay_s <= t_gps <= p.position_delay_s + 0.5  # after the first fix (~0.1 s)
+        assert p.handle_command(CommandRequest(176, (1, 4, 0, 0, 0, 0, 0)), c, sim.t_s).ok
+        assert c.mode == FlightMode.OFFBOARD  # GUIDED
+    finally:
+        sim.close()
