@@ -584,3 +584,26 @@ def test_a_failing_listener_is_counted_and_logged_once(link, caplog):
     logged = [r for r in caplog.records if "event listener: RuntimeError" in r.getMessage()]
     assert len(logged) == 1 and logged[0].exc_info is not None  # the first with its traceback, then counted
     assert v.link_ok
+
+
+def test_tcp_link_reopened_during_a_silence_counts_no_error(caplog):
+    """A TCP autopilot silent for longer than the reopen interval (real ArduCopter under SIGSTOP): the bridge
+    reports the loss, re-opens the link and recovers. The reopen used to close the socket under the reader's
+    recv (EBADF), which the link counted as an error: the ``rx_errors=1`` seen against real ArduCopter."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    fake = FakeAutopilot(f"tcpin:127.0.0.1:{port}")
+    v = Vehicle(url=f"tcp:127.0.0.1:{port}", connect_timeout_s=10.0)
+    try:
+        v.connect()
+        fake.silent = True
+        time.sleep(8.0)  # > 3 s heartbeat timeout, and the reopen (every 6 s while lost) happens meanwhile
+        assert any(e.kind == "link_lost" for e in v.events)
+        fake.silent = False
+        assert wait_until(lambda: v.link_ok, 10.0)  # heartbeats at 5 Hz on the re-opened link
+        assert v.conn.stats.rx_errors == 0 and v.conn.errors.by_kind == {}, v.conn.errors.by_kind
+        assert not [r for r in caplog.records if r.name == "mavlink_bridge.link"]
+    finally:
+        v.close()
+        fake.close()
