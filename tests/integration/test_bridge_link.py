@@ -23,16 +23,10 @@ from mavlink_bridge import (AttitudeTarget, CommandRefused, CommandTimeout, Link
                             PositionTarget, SetpointError, UnsupportedAutopilot, Vehicle, VelocityTarget)
 from mavlink_bridge.commands import CommandSender
 from mavlink_bridge.fake_autopilot import FakeAutopilot, wait_until
+from tests.conftest import free_udp_port
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(60)]
 
-
-def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 @pytest.fixture
