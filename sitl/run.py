@@ -18,43 +18,15 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import sys
 import time
 from pathlib import Path
 
+from sitl.stop_signal import install
+
 log = logging.getLogger("sitl")
 
 DEFAULT_OUTS = ["udp:127.0.0.1:14540:onboard", "udp:127.0.0.1:14550:normal"]
-
-
-class SignalStop:
-    """A stop flag that a signal handler may set: a plain attribute, no lock.
-
-    ``threading.Event.set()`` takes the condition lock that ``Event.wait()`` holds for a few bytecodes after it
-    wakes; a signal handled in that window (Python runs handlers in the main thread, between bytecodes) blocks
-    forever on a lock its own thread holds. That was the stop that hung once in about 45: "signal 2: stopping"
-    logged, the process still running. ``wait`` sleeps in slices of at most 50 ms, so a stop takes effect within
-    one slice.
-    """
-
-    def __init__(self) -> None:
-        self._flag = False
-
-    def set(self) -> None:
-        self._flag = True
-
-    def is_set(self) -> bool:
-        return self._flag
-
-    def wait(self, timeout_s: float) -> bool:
-        end = time.monotonic() + max(0.0, timeout_s)
-        while not self._flag:
-            left = end - time.monotonic()
-            if left <= 0.0:
-                break
-            time.sleep(min(left, 0.05))
-        return self._flag
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -125,16 +97,10 @@ def _close_camera(camera, session) -> None:
 
 def main(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s", stream=sys.stderr)
-    # handlers first: a SIGINT/SIGTERM during start-up stops the run cleanly (exit 0) once it starts, instead of a
-    # KeyboardInterrupt traceback from the middle of an import
-    stop = SignalStop()
-
-    def _stop(signum: int, _frame: object) -> None:
-        stop.set()  # first, and lock-free (see SignalStop)
-        log.info("signal %d: stopping", signum)
-
-    signal.signal(signal.SIGINT, _stop)
-    signal.signal(signal.SIGTERM, _stop)
+    stop = install()  # already done by ``python -m sitl``; here for callers of main() (see sitl.stop_signal)
+    if stop.is_set():
+        log.info("signal %d during start-up: stopping", stop.signum)
+        return 0
     import os
 
     os.environ.setdefault("JSBSIM_DEBUG", "0")
@@ -165,6 +131,7 @@ def main(args: argparse.Namespace) -> int:
         log.error("%s", exc)
         return 2
     seed = world.seed if args.seed is None else args.seed
+    stop.starting = False  # from here on resources are opened: a signal sets the flag and the run loop stops
     camera = session = None
     if not args.no_camera:  # before flight: a camera that cannot start is an error, not a silent flight
         try:
@@ -184,6 +151,8 @@ def main(args: argparse.Namespace) -> int:
         return 2
     if camera is not None:
         sim.add_step_hook(camera.on_step)
+    if stop.is_set():  # a signal while the simulation was being built: the loop below returns at once
+        log.info("signal %d during start-up: stopping", stop.signum)
     ports = sim.endpoint.local_ports if sim.endpoint else []
     log.info("world %s, autopilot %s, sysid %d, speedup %g, links %s (local ports %s)", world.name,
              args.autopilot, args.sysid, args.speedup, ", ".join(str(o) for o in outs), ports)

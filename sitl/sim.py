@@ -279,7 +279,7 @@ class Simulation:
         """Run paced at ``speedup`` x real time until ``stop`` is set; returns the achieved real-time factor.
 
         ``stop``: anything with ``is_set()`` and ``wait(timeout)`` (a ``threading.Event``, or ``sitl.run``'s
-        lock-free ``SignalStop`` where a signal handler sets it)."""
+        lock-free ``sitl.stop_signal.SignalStop`` where a signal handler sets it)."""
         if not speedup > 0:
             raise ValueError("speedup must be > 0")
         wall0, sim0 = time.monotonic(), self.t_s

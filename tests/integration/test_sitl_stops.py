@@ -1,8 +1,10 @@
 """``python -m sitl run`` stops within 2 s of SIGINT or SIGTERM, every time: 50 stops in a row, alternating the
 two signals, at random moments (during start-up, or up to 1 s after the first MAVLink frame).
 
-The stop that hung (about once in 45) was the signal handler calling ``threading.Event.set()`` while the main
-thread held that event's lock on its way out of ``Event.wait()``; the handler now sets a lock-free flag.
+Two stops hung: the signal handler called ``threading.Event.set()`` while the main thread held that event's lock
+on its way out of ``Event.wait()``, and a SIGINT during the imports raised KeyboardInterrupt that a library
+swallowed, so the SITL started anyway. The handler now sets a lock-free flag and is installed before the imports
+(``sitl.stop_signal``).
 """
 
 from __future__ import annotations
@@ -47,13 +49,13 @@ def test_fifty_stops_in_a_row_each_within_2_s(tmp_path):
                     pytest.fail(f"stop {i} ({sig.name}) still running {STOP_BOUND_S} s after the signal:\n"
                                 f"{s.log()[-3000:]}")
                 took.append(time.monotonic() - t0)
-                # before ``run`` installs its handlers (interpreter start-up, imports) the signal's default action
-                # ends the process (SIGTERM kills it, SIGINT's KeyboardInterrupt exits by SIGINT); from then on
-                # every stop is clean
+                # before ``python -m sitl`` installs its handler (the interpreter's own start-up, a few tens of
+                # ms) the signal's default action ends the process (SIGTERM kills it, SIGINT exits by SIGINT);
+                # from then on every stop is clean, during the imports too
                 ok = (0, -int(sig)) if early else (0,)
                 assert s.proc.returncode in ok, f"stop {i} ({sig.name}) exit {s.proc.returncode}:\n{s.log()[-3000:]}"
                 if s.proc.returncode == 0:
-                    assert f"signal {int(sig)}: stopping" in s.log()
+                    assert f"signal {int(sig)}" in s.log() and "stopping" in s.log()
             finally:
                 s.stop()
     assert len(took) == STOPS
