@@ -10,6 +10,7 @@ from __future__ import annotations
 import logging
 import os
 import re
+import socket
 import struct
 import threading
 import time
@@ -30,6 +31,7 @@ mavlink = mavutil.mavlink
 log = logging.getLogger("mavlink_bridge.link")
 
 _NET_SCHEMES = ("udpin", "udpout", "tcp", "tcpin")
+UDP_RCVBUF_BYTES = 1 << 22
 
 
 @dataclass(frozen=True)
@@ -219,6 +221,14 @@ class Connection:
                 )
         except Exception as exc:  # socket.error, serial.SerialException, ValueError ...
             raise LinkError(f"cannot open {self.url!r} ({p.kind} {p.device}): {exc}") from None
+        if p.kind in ("udpin", "udpout"):
+            # room for a few seconds of telemetry: the kernel's default (~208 KiB, ~1 KiB per datagram) holds well
+            # under a second of it, and a reader stalled that long (GC, a loaded machine) lost frames; the kernel
+            # caps the request at net.core.rmem_max
+            try:
+                m.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RCVBUF_BYTES)
+            except (AttributeError, OSError):
+                pass
         key, incoming, link_id = self._signing
         if key is not None:
             allow = (lambda _mav, _msgid: True) if incoming == "allow_unsigned" else None

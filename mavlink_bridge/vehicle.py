@@ -211,14 +211,20 @@ class Vehicle:
             self._heartbeat.withhold(withhold)
 
     # ------------------------------------------------------------------ commands
-    def command_long(self, command: int, *params: float, name: str | None = None) -> CommandResult:
-        """Send COMMAND_LONG to the autopilot with acks and retries; unset parameters as the dialect wants."""
+    def command_long(self, command: int, *params: float, name: str | None = None,
+                     reasons: bool = True) -> CommandResult:
+        """Send COMMAND_LONG to the autopilot with acks and retries; unset parameters as the dialect wants.
+
+        A refusal raises :class:`CommandRefused` with the autopilot's texts (``reasons=False``: without waiting
+        for them, for requests whose refusal is expected, such as a stream the autopilot does not have)."""
         if self._commands is None or self.dialect is None:
             raise LinkError("not connected")
         t_sent = time.monotonic()
         try:
             return self._commands.command_long(command, self.dialect.params(*params), self.target, name)
         except CommandRefused as exc:
+            if not reasons:
+                raise
             raise exc.with_reasons(self._reasons_since(t_sent - REASON_BEFORE_S)) from None
 
     def _reasons_since(self, t_s: float) -> tuple[str, ...]:
@@ -351,11 +357,11 @@ class Vehicle:
     def request_message(self, msg_id: int) -> CommandResult:
         return self.command_long(MAV_CMD_REQUEST_MESSAGE, float(msg_id), 0, 0, 0, 0, 0, 0, name="REQUEST_MESSAGE")
 
-    def set_message_interval(self, msg_id: int, rate_hz: float) -> CommandResult:
+    def set_message_interval(self, msg_id: int, rate_hz: float, reasons: bool = True) -> CommandResult:
         """SET_MESSAGE_INTERVAL: ``rate_hz`` > 0, 0 = the autopilot's default, < 0 = stop."""
         us = -1.0 if rate_hz < 0 else (0.0 if rate_hz == 0 else 1e6 / rate_hz)
         return self.command_long(MAV_CMD_SET_MESSAGE_INTERVAL, float(msg_id), us, 0, 0, 0, 0, 0,
-                                 name="SET_MESSAGE_INTERVAL")
+                                 name="SET_MESSAGE_INTERVAL", reasons=reasons)
 
     # ------------------------------------------------------------------ parameters
     def get_param(self, name: str) -> float:
@@ -563,7 +569,7 @@ class Vehicle:
                 self.unavailable_streams.append(name)
                 continue
             try:
-                self.set_message_interval(int(msg_id), hz)
+                self.set_message_interval(int(msg_id), hz, reasons=False)  # a missing stream is no failure
                 accepted += 1
             except CommandRefused:  # this message is not available ("IMU where streamed")
                 self.unavailable_streams.append(name)

@@ -551,16 +551,17 @@ def test_land_and_hold_return_once_the_heartbeat_shows_the_mode(link):
 
 def test_statustext_events_long_texts_and_a_flood(link):
     v, fake = link
-    n0 = len([e for e in v.events if e.kind == "statustext"])
     long_text = "Preflight Fail: " + "x" * 90  # 106 characters: three chunks of one id
     for i in range(0, len(long_text), 50):
         fake._send(fake.m.mav.statustext_encode(3, long_text[i:i + 50].encode(), 7, i // 50))
     assert wait_until(lambda: any(e.kind == "statustext" and e.detail == long_text for e in v.events), 2.0)
-    for i in range(500):  # a flood: every text an event, memory bounded by the deques
+    for i in range(500):  # a flood (1 kHz): every text an event, memory bounded by the deques
         fake._send(fake.m.mav.statustext_encode(6, f"flood {i}".encode()))
+        time.sleep(0.001)
     assert wait_until(lambda: any(e.detail == "flood 499" for e in v.events), 5.0)
     assert len(v.texts.recent) <= 64 and len(v.events) <= 1000
-    assert len([e for e in v.events if e.kind == "statustext"]) - n0 >= 400  # most arrived (UDP may drop some)
+    floods = {e.detail for e in v.events if e.kind == "statustext" and e.detail.startswith("flood")}
+    assert len(floods) == 500  # none lost: the link's 4 MiB receive buffer holds a stalled reader's backlog
     assert v.link_ok and v.conn.stats.rx_errors == 0
 
 
