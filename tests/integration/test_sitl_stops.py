@@ -36,8 +36,11 @@ def test_fifty_stops_in_a_row_each_within_2_s(tmp_path):
             s = start_sitl(tmp_path, port=rx.getsockname()[1], name=f"stop{i}")
             try:
                 early = i % 5 == 4
-                if early:
-                    time.sleep(rng.uniform(0.0, 0.5))  # during start-up, before the main loop runs
+                if early:  # during start-up (imports, configs, model load), once the handler is in place
+                    t_end = time.monotonic() + 30.0
+                    while "sitl: starting" not in s.log() and time.monotonic() < t_end and s.proc.poll() is None:
+                        time.sleep(0.005)
+                    time.sleep(rng.uniform(0.0, 0.3))
                 else:
                     rx.recvfrom(4096)  # the first MAVLink frame: the main loop runs
                     time.sleep(rng.uniform(0.0, 1.0))
@@ -49,13 +52,11 @@ def test_fifty_stops_in_a_row_each_within_2_s(tmp_path):
                     pytest.fail(f"stop {i} ({sig.name}) still running {STOP_BOUND_S} s after the signal:\n"
                                 f"{s.log()[-3000:]}")
                 took.append(time.monotonic() - t0)
-                # before ``python -m sitl`` installs its handler (the interpreter's own start-up, a few tens of
-                # ms) the signal's default action ends the process (SIGTERM kills it, SIGINT exits by SIGINT);
-                # from then on every stop is clean, during the imports too
-                ok = (0, -int(sig)) if early else (0,)
-                assert s.proc.returncode in ok, f"stop {i} ({sig.name}) exit {s.proc.returncode}:\n{s.log()[-3000:]}"
-                if s.proc.returncode == 0:
-                    assert f"signal {int(sig)}" in s.log() and "stopping" in s.log()
+                # Only after "sitl: starting": before ``python -m sitl`` installs its handler (the interpreter's
+                # own start-up) a signal has its inherited disposition, and a shell's background job inherits
+                # SIGINT ignored; from the handler on every stop is clean, during the imports too
+                assert s.proc.returncode == 0, f"stop {i} ({sig.name}) exit {s.proc.returncode}:\n{s.log()[-3000:]}"
+                assert f"signal {int(sig)}" in s.log() and "stopping" in s.log()
             finally:
                 s.stop()
     assert len(took) == STOPS
