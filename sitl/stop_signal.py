@@ -1,13 +1,13 @@
 """SIGINT / SIGTERM for ``python -m sitl run``: a lock-free stop flag, installed before anything heavy is imported.
 
-Two stops that hung, each about once in 45-50:
+Two ways a stop could hang or be lost:
 
 - ``threading.Event.set()`` in the handler: it takes the condition lock that ``Event.wait()`` holds for a few
   bytecodes as it returns; a signal handled in that window (Python runs handlers in the main thread, between
-  bytecodes) blocks for ever on a lock its own thread holds. "signal 2: stopping" was logged, the process ran on.
-- A SIGINT during the imports, before the run command had installed its handler: Python's default handler raises
-  KeyboardInterrupt inside whatever module is being imported, and a library that catches every exception there
-  swallowed it; the SITL then started as if nothing had been asked.
+  bytecodes) blocks for ever on a lock its own thread holds.
+- A signal during the imports, before the run command had installed its handler, had the disposition the process
+  inherited: in the foreground SIGINT raised KeyboardInterrupt inside an import (exit 1, a traceback); in a
+  shell's background job SIGINT is inherited as ignored, so the stop was lost and the SITL ran on.
 
 So ``sitl/__main__.py`` installs :func:`install` first. While nothing has been opened yet (imports, configs:
 :attr:`SignalStop.starting`) the handler ends the process at once with exit code 0, as there is nothing to close

@@ -1,9 +1,9 @@
 """``python -m sitl run`` stops within 2 s of SIGINT or SIGTERM, every time: 50 stops in a row, alternating the
 two signals, at random moments (during start-up, or up to 1 s after the first MAVLink frame).
 
-Two stops hung: the signal handler called ``threading.Event.set()`` while the main thread held that event's lock
-on its way out of ``Event.wait()``, and a SIGINT during the imports raised KeyboardInterrupt that a library
-swallowed, so the SITL started anyway. The handler now sets a lock-free flag and is installed before the imports
+Two ways a stop hung or was lost: the signal handler called ``threading.Event.set()``, which can block on the lock
+``Event.wait()`` holds as it returns, and a signal during the imports came before the handler (a background job's
+SIGINT is inherited as ignored). The handler now sets a lock-free flag and is installed before the imports
 (``sitl.stop_signal``).
 """
 
