@@ -1,4 +1,4 @@
-"""Perception and localisation speed (issue 6, item 8) and EKF accuracy.
+"""Perception and localisation speed and EKF accuracy.
 
     JSBSIM_DEBUG=0 .venv/bin/python bench/perception_speed.py [--frames 126] [--ekf-steps 5000] [--seeds 50]
 

@@ -1,10 +1,10 @@
-"""SITL camera speed (issue 3, item 9): ms per 640x480 frame (RGB + metric depth + instance mask read back,
+"""SITL camera speed: ms per 640x480 frame (RGB + metric depth + instance mask read back,
 with and without labels) for the paper and wind-farm worlds, and the SITL's real-time factor with the camera
 publishing at 12.5 Hz. Goals: median <= 15 ms per frame on two cores; real-time factor >= 3x.
 
     JSBSIM_DEBUG=0 .venv/bin/python bench/render_speed.py [--frames 200] [--sim-s 20] [--threads N]
 
-The camera path sweeps yaw and wobbles roll/pitch at 20-40 m, as in ``shared/notes/renderer.md``. The real-time
+The camera path sweeps yaw and wobbles roll/pitch at 20-40 m. The real-time
 factor is simulator seconds per wall second with the simulation stepping as fast as it can (``run_for``) and
 the camera publisher rendering every 80 ms of simulator time (blocking: no frame dropped), on a Zenoh session
 bound to 127.0.0.1 with scouting off.

@@ -1,4 +1,4 @@
-"""Real-time factor of the SITL loop (issue 2 item 10): physics + autopilot alone (goal >= 50x) and with the
+"""Real-time factor of the SITL loop: physics + autopilot alone (goal >= 50x) and with the
 MAVLink endpoint streaming its default PX4 profiles (goal >= 10x).
 
     JSBSIM_DEBUG=0 .venv/bin/python bench/sitl_speed.py [--sim-s 10] [--repeats 3]
@@ -139,7 +139,7 @@ def main() -> None:
         g = f">= {goal:g}x" if goal else ""
         print(f"| {name:<50} | {rtf:>17.1f} | {us:>13.1f} | {rtf_wall:>18.1f} | {g:>7} |")
     print(f"\nload average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs. With the camera publishing at 12.5 Hz "
-          "(issue 3 goal >= 3x): bench/render_speed.py prints that real-time factor.")
+          "(goal >= 3x): bench/render_speed.py prints that real-time factor.")
     print(f"\nWhere a step's CPU time goes (autopilot 400 Hz, one onboard MAVLink link, {a.sim_s:g} s simulated)\n")
     print(f"| {'stage':<50} | {'us / step':>9} |")
     print(f"|{'-' * 52}|{'-' * 11}|")

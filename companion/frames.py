@@ -1,6 +1,6 @@
 """Rotations and frame conversions of the companion (one module for perception, estimation, planning, control).
 
-Conventions (design section 2): quaternions ``[w, x, y, z]`` rotate body (FRD) to world (NED); ``R`` (3x3) maps
+Conventions (README, "Frames"): quaternions ``[w, x, y, z]`` rotate body (FRD) to world (NED); ``R`` (3x3) maps
 body to world, ``v_ned = R @ v_frd``; Euler angles ZYX (yaw, pitch, roll), ``R = Rz(yaw) Ry(pitch) Rx(roll)``.
 Names follow pytransform3d (``matrix_from_quaternion``, ``quaternion_from_matrix``). Small-vector helpers work in
 plain floats because numpy's per-call overhead dominates at this size. The SITL has its own hot-path copies in

@@ -1,4 +1,4 @@
-"""Camera configuration (``configs/camera/*.yaml``): pinhole intrinsics and the mount (design section 2).
+"""Camera configuration (``configs/camera/*.yaml``): pinhole intrinsics and the mount (camera = body FRD).
 
 The camera frame coincides with the body frame (paper Remark 1): optical axis = body x (forward), image u to the
 right (body y), image v down (body z). Pinhole, eq. (4): ``u = cx + fx*y_c/x_c``, ``v = cy + fy*z_c/x_c``.

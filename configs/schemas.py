@@ -1,4 +1,4 @@
-"""JSON Schemas of the Zenoh payloads (design section 3). Every JSON payload carries ``"schema": "name/version"``;
+"""JSON Schemas of the Zenoh payloads (README, "Zenoh keys"). Every JSON payload carries ``"schema": "name/version"``;
 the schema file is ``configs/schemas/<name>.v<version>.json``. Tests validate messages with :func:`validate_message`.
 """
 

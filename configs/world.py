@@ -1,4 +1,4 @@
-"""World files (``configs/worlds/*.yaml``): home, targets, distractors, appearance (design section 6).
+"""World files (``configs/worlds/*.yaml``): home, targets, distractors, appearance.
 
 Frames: world local NED about home (metres); the ground is the flat plane ``D = 0`` (home altitude). Objects
 stand on the ground: ``position_ned_m`` is ``[N, E]`` or ``[N, E, 0]`` (a positive D is underground and refused).

@@ -1,4 +1,4 @@
-"""COMMAND_LONG with acknowledgement matching and retries (MAVSDK's rule, notes A8).
+"""COMMAND_LONG with acknowledgement matching and retries (MAVSDK's rule).
 
 Each transmission waits ``timeout_s`` (0.5 s) for a COMMAND_ACK, up to ``retries`` (3) re-transmissions of the
 same frame (confirmation 0). ACCEPTED succeeds; DENIED / UNSUPPORTED / TEMPORARILY_REJECTED / FAILED /

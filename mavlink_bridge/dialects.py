@@ -1,4 +1,4 @@
-"""Dialect adapters: what differs between PX4 and ArduPilot Copter on the wire (notes sections A6, B, C, C4).
+"""Dialect adapters: what differs between PX4 and ArduPilot Copter on the wire.
 
 Mode names <-> PX4 main/sub modes or Copter mode numbers, DO_SET_MODE parameters, unset command parameters (NaN
 for PX4, 0 for ArduPilot), takeoff semantics, force-arm magic, parameter encoding (PX4 bytewise, ArduPilot
@@ -144,7 +144,7 @@ class Px4Dialect(Dialect):
 
     @staticmethod
     def custom_mode(name: str) -> int:
-        """HEARTBEAT custom_mode of a PX4 mode: ``(main << 16) | (sub << 24)`` (notes A6)."""
+        """HEARTBEAT custom_mode of a PX4 mode: ``(main << 16) | (sub << 24)``."""
         n = Px4Dialect().canonical_mode(name)
         if n.startswith("AUTO."):
             return (PX4_MAIN["AUTO"] << 16) | (PX4_AUTO_SUB[n[5:]] << 24)
@@ -214,7 +214,7 @@ class ArduPilotDialect(Dialect):
         return float(raw)
 
     def check_setpoint(self, t: Target) -> None:
-        # vectors are complete by construction; these are the combinations GUIDED accepts (notes C1, C2)
+        # vectors are complete by construction; these are the combinations GUIDED accepts
         if isinstance(t, PositionTarget) and t.acc_ned_mps2 is not None and t.vel_ned_mps is None:
             raise SetpointError("ArduPilot GUIDED refuses position + acceleration without velocity")
         if isinstance(t, AttitudeTarget):

@@ -1,4 +1,4 @@
-"""Parameter get / set (PARAM_REQUEST_READ, PARAM_SET -> PARAM_VALUE), as MAVSDK's parameter client (notes A3).
+"""Parameter get / set (PARAM_REQUEST_READ, PARAM_SET -> PARAM_VALUE), as MAVSDK's parameter client.
 
 A read succeeds when a PARAM_VALUE with the same name comes back; a write when the PARAM_VALUE that comes back
 carries the value written (an autopilot that refuses a value answers with the current one). Values are encoded

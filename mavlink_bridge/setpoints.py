@@ -3,7 +3,7 @@
 Frames and units: LOCAL_NED about the autopilot's local origin (m, m/s, m/s^2), yaw rad (0 = north, clockwise),
 body rates FRD rad/s, attitude quaternion ``[w, x, y, z]`` body FRD -> NED, thrust normalised 0..1.
 Type masks follow MAVLink POSITION_TARGET_TYPEMASK / ATTITUDE_TARGET_TYPEMASK (bit set = field ignored), as
-MAVSDK sends them (notes A7): position + yaw = 2552, velocity + yaw = 2503, attitude without rates = 7.
+MAVSDK sends them: position + yaw = 2552, velocity + yaw = 2503, attitude without rates = 7.
 """
 
 from __future__ import annotations
@@ -104,7 +104,7 @@ class VelocityTarget:
 class AttitudeTarget:
     """Attitude quaternion body -> NED with normalised collective thrust 0..1, optional body-rate feed-forward.
 
-    ``climb_norm`` (0..1, 0.5 = hold altitude) is ArduPilot's default meaning of the thrust field (notes C2);
+    ``climb_norm`` (0..1, 0.5 = hold altitude) is ArduPilot's default meaning of the thrust field;
     give exactly one of ``thrust_norm`` and ``climb_norm``. The dialect refuses the one its autopilot would
     misread.
     """

@@ -1,4 +1,4 @@
-"""Pinhole camera, eq. (4), with the camera frame coincident with body FRD (paper Remark 1, design section 2).
+"""Pinhole camera, eq. (4), with the camera frame coincident with body FRD (paper Remark 1).
 
 Camera axes: x forward (optical axis), y right (image u), z down (image v). A point ``p_c = (x_c, y_c, z_c)`` in
 metres projects to ``u = cx + fx*y_c/x_c``, ``v = cy + fy*z_c/x_c`` (pixels, origin at the top-left pixel corner

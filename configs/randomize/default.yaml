@@ -1,4 +1,4 @@
-# Ranges of the SITL camera's randomised scenes for training data (issue 3, item 6; sitl/camera/randomize.py).
+# Ranges of the SITL camera's randomised scenes for training data (sitl/camera/randomize.py).
 # Every draw is uniform in [lo, hi]. Heights are truth heights (turbine: Mercedes tip; tower: peak).
 turbine_tip_height_m: [50.0, 150.0]
 tower_height_m: [20.0, 60.0]

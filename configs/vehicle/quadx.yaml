@@ -1,4 +1,4 @@
-# 450-class quad-X (design of /work/shared/notes/jsbsim.md section 3). Every figure of the vehicle lives here once:
+# 450-class quad-X for JSBSim (docs/sitl_vehicle.md). Every figure of the vehicle lives here once:
 # the JSBSim model (sitl/dynamics/model_xml.py) and the mixer (sitl/autopilot/mixer.py) both derive from it.
 name: quadx
 mass_kg: 1.5
@@ -18,7 +18,7 @@ drag_coeff: 1.0
 # Linear aerodynamic damping of the body rates, M = -rate_damping_nms * omega (each axis).
 rate_damping_nms: 0.003
 # Four STRUCTURE feet at (+-foot_half_span_m, +-foot_half_span_m) and foot_depth_m below the CG.
-# Rules (notes 6.4): wn = sqrt(4k/m), wn*dt <= 0.5 at 400 Hz; zeta = 4c / (2 sqrt(4k m)) in 0.7..1.
+# Ground-contact rules: wn = sqrt(4k/m), wn*dt <= 0.5 at 400 Hz; zeta = 4c / (2 sqrt(4k m)) in 0.7..1.
 # k = 1500 N/m, c = 45 N s/m -> wn = 63 rad/s (wn*dt = 0.16), zeta = 0.95, static sink 2.45 mm.
 foot_half_span_m: 0.12
 foot_depth_m: 0.10

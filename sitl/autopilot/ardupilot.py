@@ -1,4 +1,4 @@
-"""The ArduPilot Copter personality (notes/mavlink.md section C): ``python -m sitl run --autopilot ardupilot``.
+"""The ArduPilot Copter personality: ``python -m sitl run --autopilot ardupilot``.
 
 What it presents on the wire:
 

@@ -1,4 +1,4 @@
-"""Offboard setpoint decoding, PX4 semantics (notes/mavlink.md B, B1, B2), and the proof-of-life monitor.
+"""Offboard setpoint decoding, PX4 semantics, and the proof-of-life monitor.
 
 Pure functions: MAVLink field values in, typed setpoints (:mod:`sitl.autopilot.types`) out. Frames: local NED
 about home; body FRD; quaternions ``[w, x, y, z]`` body->NED; SI units, radians.
@@ -87,7 +87,7 @@ def decode_position_target_local_ned(
     q_wxyz_now: np.ndarray,
     bounds: SetpointBounds = DEFAULT_BOUNDS,
 ) -> Decoded:
-    """SET_POSITION_TARGET_LOCAL_NED -> :class:`TrajectorySetpoint`, PX4 rules (notes B1).
+    """SET_POSITION_TARGET_LOCAL_NED -> :class:`TrajectorySetpoint`, PX4 rules.
 
     Each axis separately: an ignore bit makes that axis NaN (unset). LOCAL_NED: used as given. BODY_NED: position
     ignored, velocity x/y rotated by the current yaw only (z passes as NED down), acceleration rotated by the full
@@ -188,7 +188,7 @@ def decode_attitude_target(
     thrust_body: tuple[float, float, float] | None = None,
     bounds: SetpointBounds = DEFAULT_BOUNDS,
 ) -> Decoded:
-    """SET_ATTITUDE_TARGET -> :class:`AttitudeSetpoint` or :class:`RatesSetpoint`, PX4 rules (notes B2).
+    """SET_ATTITUDE_TARGET -> :class:`AttitudeSetpoint` or :class:`RatesSetpoint`, PX4 rules.
 
     Attitude branch (bit 128 clear): ``q`` body->NED, yaw rate feed-forward unless bit 4. Thrust: ``thrust_body``
     z (negated, multicopter) when bit 32 is set, else scalar ``thrust`` 0..1 unless bit 64. Rates branch (attitude

@@ -1,4 +1,4 @@
-"""The PX4 personality (notes/mavlink.md A6, B, C4, F): PX4 custom modes, command semantics, bytewise params.
+"""The PX4 personality: PX4 custom modes, command semantics, bytewise params.
 
 PX4 specifics implemented here and nowhere else:
 

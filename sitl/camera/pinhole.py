@@ -1,4 +1,4 @@
-"""Pinhole camera rigidly on the body (design section 2): camera frame = body FRD, optical axis = body x.
+"""Pinhole camera rigidly on the body (paper Remark 1): camera frame = body FRD, optical axis = body x.
 
 Eq. (4): ``u = cx + fx * y_c / x_c``, ``v = cy + fy * z_c / x_c`` with ``(x_c, y_c, z_c)`` in the camera frame.
 Pixel convention (OpenCV's): the pixel in column ``i``, row ``j`` (``image[j, i]``) has its centre at

@@ -1,4 +1,4 @@
-"""Publish rendered camera frames and simulator truth on Zenoh at the camera rate (issue 3, item 4).
+"""Publish rendered camera frames and simulator truth on Zenoh at the camera rate.
 
 The simulation calls :meth:`CameraPublisher.on_step` after every physics step. When a frame is due (every
 ``1/rate_hz`` s of simulator time: at the first step at or after each multiple of the period), the pose of that step is captured and the frame's

@@ -1,4 +1,4 @@
-"""Randomisation interface for training data (issue 3, item 6): random worlds, poses and camera effects.
+"""Randomisation interface for training data: random worlds, poses and camera effects.
 
 Ranges come from ``configs/randomize/*.yaml`` (:class:`RandomizeConfig`). Every draw uses the caller's
 ``numpy.random.Generator``, so a scene is reproducible from its seed. Usage::

@@ -5,8 +5,8 @@ geometry in one draw, each rotor with its own model matrix), Lambert lighting ``
 optional exponential haze, exposure gain. Colour goes to attachment 0 (RGBA8), the instance id to attachment 1
 (R32I), depth to a depth buffer linearised to ``x_c`` (metres along the optical axis; +inf where only sky).
 
-The camera is the body frame (design section 2); :mod:`sitl.camera.pinhole` holds the projection.
-Settings from ``shared/notes/renderer.md``: back-face culling on, trilinear mipmaps, no anisotropy, no MSAA,
+The camera is the body frame (paper Remark 1); :mod:`sitl.camera.pinhole` holds the projection.
+Settings chosen for speed on two cores: back-face culling on, trilinear mipmaps, no anisotropy, no MSAA,
 ``read_into`` for the read-back; ``LP_NUM_THREADS`` (llvmpipe threads) is read at context creation.
 """
 

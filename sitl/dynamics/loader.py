@@ -1,7 +1,7 @@
 """Write a JSBSim root folder for a vehicle and load it safely.
 
 A JSBSim model with an XML content error raises inside ``load_model`` and the half-built ``FGFDMExec`` then
-segfaults when destroyed (notes/jsbsim.md, pitfall 8). So every model is first loaded in a child process; the
+segfaults when destroyed (a JSBSim pitfall). So every model is first loaded in a child process; the
 parent only builds its own ``FGFDMExec`` once the child reported success, and otherwise raises
 :class:`ModelLoadError` carrying JSBSim's message.
 """

@@ -1,4 +1,4 @@
-"""The SITL's MAVLink 2 endpoint (notes/mavlink.md F): UDP links, telemetry streams, commands, parameters."""
+"""The SITL's MAVLink 2 endpoint (docs/sitl_vehicle.md): UDP links, telemetry streams, commands, parameters."""
 
 from sitl.mavlink.endpoint import MavlinkEndpoint
 from sitl.mavlink.link import LinkSpec, parse_link_url

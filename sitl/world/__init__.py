@@ -1,4 +1,4 @@
-"""The simulated world's geometry, built from ``configs/worlds/*.yaml`` (design section 6).
+"""The simulated world's geometry, built from ``configs/worlds/*.yaml``.
 
 - :mod:`sitl.world.mesh`: triangle-soup meshes and primitives;
 - :mod:`sitl.world.turbine`, :mod:`sitl.world.lattice`, :mod:`sitl.world.conductors`,

@@ -1,5 +1,5 @@
 """Closed loop through the SITL and mavlink_bridge: the planner + geometric controller fly a 20 m S-curve at
-3 m/s with attitude output and with position output, and the hover PID holds a climb step (issue 7 item 4).
+3 m/s with attitude output and with position output, and the hover PID holds a climb step.
 
 One SITL (``python -m sitl run --no-camera``, PX4 personality, real time) on a free UDP port for the module;
 the vehicle takes off to 5 m, then each test flies from where the last left it. The controller steps on every new

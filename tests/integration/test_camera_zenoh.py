@@ -1,4 +1,4 @@
-"""Camera frames and truth over Zenoh on 127.0.0.1 (issue 3, items 4 and 8).
+"""Camera frames and truth over Zenoh on 127.0.0.1.
 
 Sessions use explicit tcp/127.0.0.1 endpoints with multicast scouting off, so nothing leaves the machine.
 """

@@ -1,4 +1,4 @@
-"""The SITL's ArduPilot Copter personality (issue 4, item 8): GUIDED decoding rules, GUIDED stream semantics
+"""The SITL's ArduPilot Copter personality: GUIDED decoding rules, GUIDED stream semantics
 (one-shot positions, GUID_TIMEOUT expiry, climb-rate thrust), modes, takeoff, parameters."""
 
 from __future__ import annotations

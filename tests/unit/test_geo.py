@@ -59,5 +59,5 @@ def test_ned_round_trip_and_axes() -> None:
 def test_normal_gravity_known_values() -> None:
     assert abs(normal_gravity_mps2(0.0, 0.0) - 9.7803253359) < 1e-9
     assert abs(normal_gravity_mps2(90.0, 0.0) - 9.8321849378) < 1e-6
-    # JSBSim's rotating WGS84 Earth at Zurich, 488 m (notes/jsbsim.md section 6): 9.8069
+    # JSBSim's rotating WGS84 Earth at Zurich, 488 m (measured): 9.8069
     assert abs(normal_gravity_mps2(47.397742, 488.0) - 9.8069) < 2e-4

@@ -1,4 +1,4 @@
-"""Offboard decoding per type mask and frame (notes/mavlink.md B1/B2), bounds, and the proof-of-life monitor."""
+"""Offboard decoding per type mask and frame (PX4 rules), bounds, and the proof-of-life monitor."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The SITL camera against geometry (issue 3, item 8): eq. (4) projection, metric depth, boxes, rotor phase,
+"""The SITL camera against geometry: eq. (4) projection, metric depth, boxes, rotor phase,
 golden image, missing EGL. Renders with Mesa's llvmpipe on EGL (deterministic)."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""World files (issue 3, item 1) and their geometry (item 2): truth from geometry, errors that name the key."""
+"""World files and their geometry: truth from geometry, errors that name the key."""
 
 from __future__ import annotations
 
