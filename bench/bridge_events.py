@@ -20,7 +20,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from companion.demo import connect_to_sitl, free_udp_port, start_sitl, stop_sitl  # noqa: E402
+from harness.ports import free_udp_port  # noqa: E402
+from harness.sitl_process import connect_to_sitl, start_sitl, stop_sitl  # noqa: E402
 from mavlink_bridge import PositionTarget  # noqa: E402
 from mavlink_bridge.connection import mavutil  # noqa: E402
 from mavlink_bridge.fake_autopilot import wait_until  # noqa: E402

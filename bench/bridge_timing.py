@@ -28,6 +28,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from harness.ports import free_udp_port  # noqa: E402
+from harness.sitl_process import start_sitl, stop_sitl  # noqa: E402
 from mavlink_bridge import LinkError, PositionTarget, Vehicle  # noqa: E402
 
 PEER = """
@@ -42,15 +44,6 @@ except KeyboardInterrupt:
 finally:
     fa.close()
 """
-
-
-def free_port() -> int:
-    import socket
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    p = s.getsockname()[1]
-    s.close()
-    return p
 
 
 class Load:
@@ -110,15 +103,13 @@ def main() -> int:
     ap.add_argument("--switch-ms", type=float, default=None,
                     help="override setpoint.gil_switch_interval_ms of the bridge config")
     args = ap.parse_args()
-    port = free_port()
-    env = {**os.environ, "JSBSIM_DEBUG": "0"}
-    repo = Path(__file__).resolve().parents[1]
+    port = free_udp_port()
     if args.sitl:
-        peer = subprocess.Popen([sys.executable, "-m", "sitl", "run", "--world", "empty", "--no-camera",
-                                 "--mavlink-out", f"udp:127.0.0.1:{port}"], cwd=repo, env=env,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        peer = start_sitl(port, "empty")
     else:
-        peer = subprocess.Popen([sys.executable, "-c", PEER, f"udpout:127.0.0.1:{port}"], cwd=repo, env=env)
+        env = {**os.environ, "JSBSIM_DEBUG": "0"}
+        peer = subprocess.Popen([sys.executable, "-c", PEER, f"udpout:127.0.0.1:{port}"],
+                                cwd=Path(__file__).resolve().parents[1], env=env)
     v = None
     try:
         deadline = time.monotonic() + 60
@@ -151,11 +142,7 @@ def main() -> int:
     finally:
         if v is not None:
             v.close()
-        peer.terminate()
-        try:
-            peer.wait(timeout=6)
-        except subprocess.TimeoutExpired:
-            peer.kill()
+        stop_sitl(peer)  # SIGTERM, then SIGKILL after 6 s: the scripted peer stops the same way
     who = "PX4 SITL" if args.sitl else "scripted peer"
     print(f"\nsetpoint stream at {args.rate:g} Hz (period {1e3 / args.rate:.1f} ms), {args.seconds:g} s per load, "
           f"peer: {who}, switch interval {sys.getswitchinterval() * 1e3:.1f} ms")

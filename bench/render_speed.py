@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import socket
 import sys
 import time
 from pathlib import Path
@@ -27,6 +26,7 @@ import numpy as np  # noqa: E402
 
 from configs.camera import load_camera  # noqa: E402
 from configs.world import load_world  # noqa: E402
+from harness.ports import free_tcp_port  # noqa: E402
 from sitl.camera.renderer import Renderer  # noqa: E402
 from sitl.dynamics.rotation import quat_from_euler  # noqa: E402
 
@@ -44,7 +44,7 @@ def time_renders(world_name: str, frames: int, labels: bool, threads: int | None
     with Renderer(world, cam, threads=threads) as r:
         for k in range(5):
             r.render(*path_pose(k), with_labels=labels)
-        wall, cpu = [], []
+        wall: list[float] = []
         c0 = time.process_time()
         for k in range(frames):
             t0 = time.perf_counter()
@@ -57,23 +57,17 @@ def time_renders(world_name: str, frames: int, labels: bool, threads: int | None
             "p90": float(np.percentile(w, 90)), "cpu": cpu_ms}
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def realtime_factor(world_name: str, sim_s: float, camera: bool) -> dict:
     from configs.sensors import load_sensors
+    from configs.wire.zenoh_session import open_session
     from sitl.camera.publisher import CameraPublisher
     from sitl.sim import Simulation
-    from sitl.zenoh_link import open_session
 
     world = load_world(world_name)
     sim = Simulation(world, sensors=load_sensors("default"), seed=0)
     pub = session = None
     if camera:
-        session = open_session(listen=[f"tcp/127.0.0.1:{free_port()}"], multicast_scouting=False)
+        session = open_session(listen=[f"tcp/127.0.0.1:{free_tcp_port()}"], multicast_scouting=False)
         pub = CameraPublisher(world, load_camera("default"), "bench", 12.5, session=session, blocking=True)
         sim.add_step_hook(pub.on_step)
     sim.run_for(1.0)  # warm-up

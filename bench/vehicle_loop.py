@@ -2,7 +2,7 @@
 
     JSBSIM_DEBUG=0 .venv/bin/python bench/vehicle_loop.py [--steps 8000] [--repeats 3] [--no-response]
 
-Speed: the stack of tests/unit/test_control_loops.py (QuadDynamics + SensorSuite + Estimator +
+Speed: the stack of :class:`harness.vehicle_loop.Loop` (QuadDynamics + SensorSuite + Estimator +
 MulticopterController, zero-noise sensors, hovering), timed per stage with CPU time (the shared 2-core machine
 makes wall time swing) and wall time, best of ``--repeats``. Response: takeoff to 3 m, then each step from hover,
 measured on the simulator's truth.
@@ -18,12 +18,11 @@ import time
 from pathlib import Path
 
 os.environ.setdefault("JSBSIM_DEBUG", "0")
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "unit"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from test_control_loops import DT, EATT, EPOS, HOVER_Z, PITCH, ROLL, T, TILT, X, YAW, Z, Loop, hold  # noqa: E402
-
+from harness.vehicle_loop import DT, EATT, EPOS, HOVER_Z, PITCH, ROLL, TILT, YAW, T, X, Z, Loop, hold  # noqa: E402
 from sitl.autopilot.types import AttitudeSetpoint  # noqa: E402
 from sitl.dynamics.rotation import quat_from_euler  # noqa: E402
 

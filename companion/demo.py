@@ -2,7 +2,8 @@
 offboard with position setpoints, (optionally hold an attitude), land, disarm, print one JSON summary.
 
 ``fly_square`` is the flight itself (any connected :class:`~mavlink_bridge.Vehicle`, real or simulated);
-``run_demo`` wraps it with the SITL subprocess, which it always terminates.
+``run_demo`` wraps it with the SITL subprocess (launcher: :mod:`harness.sitl_process`), which it always
+terminates.
 
 Errors in the summary are measured from telemetry only (never simulator truth): for each corner, the
 distance between the commanded corner and the reported position during a hold window after arrival
@@ -12,10 +13,6 @@ distance between the commanded corner and the reported position during a hold wi
 from __future__ import annotations
 
 import math
-import os
-import signal
-import socket
-import subprocess
 import sys
 import tempfile
 import time
@@ -26,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
+from harness.ports import free_udp_port
+from harness.sitl_process import connect_to_sitl, start_sitl, stop_sitl
 from mavlink_bridge import (AttitudeTarget, BridgeError, PositionTarget, SetpointError, Vehicle)
 from mavlink_bridge.state import LandedState, quat_from_euler
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 @dataclass
@@ -232,57 +229,6 @@ def _abort(v: Vehicle, log: Callable[[str], None]) -> None:
 
 
 # ---------------------------------------------------------------------------------------------------------
-def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = int(s.getsockname()[1])
-    s.close()
-    return port
-
-
-def start_sitl(port: int, world: str, autopilot: str = "px4", speedup: float = 1.0,
-               extra: list[str] | None = None, log_path: str | Path | None = None) -> subprocess.Popen:
-    """``python -m sitl run`` sending MAVLink to ``udp:127.0.0.1:PORT``, in its own process group."""
-    cmd = [sys.executable, "-m", "sitl", "run", "--world", str(world), "--no-camera",
-           "--mavlink-out", f"udp:127.0.0.1:{port}", "--speedup", str(speedup), "--autopilot", autopilot]
-    cmd += extra or []
-    out = open(log_path, "wb") if log_path else subprocess.DEVNULL
-    env = {**os.environ, "JSBSIM_DEBUG": "0"}
-    return subprocess.Popen(cmd, cwd=REPO, stdout=out, stderr=subprocess.STDOUT, env=env, start_new_session=True)
-
-
-def stop_sitl(proc: subprocess.Popen) -> int:
-    """SIGTERM (the SITL exits within 2 s), then SIGKILL; returns the exit code."""
-    if proc.poll() is None:
-        try:
-            os.killpg(proc.pid, signal.SIGCONT)  # in case a test stopped it
-            proc.terminate()
-            proc.wait(timeout=6.0)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=5.0)
-        except ProcessLookupError:
-            pass
-    return int(proc.returncode if proc.returncode is not None else -1)
-
-
-def connect_to_sitl(proc: subprocess.Popen, overrides: dict[str, Any], timeout_s: float) -> Vehicle:
-    """Connect a Vehicle to a starting SITL; fails at once (LinkError) if the SITL process exits."""
-    from mavlink_bridge import LinkError
-
-    deadline = time.monotonic() + timeout_s
-    while True:
-        v = Vehicle(**overrides)
-        try:
-            return v.connect(timeout_s=2.0)
-        except LinkError:
-            v.close()
-            if proc.poll() is not None:
-                raise LinkError(f"the SITL exited with {proc.returncode} before its first heartbeat") from None
-            if time.monotonic() > deadline:
-                raise
-
-
 def run_demo(world: str = "configs/worlds/empty.yaml", autopilot: str = "px4", plan: FlightPlan | None = None,
              tlog: str | None = None, sitl_log: str | None = None, signing_key_hex: str | None = None,
              log: Callable[[str], None] = lambda s: print(s, file=sys.stderr)) -> dict[str, Any]:

@@ -73,8 +73,8 @@ def _parse_params(items: list[str]) -> dict[str, float]:
 def _start_camera(args: argparse.Namespace, world):
     """The Zenoh session (from the --zenoh-* options) and the camera publisher on it; raises if either fails."""
     from configs.camera import load_camera
+    from configs.wire.zenoh_session import open_session
     from sitl.camera.publisher import CameraPublisher
-    from sitl.zenoh_link import open_session
 
     cam_cfg = load_camera(args.camera)
     session = open_session(connect=args.zenoh_connect, listen=args.zenoh_listen,

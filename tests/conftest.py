@@ -1,21 +1,17 @@
 """Shared fixtures: torch on one thread for the whole session; start the SITL as a subprocess on free loopback
-ports, and always stop it."""
+ports (launcher: :mod:`harness.sitl_process`), and always stop it."""
 
 from __future__ import annotations
 
 import os
 import signal
-import socket
-import subprocess
-import sys
-import time
 from collections.abc import Iterator
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+from harness.ports import free_udp_port
+from harness.sitl_process import REPO, SitlProcess, start_sitl
 
 # One OpenMP / BLAS thread in this process and in every process a test starts (they inherit the environment;
 # torch and OpenBLAS read these at import). On a shared two-core machine two OpenMP threads per process thrash:
@@ -41,60 +37,16 @@ def torch_one_thread() -> Iterator[None]:
     yield
 
 
-def free_udp_port() -> int:
-    """A UDP port on 127.0.0.1 nobody holds right now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@dataclass
-class SitlProcess:
-    """A running ``python -m sitl run``; ``port`` is where it sends MAVLink (listen there with udpin)."""
-
-    proc: subprocess.Popen
-    port: int
-    log_path: Path
-    args: list[str] = field(default_factory=list)
-
-    def log(self) -> str:
-        try:
-            return self.log_path.read_text(errors="replace")
-        except OSError:
-            return ""
-
-    def stop(self, timeout_s: float = 5.0) -> float:
-        """SIGTERM, wait; SIGKILL if it does not exit. Returns the seconds it took to exit."""
-        t0 = time.monotonic()
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
-        return time.monotonic() - t0
-
-
-def start_sitl(tmp_path: Path, *extra: str, speedup: float = 1.0, port: int | None = None,
-               name: str = "sitl") -> SitlProcess:
-    port = port or free_udp_port()
-    args = [sys.executable, "-m", "sitl", "run", "--world", "empty", "--no-camera", "--speedup", str(speedup),
-            "--mavlink-out", f"udp:127.0.0.1:{port}", *extra]
-    env = dict(os.environ, JSBSIM_DEBUG="0", PYTHONUNBUFFERED="1")
-    log_path = tmp_path / f"{name}.log"
-    fh = open(log_path, "w")
-    proc = subprocess.Popen(args, cwd=REPO, env=env, stdout=fh, stderr=subprocess.STDOUT)
-    fh.close()
-    return SitlProcess(proc, port, log_path, args)
-
-
 def _sitl_factory(tmp: Path) -> Iterator:
-    """Yield ``make(*args, speedup=X)`` that starts SITLs logging under ``tmp``; stop them all afterwards."""
+    """Yield ``make(*args, speedup=X)`` that starts SITLs (world ``empty``, no camera, MAVLink to a free UDP port,
+    ``args`` appended) logging under ``tmp``; stop them all afterwards."""
     started: list[SitlProcess] = []
 
     def make(*extra: str, speedup: float = 1.0, name: str = "sitl") -> SitlProcess:
-        s = start_sitl(tmp, *extra, speedup=speedup, name=f"{name}{len(started)}")
+        port = free_udp_port()
+        log_path = tmp / f"{name}{len(started)}.log"
+        proc = start_sitl(port, "empty", speedup=speedup, extra=list(extra), log_path=log_path)
+        s = SitlProcess(proc, port, log_path, list(proc.args))
         started.append(s)
         return s
 

@@ -6,7 +6,7 @@ stamp is that step's time, so the image shows exactly the pose MAVLink reports f
 Rendering, encoding and publishing run in a worker thread that owns the GL context; if the worker is still
 busy with the previous frame the new one is dropped (``frames_dropped``), as a real camera pipeline that falls
 behind does, unless ``blocking=True`` (then ``on_step`` waits: deterministic runs faster than real time).
-Messages: :mod:`sitl.camera.truth`.
+Messages: the image wire format is :mod:`configs.wire.camera`, the truth :mod:`sitl.camera.truth`.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from collections import deque
 import numpy as np
 
 from configs.camera import CameraConfig
+from configs.wire import camera as wire
 from configs.world import World
 from sitl.camera import truth as TR
 from sitl.camera.renderer import Renderer, RendererUnavailable
@@ -31,13 +32,13 @@ log = logging.getLogger(__name__)
 class CameraPublisher:
     """Frames on ``uav/{id}/camera/image`` (payload = image bytes, attachment = JSON header) and truth on
     ``uav/{id}/sim/truth``. ``session``: an open ``zenoh.Session`` (kept open on close) or None to open one
-    with :func:`sitl.zenoh_link.open_session` defaults (closed on close)."""
+    with :func:`configs.wire.zenoh_session.open_session` defaults (closed on close)."""
 
     def __init__(self, world: World, camera_cfg: CameraConfig, vehicle_id: str = "uav1", rate_hz: float | None = None,
                  session=None, encoding: str = "bgr8", jpeg_quality: int = 90, publish_truth: bool = True,
                  blocking: bool = False, renderer_threads: int | None = None, start_timeout_s: float = 20.0) -> None:
-        if encoding not in TR.ENCODINGS:
-            raise ValueError(f"encoding must be one of {TR.ENCODINGS}, got {encoding!r}")
+        if encoding not in wire.ENCODINGS:
+            raise ValueError(f"encoding must be one of {wire.ENCODINGS}, got {encoding!r}")
         rate = camera_cfg.rate_hz if rate_hz is None else float(rate_hz)
         if not (0.0 < rate <= 60.0):
             raise ValueError(f"camera rate_hz must lie in (0, 60], got {rate}")
@@ -60,11 +61,11 @@ class CameraPublisher:
         self._closed = False
         self._own_session = session is None
         if session is None:
-            from sitl.zenoh_link import open_session
+            from configs.wire.zenoh_session import open_session
 
             session = open_session()
         self.session = session
-        self._pub_img = session.declare_publisher(TR.image_key(vehicle_id))
+        self._pub_img = session.declare_publisher(wire.image_key(vehicle_id))
         self._pub_truth = session.declare_publisher(TR.truth_key(vehicle_id)) if publish_truth else None
         self._ready = threading.Event()
         self._start_error: BaseException | None = None
@@ -137,8 +138,8 @@ class CameraPublisher:
         t0 = time.perf_counter()
         frame = renderer.render(pos, q, stamp, with_labels=self.publish_truth, with_depth=False)
         self.render_ms.append((time.perf_counter() - t0) * 1e3)
-        payload = TR.encode_image(frame.rgb, self.encoding, self.jpeg_quality)
-        header = TR.dumps(TR.image_header(stamp, seq, self.camera, self.encoding))
+        payload = wire.encode_image(frame.rgb, self.encoding, self.jpeg_quality)
+        header = TR.dumps(wire.image_header(stamp, seq, self.camera, self.encoding))
         self._pub_img.put(payload, attachment=header)
         if self._pub_truth is not None:
             msg = TR.truth_message(self.world, self.camera, self.vehicle_id, stamp, seq, pos, q, frame.labels)

@@ -1,13 +1,10 @@
-"""Messages of the SITL camera (pure: dicts and bytes in and out, no I/O).
+"""Simulator truth of the SITL camera (pure: dicts and bytes in and out, no I/O); simulation-only.
 
-- Image (key ``uav/{id}/camera/image``): payload = the image bytes, ``bgr8`` (raw, row-major H x W x 3, BGR
-  order, no padding) or ``jpeg``; the Zenoh attachment is the JSON header :func:`image_header`:
-  ``{"schema": "uav.camera_image/1", "stamp", "seq", "width", "height", "encoding", "fx", "fy", "cx", "cy"}``,
-  ``stamp`` in seconds since boot (the clock of MAVLink ``time_boot_ms``) of the pose the frame was rendered
-  from, ``seq`` counting from 0.
-- Truth (key ``uav/{id}/sim/truth``, evaluation only, never for the companion): JSON :func:`truth_message`
-  with ``"schema": "uav.sim_truth/1"``: the vehicle pose at the stamp, every target's geometry and truth
-  height, the frame's labels (boxes, flags, top points, blade phase). Schemas: ``configs/schemas/``.
+Truth (key ``uav/{id}/sim/truth``, evaluation only, never for the companion): JSON :func:`truth_message` with
+``"schema": "uav.sim_truth/1"``: the vehicle pose at the stamp, every target's geometry and truth height, the
+frame's labels (boxes, flags, top points, blade phase); ``stamp`` and ``seq`` are those of the image it belongs
+to. Schemas: ``configs/schemas/``. The image itself (key, header, encodings) is a wire format shared with the
+companion and lives in :mod:`configs.wire.camera`.
 """
 
 from __future__ import annotations
@@ -15,7 +12,6 @@ from __future__ import annotations
 import json
 import math
 
-import cv2
 import numpy as np
 
 from configs.camera import CameraConfig
@@ -23,51 +19,11 @@ from configs.world import ElectricTower, Turbine, World
 from sitl.camera.labels import Label, turbine_state
 from sitl.dynamics.rotation import euler_from_quat
 
-IMAGE_SCHEMA = "uav.camera_image/1"
 TRUTH_SCHEMA = "uav.sim_truth/1"
-ENCODINGS = ("bgr8", "jpeg")
-
-
-def image_key(vehicle_id: str) -> str:
-    return f"uav/{vehicle_id}/camera/image"
 
 
 def truth_key(vehicle_id: str) -> str:
     return f"uav/{vehicle_id}/sim/truth"
-
-
-def image_header(stamp: float, seq: int, cam: CameraConfig, encoding: str) -> dict:
-    """The attachment of an image sample."""
-    return {"schema": IMAGE_SCHEMA, "stamp": float(stamp), "seq": int(seq), "width": cam.width,
-            "height": cam.height, "encoding": encoding, "fx": cam.fx, "fy": cam.fy, "cx": cam.cx, "cy": cam.cy}
-
-
-def encode_image(rgb: np.ndarray, encoding: str, jpeg_quality: int = 90) -> bytes:
-    """RGB (H,W,3) uint8 -> payload bytes (``bgr8`` raw or ``jpeg``)."""
-    bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
-    if encoding == "bgr8":
-        return bgr.tobytes()
-    if encoding == "jpeg":
-        ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
-        if not ok:
-            raise ValueError("JPEG encoding failed")
-        return buf.tobytes()
-    raise ValueError(f"encoding must be one of {ENCODINGS}, got {encoding!r}")
-
-
-def decode_image(payload: bytes, header: dict) -> np.ndarray:
-    """Payload + header -> BGR (H,W,3) uint8; ValueError on a corrupted or inconsistent frame."""
-    w, h, enc = int(header["width"]), int(header["height"]), header["encoding"]
-    if enc == "bgr8":
-        if len(payload) != w * h * 3:
-            raise ValueError(f"bgr8 frame of {len(payload)} bytes, expected {w}x{h}x3 = {w * h * 3}")
-        return np.frombuffer(payload, np.uint8).reshape(h, w, 3)
-    if enc == "jpeg":
-        img = cv2.imdecode(np.frombuffer(payload, np.uint8), cv2.IMREAD_COLOR)
-        if img is None or img.shape[:2] != (h, w):
-            raise ValueError(f"cannot decode a {w}x{h} JPEG frame ({len(payload)} bytes)")
-        return img
-    raise ValueError(f"unknown encoding {enc!r}")
 
 
 def _clean(x):

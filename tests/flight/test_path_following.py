@@ -23,9 +23,10 @@ from companion.control.geometric import GeometricController
 from companion.control.hover_thrust import make_hover_thrust_estimator
 from companion.control.pid import HoverPid
 from companion.io.setpoints import bridge_target
-from companion.demo import free_udp_port, start_sitl, stop_sitl
 from companion.planning.planner import plan_trajectory
 from companion.planning.reference import sample
+from harness.ports import free_udp_port
+from harness.sitl_process import start_sitl, stop_sitl
 from mavlink_bridge import PositionTarget, Vehicle
 
 pytestmark = pytest.mark.flight

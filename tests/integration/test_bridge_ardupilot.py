@@ -10,11 +10,12 @@ import time
 import numpy as np
 import pytest
 
-from companion.demo import FlightPlan, connect_to_sitl, fly_square
+from companion.demo import FlightPlan, fly_square
+from harness.ports import free_udp_port
+from harness.sitl_process import connect_to_sitl
 from mavlink_bridge import AttitudeTarget, CommandRefused, NotReady, PositionTarget, SetpointError, VelocityTarget
 from mavlink_bridge.connection import mavutil
 from mavlink_bridge.state import LandedState, quat_from_euler
-from tests.conftest import free_udp_port
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(240)]
 

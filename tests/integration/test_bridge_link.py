@@ -19,11 +19,11 @@ import time
 import numpy as np
 import pytest
 
+from harness.ports import free_udp_port
 from mavlink_bridge import (AttitudeTarget, CommandRefused, CommandTimeout, LinkError, NotReady, ParamFailure,
                             PositionTarget, SetpointError, UnsupportedAutopilot, Vehicle, VelocityTarget)
 from mavlink_bridge.commands import CommandSender
 from mavlink_bridge.fake_autopilot import FakeAutopilot, wait_until
-from tests.conftest import free_udp_port
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(60)]
 

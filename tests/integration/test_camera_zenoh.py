@@ -1,4 +1,4 @@
-"""Camera frames and truth over Zenoh on 127.0.0.1.
+"""Camera frames (wire format: :mod:`configs.wire.camera`) and truth over Zenoh on 127.0.0.1.
 
 Sessions use explicit tcp/127.0.0.1 endpoints with multicast scouting off, so nothing leaves the machine.
 """
@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import math
-import socket
 import threading
 import time
 from dataclasses import dataclass
@@ -17,20 +16,16 @@ import pytest
 
 from configs.camera import load_camera
 from configs.schemas import validate_message
+from configs.wire import camera as wire
+from configs.wire.zenoh_session import loopback_pair
 from configs.world import load_world
+from harness.ports import free_tcp_port, free_udp_port
 from sitl.camera import truth as TR
 from sitl.camera.publisher import CameraPublisher
 from sitl.camera.renderer import Renderer
 from sitl.dynamics.rotation import quat_from_euler
-from sitl.zenoh_link import loopback_pair
 
 pytestmark = pytest.mark.integration
-
-
-def free_port(kind: int = socket.SOCK_STREAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @dataclass
@@ -46,7 +41,7 @@ class Collector:
         self.images: list[tuple[dict, bytes]] = []
         self.truth: list[dict] = []
         self.lock = threading.Lock()
-        self.subs = [session.declare_subscriber(TR.image_key(vid), self._img),
+        self.subs = [session.declare_subscriber(wire.image_key(vid), self._img),
                      session.declare_subscriber(TR.truth_key(vid), self._truth)]
 
     def _img(self, s) -> None:
@@ -73,7 +68,7 @@ class Collector:
 
 @pytest.fixture
 def sessions():
-    a, b = loopback_pair(free_port())
+    a, b = loopback_pair(free_tcp_port())
     time.sleep(0.3)  # let the two peers connect
     yield a, b
     a.close()
@@ -111,8 +106,8 @@ def test_frames_at_rate_with_header_and_truth(sessions, encoding):
         assert hdr["seq"] == i and hdr["encoding"] == encoding
         assert (hdr["width"], hdr["height"]) == (640, 480)
         assert (hdr["fx"], hdr["fy"], hdr["cx"], hdr["cy"]) == pytest.approx((320.0, 320.0, 320.0, 240.0))
-        img = TR.decode_image(payload, hdr)
-        assert img.shape == (480, 640, 3)
+        img, parsed = wire.decode_frame(payload, hdr)
+        assert img.shape == (480, 640, 3) and img.flags.c_contiguous and parsed["seq"] == i
         stamps.append(hdr["stamp"])
     stamps = np.array(stamps)
     assert np.allclose(stamps, 0.08 * np.arange(1, 13), atol=1e-9)  # on the physics grid, 80 ms apart
@@ -127,11 +122,11 @@ def test_frames_at_rate_with_header_and_truth(sessions, encoding):
         assert tgt["wt1"]["height_m"] == pytest.approx(77.48) and tgt["et1"]["height_m"] == pytest.approx(31.88)
         rotor = tgt["wt1"]["rotor"]
         assert rotor["rotor_angle_rad"] == pytest.approx(world.turbines[0].rotor_angle_rad(s))
-    # the image is the render of the pose at the stamp: bit-exact for bgr8, close for JPEG
+    # the image is the render (RGB) of the pose at the stamp: bit-exact for bgr8, close for JPEG
     hdr, payload = sorted(col.images, key=lambda x: x[0]["seq"])[5]
     with Renderer(world, cam) as r:
-        ref = r.render(_pose(hdr["stamp"]).pos_ned_m, _pose(hdr["stamp"]).q_wxyz, hdr["stamp"]).rgb[..., ::-1]
-    got = TR.decode_image(payload, hdr).astype(int)
+        ref = r.render(_pose(hdr["stamp"]).pos_ned_m, _pose(hdr["stamp"]).q_wxyz, hdr["stamp"]).rgb
+    got = wire.decode_frame(payload, hdr)[0].astype(int)
     if encoding == "bgr8":
         assert np.array_equal(got, ref)
     else:
@@ -168,14 +163,6 @@ def test_bad_publisher_settings_are_refused(sessions):
         CameraPublisher(world, cam, "uavx", 0.0, session=a)
 
 
-def test_corrupted_frames_are_rejected_by_the_decoder():
-    hdr = {"width": 640, "height": 480, "encoding": "bgr8"}
-    with pytest.raises(ValueError, match="bytes"):
-        TR.decode_image(b"\x00" * 1000, hdr)
-    with pytest.raises(ValueError, match="JPEG"):
-        TR.decode_image(b"\xff\xd8garbage", dict(hdr, encoding="jpeg"))
-
-
 def test_frame_stamp_matches_mavlink_time_of_the_same_pose():
     """The SITL with its camera: a frame's stamp and the MAVLink ``time_boot_ms`` at which LOCAL_POSITION_NED
     reports the same pose agree to within half the 1 ms resolution of ``time_boot_ms`` (telemetry carries the
@@ -187,12 +174,12 @@ def test_frame_stamp_matches_mavlink_time_of_the_same_pose():
     from sitl.mavlink.link import LinkSpec
     from sitl.sim import Simulation
 
-    mport = free_port(socket.SOCK_DGRAM)
+    mport = free_udp_port()
     mav = mavutil.mavlink_connection(f"udpin:127.0.0.1:{mport}", source_system=255, source_component=190)
     world = load_world("paper")
     sim = Simulation(world, sensors=load_sensors("zero_noise"), outs=[LinkSpec("127.0.0.1", mport)], seed=0,
                      mavlink_hz=400.0)
-    a, b = loopback_pair(free_port())
+    a, b = loopback_pair(free_tcp_port())
     col = Collector(b, "uavs")
     pub = CameraPublisher(world, load_camera("default"), "uavs", None, session=a, blocking=True)
     sim.add_step_hook(pub.on_step)

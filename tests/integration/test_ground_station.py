@@ -16,7 +16,7 @@ import pytest  # noqa: E402
 import yaml  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
-from tests.conftest import REPO  # noqa: E402
+from harness.sitl_process import REPO  # noqa: E402
 
 pytestmark = pytest.mark.integration
 GCS_SYS, GCS_COMP = 255, 190

@@ -6,39 +6,28 @@ Every session uses explicit tcp/127.0.0.1 endpoints with multicast scouting off,
 
 from __future__ import annotations
 
-import json
-import os
 import signal
-import socket
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
 
 import pytest
 
-from sitl.camera import truth as TR
-from sitl.zenoh_link import open_session
+from configs.wire import camera as wire
+from configs.wire.zenoh_session import open_session
+from harness.ports import free_tcp_port, free_udp_port
+from harness.sitl_process import start_sitl
 
 pytestmark = pytest.mark.integration
 
-REPO = Path(__file__).resolve().parents[2]
 
-
-def free_port(kind: int = socket.SOCK_STREAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def sitl_run(tmp_path: Path, *extra: str, env: dict[str, str] | None = None) -> tuple[subprocess.Popen, Path]:
+def sitl_run(tmp_path: Path, *extra: str, listen: str | None = None, vehicle_id: str = "uav1",
+             env: dict[str, str] | None = None) -> tuple[subprocess.Popen, Path]:
+    """The SITL with its camera (world ``empty``, real time, no Zenoh scouting), output in ``tmp_path/sitl.log``."""
     log = tmp_path / "sitl.log"
-    args = [sys.executable, "-m", "sitl", "run", "--world", "empty", "--speedup", "1",
-            "--mavlink-out", f"udp:127.0.0.1:{free_port(socket.SOCK_DGRAM)}", "--no-zenoh-scouting", *extra]
-    with open(log, "w") as fh:
-        proc = subprocess.Popen(args, cwd=REPO, env=dict(os.environ, JSBSIM_DEBUG="0", **(env or {})),
-                                stdout=fh, stderr=subprocess.STDOUT)
+    proc = start_sitl(free_udp_port(), "empty", extra=list(extra), log_path=log, camera=True, vehicle_id=vehicle_id,
+                      zenoh_listen=listen, env=env)
     return proc, log
 
 
@@ -53,7 +42,7 @@ def finish(proc: subprocess.Popen, timeout_s: float) -> int | None:
 
 
 def test_no_egl_exits_2_before_flight(tmp_path):
-    proc, log = sitl_run(tmp_path, "--zenoh-listen", f"tcp/127.0.0.1:{free_port()}",
+    proc, log = sitl_run(tmp_path, listen=f"tcp/127.0.0.1:{free_tcp_port()}",
                          env={"GLCONTEXT_LINUX_LIBEGL": "/nonexistent/libEGL.so.1"})
     rc = finish(proc, 60.0)
     text = log.read_text(errors="replace")
@@ -73,7 +62,7 @@ def test_bad_camera_config_exits_2_naming_the_key(tmp_path):
 
 
 def test_bad_zenoh_endpoint_exits_2(tmp_path):
-    proc, log = sitl_run(tmp_path, "--zenoh-listen", "nonsense/127.0.0.1:1")
+    proc, log = sitl_run(tmp_path, listen="nonsense/127.0.0.1:1")
     rc = finish(proc, 60.0)
     text = log.read_text(errors="replace")
     assert rc == 2, f"exit code {rc}\n{text}"
@@ -81,14 +70,21 @@ def test_bad_zenoh_endpoint_exits_2(tmp_path):
 
 
 def test_frames_reach_a_subscriber_through_zenoh_listen(tmp_path):
-    port = free_port()
-    proc, log = sitl_run(tmp_path, "--zenoh-listen", f"tcp/127.0.0.1:{port}", "--vehicle-id", "uavz")
+    port = free_tcp_port()
+    proc, log = sitl_run(tmp_path, listen=f"tcp/127.0.0.1:{port}", vehicle_id="uavz")
     headers: list[dict] = []
+    faults: list[str] = []
     lock = threading.Lock()
 
     def on_image(sample) -> None:
+        try:  # the companion's path: validate the header, decode the frame
+            _, header = wire.decode_frame(sample.payload, sample.attachment)
+        except ValueError as exc:  # raised in a Zenoh callback it would only be logged: report it to the test
+            with lock:
+                faults.append(str(exc))
+            return
         with lock:
-            headers.append(json.loads(sample.attachment.to_bytes()))
+            headers.append(header)
 
     session = sub = None
     try:
@@ -96,7 +92,7 @@ def test_frames_reach_a_subscriber_through_zenoh_listen(tmp_path):
         while time.monotonic() - t0 < 60.0 and proc.poll() is None:
             if session is None and "camera publishing" in log.read_text(errors="replace"):
                 session = open_session(connect=[f"tcp/127.0.0.1:{port}"], multicast_scouting=False)
-                sub = session.declare_subscriber(TR.image_key("uavz"), on_image)
+                sub = session.declare_subscriber(wire.image_key("uavz"), on_image)
             with lock:
                 if len(headers) >= 3:
                     break
@@ -113,6 +109,7 @@ def test_frames_reach_a_subscriber_through_zenoh_listen(tmp_path):
             proc.wait(5)
     text = log.read_text(errors="replace")
     assert rc == 0, f"exit code {rc}\n{text}"
+    assert not faults, faults
     assert len(headers) >= 3, text
     stamps = [h["stamp"] for h in headers[:3]]
     assert all(b - a == pytest.approx(0.08, abs=1e-6) for a, b in zip(stamps, stamps[1:]))  # 12.5 Hz, no gaps

@@ -17,7 +17,7 @@ import time
 
 import pytest
 
-from tests.conftest import start_sitl
+from harness.sitl_process import SitlProcess, start_sitl
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(600)]
 STOPS = 50
@@ -33,7 +33,8 @@ def test_fifty_stops_in_a_row_each_within_2_s(tmp_path):
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as rx:
             rx.bind(("127.0.0.1", 0))
             rx.settimeout(60.0)  # start-up on a loaded machine: imports, JSBSim model load
-            s = start_sitl(tmp_path, port=rx.getsockname()[1], name=f"stop{i}")
+            port, log_path = rx.getsockname()[1], tmp_path / f"stop{i}.log"
+            s = SitlProcess(start_sitl(port, "empty", log_path=log_path), port, log_path)
             try:
                 early = i % 5 == 4
                 if early:  # during start-up (imports, configs, model load), once the handler is in place

@@ -1,4 +1,4 @@
-"""Open a Zenoh session for the SITL (keys and payloads: README "Zenoh keys").
+"""Open a Zenoh session for the SITL and the companion (keys and payloads: README "Zenoh keys").
 
 Default: peer mode with multicast scouting, as Zenoh's own default, so a companion on the same network finds
 the simulator without configuration. ``connect`` / ``listen`` take endpoints such as ``tcp/127.0.0.1:7447``
