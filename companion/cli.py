@@ -1,6 +1,8 @@
 """Command line of the companion: ``python -m companion <command>``.
 
 - ``demo``: start the SITL, fly a square in offboard through the bridge, print a JSON summary (:mod:`companion.demo`).
+- ``listen``: print the companion's messages from Zenoh, one line each (:mod:`companion.io.listen`).
+- ``report``: PNG plots of a flight from its MCAP record (:mod:`companion.report`).
 """
 
 from __future__ import annotations
@@ -9,6 +11,7 @@ import argparse
 import json
 import math
 import sys
+from pathlib import Path
 
 
 def _add_demo(p: argparse.ArgumentParser) -> None:
@@ -49,7 +52,62 @@ def _finite(x: object) -> object:
     return x
 
 
-COMMANDS = {"demo": (_add_demo, _demo, "fly the demo square in the SITL and print a JSON summary")}
+def _add_listen(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--vehicle-id", default="uav1", help="Zenoh key prefix uav/<id>/companion/**")
+    p.add_argument("--json", action="store_true", help="print each payload's JSON instead of a readable line")
+    p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT",
+                   help="Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
+                   help="Zenoh endpoint to listen on (repeatable)")
+    p.add_argument("--no-zenoh-scouting", action="store_true",
+                   help="no Zenoh multicast scouting (peers only through --zenoh-connect / --zenoh-listen)")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
+
+
+def _listen(args: argparse.Namespace) -> int:
+    from companion.io.listen import listen
+    from configs.wire.zenoh_session import ZenohUnavailable, open_session
+
+    if args.duration is not None and args.duration <= 0:
+        print("listen: --duration must be > 0", file=sys.stderr)
+        return 2
+    try:
+        session = open_session(connect=args.zenoh_connect, listen=args.zenoh_listen,
+                               multicast_scouting=not args.no_zenoh_scouting)
+    except ZenohUnavailable as exc:
+        print(f"listen: {exc}", file=sys.stderr)
+        return 2
+    try:
+        listen(session, args.vehicle_id, args.json, duration_s=args.duration)
+    finally:
+        session.close()
+    return 0
+
+
+def _add_report(p: argparse.ArgumentParser) -> None:
+    p.add_argument("record", metavar="DIR", help="flight record: a .mcap file or a directory (its newest .mcap)")
+    p.add_argument("--out", default=None, metavar="DIR", help="where the PNGs go (default: the record's directory)")
+    p.add_argument("--truth", default=None, metavar="JSON",
+                   help="JSON file with target_base_ned_m, target_height_m and/or longitudinal_m to plot too")
+
+
+def _report(args: argparse.Namespace) -> int:
+    from companion.report import make_report
+
+    try:
+        truth = json.loads(Path(args.truth).read_text()) if args.truth else None
+        paths = make_report(args.record, args.out, truth)
+    except (OSError, ValueError) as exc:
+        print(f"report: {exc}", file=sys.stderr)
+        return 2
+    for p in paths:
+        print(p)
+    return 0
+
+
+COMMANDS = {"demo": (_add_demo, _demo, "fly the demo square in the SITL and print a JSON summary"),
+            "listen": (_add_listen, _listen, "print the companion's Zenoh messages, one line each"),
+            "report": (_add_report, _report, "PNG plots of a flight from its MCAP record")}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,416 @@
+"""The flight record: every companion message, the camera frames and the calibration in one MCAP file.
+
+Topics are the Zenoh keys (``uav/{id}/companion/<name>``, ``uav/{id}/camera/image``,
+``uav/{id}/camera/calibration``); messages are JSON. Companion channels carry a ``jsonschema`` schema named by
+the schema id (``uav.companion_status/1``); frames and the calibration are ``foxglove.CompressedImage`` and
+``foxglove.CameraCalibration``, so Foxglove (Open local file) shows the images and every field.
+
+Timestamps: ``log_time`` is the wall clock when the record wrote the message (ns since the Unix epoch);
+``publish_time`` is the message's ``stamp`` (autopilot clock, s since its boot) in ns.
+"""
+
+from __future__ import annotations
+
+import base64
+import copy
+import json
+import threading
+import time
+from collections.abc import Iterator
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import IO, Any
+
+import jsonschema
+
+from configs.schemas import load_schema
+from configs.wire.companion import encode, key, name_of
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+_TIME_SCHEMA: dict[str, Any] = {
+    "type": "object", "title": "time",
+    "properties": {"sec": {"type": "integer", "minimum": 0},
+                   "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}},
+}
+
+COMPRESSED_IMAGE_SCHEMA: dict[str, Any] = {
+    "title": "foxglove.CompressedImage",
+    "description": "A compressed image",
+    "type": "object",
+    "properties": {
+        "timestamp": {**_TIME_SCHEMA, "description": "Timestamp of image"},
+        "frame_id": {"type": "string", "description": "Frame of reference for the image (optical centre; +x right, "
+                                                      "+y down, +z into the image)"},
+        "data": {"type": "string", "contentEncoding": "base64", "description": "Compressed image data"},
+        "format": {"type": "string", "description": "Image format: jpeg, png, webp"},
+    },
+}
+
+CAMERA_CALIBRATION_SCHEMA: dict[str, Any] = {
+    "title": "foxglove.CameraCalibration",
+    "description": "Camera calibration parameters",
+    "type": "object",
+    "properties": {
+        "timestamp": {**_TIME_SCHEMA, "description": "Timestamp of calibration data"},
+        "frame_id": {"type": "string", "description": "Frame of reference for the camera"},
+        "width": {"type": "integer", "minimum": 0, "description": "Image width, px"},
+        "height": {"type": "integer", "minimum": 0, "description": "Image height, px"},
+        "distortion_model": {"type": "string", "description": "Name of distortion model (plumb_bob, rational_polynomial)"},
+        "D": {"type": "array", "items": {"type": "number"}, "description": "Distortion parameters"},
+        "K": {"type": "array", "items": {"type": "number"}, "minItems": 9, "maxItems": 9,
+              "description": "Intrinsic camera matrix (3x3 row-major)"},
+        "R": {"type": "array", "items": {"type": "number"}, "minItems": 9, "maxItems": 9,
+              "description": "Rectification matrix (3x3 row-major)"},
+        "P": {"type": "array", "items": {"type": "number"}, "minItems": 12, "maxItems": 12,
+              "description": "Projection matrix (3x4 row-major)"},
+    },
+}
+
+# What Foxglove's JSON Schema reader can turn into fields: one string "type" per property; array items of these.
+_FOXGLOVE_ITEM_TYPES = ("boolean", "string", "number", "integer", "object")
+
+
+def foxglove_view(schema: dict[str, Any]) -> dict[str, Any]:
+    """The JSON Schema a companion channel carries in the record: ``schema`` rewritten for Foxglove's reader.
+
+    Foxglove derives the message fields from a ``jsonschema`` channel schema, and rejects the whole channel
+    for a property without exactly one ``type`` string (a ``$ref``, ``["number", "null"]``, ``anyOf``) or an
+    array of arrays. So: local ``$ref`` are inlined, ``X | null`` becomes ``X`` (null is the value "not
+    known"; Foxglove shows it as is), a ``const`` / ``enum`` gets its type, and fields it cannot describe
+    (the 3x3 covariances) are left out of the view; they are still in every message and in Foxglove's raw view.
+    The full schema is the file ``configs/schemas/<name>.v<version>.json`` of the channel's schema name.
+    """
+    root = copy.deepcopy(schema)
+    defs = root.get("$defs", {})
+    view = _view_node(root, defs)
+    if view is None or view.get("type") != "object":
+        raise ValueError("a channel schema must be an object schema")
+    for k in ("$schema", "title", "description"):
+        if k in schema:
+            view[k] = schema[k]
+    return view
+
+
+def _view_node(node: dict[str, Any], defs: dict[str, Any]) -> dict[str, Any] | None:
+    node = _deref(node, defs)
+    for alt_key in ("anyOf", "oneOf"):
+        alts = node.get(alt_key)
+        if isinstance(alts, list):
+            if alt_key == "oneOf" and all(isinstance(_deref(a, defs).get("const"), (int, float)) for a in alts):
+                return node  # Foxglove's own enum form
+            rest = [a for a in (_deref(a, defs) for a in alts) if a.get("type") != "null"]
+            if len(rest) != 1:
+                return None
+            merged = {k: v for k, v in node.items() if k != alt_key}
+            return _view_node({**rest[0], **merged}, defs)
+    node = dict(node)
+    t = node.get("type")
+    if isinstance(t, list):
+        types = sorted({x for x in t if x != "null"})
+        if types == ["integer", "number"]:
+            types = ["number"]
+        if len(types) != 1:
+            return None
+        node["type"] = t = types[0]
+    if t is None:
+        values = [node["const"]] if "const" in node else list(node.get("enum", []))
+        kinds = {_json_type(v) for v in values}
+        if len(kinds) != 1 or None in kinds:
+            return None
+        node["type"] = t = kinds.pop()
+    if t == "object":
+        props = {}
+        for name, sub in (node.get("properties") or {}).items():
+            v = _view_node(sub, defs)
+            if v is not None:
+                props[name] = v
+        node["properties"] = props  # Foxglove needs the key even when empty
+        if isinstance(node.get("required"), list):
+            node["required"] = [r for r in node["required"] if r in props]
+        node.pop("$defs", None)
+    elif t == "array":
+        items = node.get("items")
+        if not isinstance(items, dict):
+            return None
+        iv = _view_node(items, defs)
+        if iv is None or iv.get("type") not in _FOXGLOVE_ITEM_TYPES:
+            return None
+        node["items"] = iv
+    elif t == "null":
+        return None
+    return node
+
+
+def _deref(node: dict[str, Any], defs: dict[str, Any]) -> dict[str, Any]:
+    ref = node.get("$ref")
+    if not isinstance(ref, str):
+        return node
+    prefix = "#/$defs/"
+    if not ref.startswith(prefix) or ref[len(prefix):] not in defs:
+        raise ValueError(f"only local '#/$defs/...' references are supported, got {ref!r}")
+    target = _deref(defs[ref[len(prefix):]], defs)
+    return {**target, **{k: v for k, v in node.items() if k != "$ref"}}
+
+
+def _json_type(v: Any) -> str | None:
+    if isinstance(v, bool):
+        return "boolean"
+    if isinstance(v, int):
+        return "integer"
+    if isinstance(v, float):
+        return "number"
+    if isinstance(v, str):
+        return "string"
+    return None
+
+
+def _stamp_ns(stamp: float) -> int:
+    ns = int(round(float(stamp) * 1e9))
+    if ns < 0:
+        raise ValueError(f"stamp must be >= 0 s, got {stamp!r}")
+    return ns
+
+
+def _foxglove_time(stamp: float) -> dict[str, int]:
+    sec, nsec = divmod(_stamp_ns(stamp), 1_000_000_000)
+    return {"sec": sec, "nsec": nsec}
+
+
+class FlightRecord:
+    """An MCAP file ``<directory>/flight-<UTC yyyymmddThhmmss>.mcap`` (attribute ``path``) being written.
+
+    Thread-safe: the runtime writes from several threads. Writing never raises into the caller: a message that
+    does not satisfy its schema, or any write failure, is counted in ``errors`` (first text in ``last_error``)
+    and left out of the record, so the record only holds messages that satisfy their channel's schema.
+    """
+
+    def __init__(self, directory: str | Path, vehicle_id: str = "uav1") -> None:
+        from mcap.writer import CompressionType, Writer
+
+        self.vehicle_id = vehicle_id
+        self.directory = Path(directory)
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self.errors = 0
+        self.last_error: str | None = None
+        self.messages = 0
+        self._lock = threading.Lock()
+        self._closed = False
+        self._file: IO[bytes]
+        self.path, self._file = self._create_file()
+        # 256 KiB chunks: a companion killed mid-flight loses at most the chunk being filled (a few seconds).
+        self._writer = Writer(self._file, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library="uav-active-perception companion")
+        self._schemas: dict[str, int] = {}     # schema name -> MCAP schema id
+        self._channels: dict[str, int] = {}    # topic -> MCAP channel id
+        self._sequence: dict[int, int] = {}    # channel id -> next sequence number
+        self._validators: dict[str, Any] = {}
+        self._calibration_written = False
+
+    def _create_file(self) -> tuple[Path, IO[bytes]]:
+        stem = "flight-" + datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%S")
+        for i in range(1, 1000):
+            p = self.directory / (f"{stem}.mcap" if i == 1 else f"{stem}-{i}.mcap")
+            try:
+                return p, open(p, "xb")  # "x": two records started in the same second never share a file
+            except FileExistsError:
+                continue
+        raise FileExistsError(f"no free record name {stem}*.mcap in {self.directory}")
+
+    # -- writing -------------------------------------------------------------------------------------------
+
+    def write(self, msg: dict[str, Any], topic: str | None = None) -> None:
+        """Record one companion message (a :func:`configs.wire.companion.message` dict) on ``topic``
+        (default ``uav/{vehicle_id}/companion/<name>`` from its schema id). Never raises."""
+        try:
+            sid = msg.get("schema") if isinstance(msg, dict) else None
+            if not isinstance(sid, str):
+                raise ValueError("message has no 'schema' string field")
+            self._validator(sid).validate(msg)
+            data = encode(msg)
+            publish_ns = _stamp_ns(msg["stamp"])
+            if topic is None:
+                topic = key(self.vehicle_id, name_of(sid))
+            self._add(topic, sid, lambda: json.dumps(foxglove_view(load_schema(sid))).encode(), data, publish_ns)
+        except Exception as exc:  # the caller is flying: count, keep the first text, go on
+            self._fail(exc, msg.get("schema", "message") if isinstance(msg, dict) else type(msg).__name__)
+
+    def write_frame(self, jpeg: bytes, stamp: float, seq: int, width: int, height: int) -> None:
+        """Record one JPEG camera frame (``stamp``: s since autopilot boot) as ``foxglove.CompressedImage`` on
+        ``uav/{vehicle_id}/camera/image``; ``seq`` is the MCAP message sequence. Never raises."""
+        try:
+            buf = bytes(jpeg)
+            if not buf.startswith(b"\xff\xd8"):  # JPEG start-of-image marker: refuse raw pixels early
+                raise ValueError("frame is not JPEG data")
+            if int(width) <= 0 or int(height) <= 0:
+                raise ValueError(f"frame size must be positive, got {width}x{height}")
+            body = {"timestamp": _foxglove_time(stamp), "frame_id": "camera",
+                    "data": base64.b64encode(buf).decode("ascii"), "format": "jpeg"}
+            self._add(f"uav/{self.vehicle_id}/camera/image", COMPRESSED_IMAGE_SCHEMA["title"],
+                      lambda: json.dumps(COMPRESSED_IMAGE_SCHEMA).encode(),
+                      json.dumps(body, separators=(",", ":")).encode(), _stamp_ns(stamp), sequence=int(seq),
+                      metadata={"width": str(int(width)), "height": str(int(height))})
+        except Exception as exc:
+            self._fail(exc, f"frame {seq}")
+
+    def write_calibration(self, width: int, height: int, fx: float, fy: float, cx: float, cy: float,
+                          stamp: float) -> None:
+        """Record the pinhole calibration (px) as ``foxglove.CameraCalibration`` on
+        ``uav/{vehicle_id}/camera/calibration``; only the first call writes (the camera does not change)."""
+        try:
+            with self._lock:
+                if self._calibration_written:
+                    return
+            fx, fy, cx, cy = float(fx), float(fy), float(cx), float(cy)
+            body = {"timestamp": _foxglove_time(stamp), "frame_id": "camera", "width": int(width),
+                    "height": int(height), "distortion_model": "plumb_bob", "D": [0.0] * 5,
+                    "K": [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+                    "R": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+                    "P": [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]}
+            self._add(f"uav/{self.vehicle_id}/camera/calibration", CAMERA_CALIBRATION_SCHEMA["title"],
+                      lambda: json.dumps(CAMERA_CALIBRATION_SCHEMA).encode(),
+                      json.dumps(body, separators=(",", ":"), allow_nan=False).encode(), _stamp_ns(stamp),
+                      once=True)
+        except Exception as exc:
+            self._fail(exc, "calibration")
+
+    def _add(self, topic: str, schema_name: str, schema_data, data: bytes, publish_ns: int, sequence: int | None = None,
+             metadata: dict[str, str] | None = None, once: bool = False) -> None:
+        """Register schema and channel on first use, then add the message; under the lock."""
+        with self._lock:
+            if self._closed:
+                raise RuntimeError("the flight record is closed")
+            if once:
+                if self._calibration_written:
+                    return
+                self._calibration_written = True
+            ch = self._channels.get(topic)
+            if ch is None:
+                sch = self._schemas.get(schema_name)
+                if sch is None:
+                    sch = self._writer.register_schema(name=schema_name, encoding="jsonschema", data=schema_data())
+                    self._schemas[schema_name] = sch
+                ch = self._writer.register_channel(topic=topic, message_encoding="json", schema_id=sch,
+                                                   metadata=metadata or {})
+                self._channels[topic] = ch
+                self._sequence[ch] = 0
+            seq = self._sequence[ch] if sequence is None else sequence
+            self._sequence[ch] = seq + 1
+            self._writer.add_message(channel_id=ch, log_time=time.time_ns(), data=data, publish_time=publish_ns,
+                                     sequence=seq & 0xFFFFFFFF)
+            self.messages += 1
+
+    def _validator(self, sid: str):
+        v = self._validators.get(sid)
+        if v is None:
+            # One compiled validator per schema: jsonschema.validate() re-checks the schema on every call.
+            v = jsonschema.Draft202012Validator(load_schema(sid))
+            self._validators[sid] = v
+        return v
+
+    def _fail(self, exc: Exception, label: Any) -> None:
+        if isinstance(exc, jsonschema.ValidationError):
+            where = "/".join(str(p) for p in exc.absolute_path) or "<root>"
+            text = f"{where}: {exc.message}"
+        else:
+            text = f"{type(exc).__name__}: {exc}"
+        with self._lock:
+            self.errors += 1
+            if self.last_error is None:
+                self.last_error = f"{label}: {text}"
+
+    # -- closing -------------------------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Write the index and summary and close the file; idempotent."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            try:
+                self._writer.finish()
+            finally:
+                self._file.close()
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def __enter__(self) -> FlightRecord:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# -- reading -------------------------------------------------------------------------------------------------
+
+def resolve_record(path: str | Path) -> Path:
+    """An ``.mcap`` file, or the newest ``.mcap`` in a directory; ValueError if there is none or it is not MCAP."""
+    p = Path(path)
+    if p.is_dir():
+        files = [f for f in p.glob("*.mcap") if f.is_file()]
+        if not files:
+            raise ValueError(f"no .mcap flight record in {p}")
+        p = max(files, key=lambda f: (f.stat().st_mtime_ns, f.name))
+    elif not p.exists():
+        raise ValueError(f"flight record {p} does not exist")
+    try:
+        with open(p, "rb") as f:
+            head = f.read(len(MCAP_MAGIC))
+    except OSError as exc:
+        raise ValueError(f"cannot read flight record {p}: {exc}") from None
+    if head != MCAP_MAGIC:
+        raise ValueError(f"{p} is not an MCAP file")
+    return p
+
+
+def read_record(path: str | Path) -> Iterator[tuple[str, dict[str, Any], int]]:
+    """Yield ``(topic, message, log_time_ns)`` for every JSON message of a record, in log-time order.
+
+    ``path``: an ``.mcap`` file or a directory (its newest ``.mcap``). The path is checked at once (ValueError);
+    a file cut short (the companion was killed before ``close``) is read up to its last complete chunk.
+    """
+    return _iter_record(resolve_record(path))
+
+
+def _iter_record(p: Path) -> Iterator[tuple[str, dict[str, Any], int]]:
+    from mcap.reader import NonSeekingReader, make_reader
+
+    with open(p, "rb") as f:
+        reader = make_reader(f)
+        try:
+            reader.get_summary()
+            indexed = True
+        except Exception:  # no footer: not closed; read the data section linearly
+            indexed = False
+        if indexed:
+            for _schema, channel, message in reader.iter_messages(log_time_order=True):
+                msg = _decode(channel, message.data)
+                if msg is not None:
+                    yield channel.topic, msg, message.log_time
+            return
+        f.seek(0)
+        # In write order, which is log-time order (messages are added under one lock); sorting would read
+        # the whole file first and lose everything to the cut-off tail.
+        it = NonSeekingReader(f, validate_crcs=False).iter_messages(log_time_order=False)
+        while True:
+            try:
+                _schema, channel, message = next(it)
+            except StopIteration:
+                return
+            except Exception:  # the cut-off tail
+                return
+            msg = _decode(channel, message.data)
+            if msg is not None:
+                yield channel.topic, msg, message.log_time
+
+
+def _decode(channel: Any, data: bytes) -> dict[str, Any] | None:
+    if channel.message_encoding != "json":
+        return None
+    try:
+        msg = json.loads(data)
+    except ValueError:
+        return None
+    return msg if isinstance(msg, dict) else None
