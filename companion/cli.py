@@ -1,6 +1,11 @@
 """Command line of the companion: ``python -m companion <command>``.
 
-- ``demo``: start the SITL, fly a square in offboard through the bridge, print a JSON summary (:mod:`companion.demo`).
+- ``run``: the companion process: camera and MAVLink in, the mission's setpoints out, status on Zenoh
+  (:mod:`companion.runtime`).
+- ``demo``: the SITL and ``run`` as two processes; the mission's report scored against the world's truth
+  (:mod:`harness.mission_demo`).
+- ``square``: start the SITL, fly a square in offboard through the bridge, print a JSON summary
+  (:mod:`companion.square`).
 - ``listen``: print the companion's messages from Zenoh, one line each (:mod:`companion.io.listen`).
 - ``report``: PNG plots of a flight from its MCAP record (:mod:`companion.report`).
 """
@@ -14,7 +19,7 @@ import sys
 from pathlib import Path
 
 
-def _add_demo(p: argparse.ArgumentParser) -> None:
+def _add_square(p: argparse.ArgumentParser) -> None:
     p.add_argument("--world", default="configs/worlds/empty.yaml", help="world file for the SITL")
     p.add_argument("--autopilot", default="px4", choices=["px4", "ardupilot"], help="SITL personality")
     p.add_argument("--altitude", type=float, default=5.0, help="flight altitude above home (m)")
@@ -27,11 +32,11 @@ def _add_demo(p: argparse.ArgumentParser) -> None:
     p.add_argument("--signing-key", default=None, metavar="HEX64", help="sign the link with this key")
 
 
-def _demo(args: argparse.Namespace) -> int:
-    from companion.demo import FlightPlan, run_demo
+def _square(args: argparse.Namespace) -> int:
+    from companion.square import FlightPlan, run_demo
 
     if not (0.5 <= args.altitude <= 100 and 1 <= args.side <= 200 and 0.1 <= args.speedup <= 20):
-        print("demo: --altitude 0.5..100, --side 1..200, --speedup 0.1..20", file=sys.stderr)
+        print("square: --altitude 0.5..100, --side 1..200, --speedup 0.1..20", file=sys.stderr)
         return 2
     plan = FlightPlan(altitude_m=args.altitude, side_m=args.side, speedup=args.speedup,
                       attitude_hold_s=args.attitude_hold)
@@ -39,6 +44,79 @@ def _demo(args: argparse.Namespace) -> int:
                        signing_key_hex=args.signing_key)
     print(json.dumps(_finite(summary), allow_nan=False))
     return 0 if summary["result"] == "ok" else 1
+
+
+def _add_run(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--target", required=True, choices=["electric_tower", "wind_turbine"], help="what to measure")
+    p.add_argument("--mavlink", default="udpin:0.0.0.0:14540",
+                   help="autopilot link: udpin:HOST:PORT, udpout:, tcp:HOST:PORT or a serial device (/dev/ttyACM0)")
+    p.add_argument("--baud", type=int, default=57600, help="serial baud rate")
+    p.add_argument("--camera", default="zenoh",
+                   help="'zenoh' (uav/<id>/camera/image, intrinsics from its header) or a cv2.VideoCapture source: "
+                        "device index, /dev/videoN, RTSP/UDP URL, file")
+    p.add_argument("--camera-calibration", default=None, metavar="FILE",
+                   help="OpenCV calibration YAML (camera_matrix, distortion_coefficients) for a VideoCapture camera")
+    p.add_argument("--vehicle-id", default="uav1", help="Zenoh key prefix uav/<id>/")
+    p.add_argument("--config", default="default", help="mission config: configs/mission/NAME.yaml or a path")
+    p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT",
+                   help="Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
+                   help="Zenoh endpoint to listen on (repeatable)")
+    p.add_argument("--no-zenoh-scouting", action="store_true", help="no Zenoh multicast scouting")
+    p.add_argument("--takeoff", type=float, default=None, metavar="ALT",
+                   help="arm and take off to ALT m first (without it the companion never arms and waits for the "
+                        "pilot to hand over a hover in OFFBOARD/GUIDED)")
+    p.add_argument("--record", default=None, metavar="DIR", help="write the flight record (MCAP) into DIR")
+    p.add_argument("-v", "--verbose", action="store_true", help="log every event on stderr")
+
+
+def _run(args: argparse.Namespace) -> int:
+    import logging
+
+    from companion.runtime import Runtime, RunOptions, SetupError
+
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(asctime)s %(levelname)s %(message)s")
+    if args.takeoff is not None and not (1.0 <= args.takeoff <= 100.0):
+        print("run: --takeoff must lie in [1, 100] m", file=sys.stderr)
+        return 2
+    opts = RunOptions(target=args.target, mavlink=args.mavlink, baud=args.baud, camera=args.camera,
+                      camera_calibration=args.camera_calibration, vehicle_id=args.vehicle_id, config=args.config,
+                      zenoh_connect=args.zenoh_connect, zenoh_listen=args.zenoh_listen,
+                      zenoh_scouting=not args.no_zenoh_scouting, takeoff_m=args.takeoff, record=args.record)
+    try:
+        rt = Runtime(opts)
+    except SetupError as exc:
+        print(f"run: {exc}", file=sys.stderr)
+        return 2
+    rt.install_signals()
+    return rt.run()
+
+
+def _add_demo(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--world", default="configs/worlds/paper.yaml", help="world file for the SITL")
+    p.add_argument("--target", default="electric_tower", choices=["electric_tower", "wind_turbine"])
+    p.add_argument("--autopilot", default="px4", choices=["px4", "ardupilot"], help="SITL personality")
+    p.add_argument("--speedup", type=float, default=1.0, help="SITL speed-up factor")
+    p.add_argument("--seed", type=int, default=None, help="sensor noise seed of the SITL")
+    p.add_argument("--record", default=None, metavar="DIR", help="the companion's flight record (MCAP) into DIR")
+    p.add_argument("--config", default=None, help="the companion's mission config")
+    p.add_argument("--logs", default=None, metavar="DIR", help="where the two processes' logs go")
+    p.add_argument("--json", action="store_true", help="the last line of stdout is the summary as one JSON object")
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from harness.mission_demo import DemoOptions, readable, run_demo
+
+    if not (0.1 <= args.speedup <= 10):
+        print("demo: --speedup 0.1..10", file=sys.stderr)
+        return 2
+    s = run_demo(DemoOptions(world=args.world, target=args.target, autopilot=args.autopilot, speedup=args.speedup,
+                             seed=args.seed, record=args.record, config=args.config, log_dir=args.logs))
+    print(readable(s), flush=True)
+    if args.json:
+        print(json.dumps(_finite(s), allow_nan=False, default=str))
+    return 0 if s.get("success") else 1
 
 
 def _finite(x: object) -> object:
@@ -105,7 +183,9 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"demo": (_add_demo, _demo, "fly the demo square in the SITL and print a JSON summary"),
+COMMANDS = {"run": (_add_run, _run, "the companion: fly the mission with a camera and a MAVLink autopilot"),
+            "demo": (_add_demo, _demo, "the SITL and the companion as two processes; the report scored against truth"),
+            "square": (_add_square, _square, "fly a square in the SITL and print a JSON summary"),
             "listen": (_add_listen, _listen, "print the companion's Zenoh messages, one line each"),
             "report": (_add_report, _report, "PNG plots of a flight from its MCAP record")}
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# The README's main job: set up (idempotent), start the SITL, fly a 10 m square in offboard through the bridge,
-# land, print one JSON summary; exit status 0 only if the flight succeeded. Extra arguments go to the demo
-# (e.g. --autopilot ardupilot, --attitude-hold 2, --tlog flight.tlog).
+# The README's main job: set up (idempotent), then the tower mission in configs/worlds/paper.yaml: the SITL and
+# `python -m companion run` as two processes, the report scored against the world's truth; exit status 0 only on
+# success. Extra arguments go to `python -m companion demo` (e.g. --autopilot ardupilot, --json, --record DIR).
 set -euo pipefail
 top="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$top"

@@ -141,3 +141,41 @@ def depth_along_ray_to_altitude(ray_c: np.ndarray, pos_ned_m: np.ndarray, R_body
         return math.nan
     s = dz / float(d_w[2])
     return s if s > 0.0 and math.isfinite(s) else math.nan
+
+
+def level_pixel(uv_px: np.ndarray, R_body_to_ned: np.ndarray, cx_px: float, cy_px: float, fx_px: float,
+                fy_px: float) -> tuple[float, float]:
+    """The pixel at which a level camera with the same heading would see what ``uv_px`` shows (eqs. 3-4).
+
+    The climb compares image rows across hover poses; a 1 deg pitch moves every row by ``f tan(1 deg)`` (5.6 px
+    at f = 320 px), more than the accuracy sought, so rows are compared in this levelled image. NaN when the
+    ray points backwards in the level frame.
+    """
+    u, v = (float(a) for a in np.asarray(uv_px, dtype=float).reshape(2))
+    R = np.asarray(R_body_to_ned, dtype=float)
+    ray_c = np.array([1.0, (u - cx_px) / fx_px, (v - cy_px) / fy_px])
+    d_w = R @ ray_c
+    yaw = math.atan2(R[1, 0], R[0, 0])
+    c, s = math.cos(yaw), math.sin(yaw)
+    d_l = np.array([c * d_w[0] + s * d_w[1], -s * d_w[0] + c * d_w[1], d_w[2]])  # Rz(yaw)^T d_w
+    if d_l[0] <= 1e-9:
+        return math.nan, math.nan
+    return cx_px + fx_px * d_l[1] / d_l[0], cy_px + fy_px * d_l[2] / d_l[0]
+
+
+def height_and_depth_from_two_rows(alt0_m: float, row0_px: float, alt1_m: float, row1_px: float,
+                                   f_px: float) -> tuple[float, float]:
+    """Height of a point and its longitudinal distance from two level views at one horizontal position (eq. 4).
+
+    ``row = f (H - a) / x_c`` is the point's height above the centre row (px, ``cy - v`` in the levelled image)
+    seen from camera altitude ``a``. Two altitudes give ``x_c = f (a1 - a0) / (row0 - row1)`` and
+    ``H = (a1 row0 - a0 row1) / (row0 - row1)``: with ``row1 = 0`` (the climb ended on the centre row) this is
+    ``H = a1``, the altitude there; a residual ``row1`` is corrected at the measured depth. NaN when the rows do
+    not differ in the direction the altitudes do.
+    """
+    dr = row0_px - row1_px
+    da = alt1_m - alt0_m
+    if not all(math.isfinite(a) for a in (alt0_m, row0_px, alt1_m, row1_px, f_px)) or abs(dr) < 1e-6 \
+            or da * dr <= 0.0:
+        return math.nan, math.nan
+    return (alt1_m * row0_px - alt0_m * row1_px) / dr, f_px * da / dr

@@ -1,7 +1,7 @@
 """Hand-over of a controller output (``companion.control.ControlOutput``) to the MAVLink bridge's setpoint types.
 
 Attitude output -> ``AttitudeTarget`` (q body->NED + normalised thrust, feed-forward body rates when finite);
-position output -> ``PositionTarget`` (position + velocity + acceleration feed-forward, yaw). A position output
+position output -> ``PositionTarget`` (position + velocity + acceleration feed-forward where finite, yaw). A position output
 whose position is not finite (the controller's fallback) becomes a velocity target, so nothing non-finite is
 ever offered to the bridge (which validates again before sending).
 """
@@ -25,5 +25,7 @@ def bridge_target(out: ControlOutput) -> AttitudeTarget | PositionTarget | Veloc
     if not np.all(np.isfinite(out.pos_ned_m)):
         vel = out.vel_ned_mps if np.all(np.isfinite(out.vel_ned_mps)) else np.zeros(3)
         return VelocityTarget(vel, yaw_rad=yaw, yaw_rate_radps=0.0)
-    return PositionTarget(out.pos_ned_m, out.vel_ned_mps, out.acc_ned_mps2, yaw_rad=yaw,
+    vel = out.vel_ned_mps if np.all(np.isfinite(out.vel_ned_mps)) else None  # unset feed-forward: not sent
+    acc = out.acc_ned_mps2 if np.all(np.isfinite(out.acc_ned_mps2)) else None
+    return PositionTarget(out.pos_ned_m, vel, acc, yaw_rad=yaw,
                           yaw_rate_radps=out.yawspeed_radps if math.isfinite(out.yawspeed_radps) else None)

@@ -8,6 +8,7 @@ Boxes are paper eq. (1): centre ``(u, v)`` and size ``(w, h)`` in pixels.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -128,3 +129,31 @@ def upper_contour_point(contours: list[np.ndarray], cx_px: float, tolerance_px: 
     v_top = pts[:, 1].min()
     cand = pts[pts[:, 1] <= v_top + tolerance_px]
     return cand[np.argmin(np.abs(cand[:, 0] - cx_px))].copy()
+
+
+def refine_top_row(gray: np.ndarray, uv_px: np.ndarray, half_cols: int = 1, search_px: int = 3) -> float:
+    """Sub-pixel row of the top edge at ``uv_px`` (an upper contour point): on each column within ``half_cols``,
+    the peak of the vertical grey-level gradient within ``search_px`` rows, refined by a parabola through it and
+    its neighbours; the median over the columns. Returns ``v`` (px) or NaN when no column has a gradient."""
+    g = to_gray(gray).astype(np.float32)
+    h, w = g.shape
+    u0, v0 = int(round(float(uv_px[0]))), int(round(float(uv_px[1])))
+    rows = []
+    for u in range(max(0, u0 - half_cols), min(w, u0 + half_cols + 1)):
+        lo, hi = max(1, v0 - search_px), min(h - 2, v0 + search_px)
+        if hi <= lo:
+            continue
+        col = g[lo - 1:hi + 2, u]
+        grad = np.abs(col[2:] - col[:-2])  # central difference at rows lo..hi
+        i = int(np.argmax(grad))
+        if grad[i] <= 0.0:
+            continue
+        off = 0.0
+        if 0 < i < len(grad) - 1:
+            a, b, c = float(grad[i - 1]), float(grad[i]), float(grad[i + 1])
+            den = a - 2.0 * b + c
+            if den < 0.0:
+                off = max(-0.5, min(0.5, 0.5 * (a - c) / den))
+        # the central difference at row r straddles r-1..r+1: an edge between rows k and k+1 peaks at k + 0.5
+        rows.append(lo + i + off)
+    return float(np.median(rows)) if rows else math.nan

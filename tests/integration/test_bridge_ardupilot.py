@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from companion.demo import FlightPlan, fly_square
+from companion.square import FlightPlan, fly_square
 from harness.ports import free_udp_port
 from harness.sitl_process import connect_to_sitl
 from mavlink_bridge import AttitudeTarget, CommandRefused, NotReady, PositionTarget, SetpointError, VelocityTarget

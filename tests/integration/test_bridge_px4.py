@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from companion.demo import FlightPlan, fly_square
+from companion.square import FlightPlan, fly_square
 from harness.ports import free_udp_port
 from harness.sitl_process import connect_to_sitl
 from mavlink_bridge import LinkError, PositionTarget, Vehicle
@@ -166,11 +166,11 @@ def test_signed_link_accepted_and_wrong_key_refused(module_sitl_factory):
 
 
 def test_demo_command_end_to_end(tmp_path):
-    """The README's job: ``python -m companion demo`` flies the square and prints one JSON summary."""
+    """The README's job: ``python -m companion square`` flies the square and prints one JSON summary."""
     import json
 
     tlog = tmp_path / "demo.tlog"
-    r = subprocess.run([sys.executable, "-m", "companion", "demo", "--tlog", str(tlog)], cwd=Path(__file__).parents[2],
+    r = subprocess.run([sys.executable, "-m", "companion", "square", "--tlog", str(tlog)], cwd=Path(__file__).parents[2],
                        capture_output=True, text=True, timeout=200, env={**os.environ, "JSBSIM_DEBUG": "0"})
     assert r.returncode == 0, (r.stdout[-2000:], r.stderr[-2000:])
     sm = json.loads(r.stdout.strip().splitlines()[-1])

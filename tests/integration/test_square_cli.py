@@ -1,4 +1,4 @@
-"""``python -m companion demo`` on failure: a JSON summary saying why, a non-zero exit, and no SITL left behind."""
+"""``python -m companion square`` on failure: a JSON summary saying why, a non-zero exit, and no SITL left behind."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ REPO = Path(__file__).resolve().parents[2]
 @pytest.mark.timeout(120)
 def test_demo_fails_cleanly_when_the_sitl_cannot_start(tmp_path):
     log = tmp_path / "sitl.log"
-    r = subprocess.run([sys.executable, "-m", "companion", "demo", "--world", str(tmp_path / "missing.yaml"),
+    r = subprocess.run([sys.executable, "-m", "companion", "square", "--world", str(tmp_path / "missing.yaml"),
                         "--sitl-log", str(log)], cwd=REPO, capture_output=True, text=True, timeout=100,
                        env={**os.environ, "JSBSIM_DEBUG": "0"})
     assert r.returncode == 1, r.stderr[-2000:]
@@ -28,6 +28,6 @@ def test_demo_fails_cleanly_when_the_sitl_cannot_start(tmp_path):
 
 
 def test_demo_refuses_bad_arguments():
-    r = subprocess.run([sys.executable, "-m", "companion", "demo", "--altitude", "500"], cwd=REPO,
+    r = subprocess.run([sys.executable, "-m", "companion", "square", "--altitude", "500"], cwd=REPO,
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "--altitude" in r.stderr

@@ -1,0 +1,140 @@
+"""Typed hand-overs of the mission: the vehicle's state, what perception made of a frame, what the mission asks for.
+
+World local NED (m), body FRD = camera frame, quaternions ``[w, x, y, z]`` body -> NED, stamps in seconds of the
+autopilot's clock (MAVLink ``time_boot_ms``), pixels ``(u, v)`` = (column, row) of the camera image.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from companion.estimation.pose import Pose
+from companion.perception.detector.infer import Detection
+from companion.perception.tracker import TrackState
+from companion.control.types import ControlOutput
+
+
+@dataclass(frozen=True)
+class VehicleSnapshot:
+    """The vehicle as the mission sees it at one telemetry sample."""
+
+    pose: Pose
+    armed: bool
+    mode: str
+    offboard: bool  # the autopilot is in OFFBOARD (PX4) / GUIDED (ArduPilot): our setpoints fly it
+    link_ok: bool
+    accel_frd_mps2: np.ndarray | None = None  # specific force, where streamed (hover-thrust estimate)
+
+
+class PerceptionMode(str, enum.Enum):
+    OFF = "off"
+    DETECT = "detect"  # detector on every frame, the target chosen, its top point in the box
+    TRACK = "track"  # Canny + LK tracker on every frame, detector re-seeds; the top point in the tracked box
+
+
+@dataclass(frozen=True)
+class PerceptionRequest:
+    """What the mission wants from the perception worker (it reads the newest request before each frame)."""
+
+    mode: PerceptionMode = PerceptionMode.OFF
+    target_class: str = "electric_tower"
+    bearing_hint_rad: float | None = None  # several of the class in view: the one nearest this bearing
+    prefer_uv: tuple[float, float] | None = None  # ... or, once chosen, the one nearest this pixel
+    min_confidence: float = 0.4
+    redetect_frames: int = 6  # TRACK: a detector re-seed every this many frames
+    epoch: int = 0  # bumped to restart the tracker from the next detection
+
+
+@dataclass(frozen=True)
+class FramePerception:
+    """What perception made of one frame. ``pose``: the vehicle at the frame's stamp (None when telemetry does not
+    cover it); ``target``: the chosen detection of the requested class; ``top_uv``: the upper contour point in the
+    target's box (px, row refined to sub-pixel); ``track``: the tracker's output in TRACK mode."""
+
+    stamp_s: float
+    seq: int
+    pose: Pose | None
+    detections: tuple[Detection, ...] = ()
+    target: Detection | None = None
+    top_uv: tuple[float, float] | None = None
+    track: TrackState | None = None
+    perception_ms: float = math.nan
+    epoch: int = 0
+
+
+class Severity(str, enum.Enum):
+    """MAVLink's MAV_SEVERITY names (0 emergency .. 7 debug)."""
+
+    EMERGENCY = "emergency"
+    ALERT = "alert"
+    CRITICAL = "critical"
+    ERROR = "error"
+    WARNING = "warning"
+    NOTICE = "notice"
+    INFO = "info"
+    DEBUG = "debug"
+
+
+@dataclass(frozen=True)
+class MissionEvent:
+    kind: str  # step_started, step_done, timeout, fallback, fault, abort, measurement, report
+    step: str
+    severity: Severity
+    detail: str
+
+
+class MissionAction(str, enum.Enum):
+    """A one-off request to the runtime, which owns the bridge's blocking commands."""
+
+    NONE = "none"
+    HOLD = "hold"  # autopilot hold mode (the setpoint stream stops)
+    LAND = "land"
+    RETURN = "return"
+
+
+@dataclass(frozen=True)
+class TargetEstimate:
+    """The target as measured so far. ``height_m``: top above the ground at home's altitude; ``depth_m``:
+    longitudinal distance from the camera at the measurement pose (eq. 4); ``ekf_*``: the EKF's top point."""
+
+    target_class: str
+    height_m: float = math.nan
+    depth_m: float = math.nan
+    top_ned_m: np.ndarray | None = None  # the top point from height and depth (world NED)
+    ekf_initialised: bool = False
+    ekf_pos_ned_m: np.ndarray | None = None
+    ekf_cov_ned_m2: np.ndarray | None = None
+    ekf_x_c_m: np.ndarray | None = None  # the EKF's state: the top point in the camera frame
+    ekf_reason: str = "not_initialised"
+
+
+@dataclass(frozen=True)
+class MissionReport:
+    target_class: str
+    success: bool
+    reason: str
+    estimate: TargetEstimate
+    standoff_m: float
+    final_pos_ned_m: np.ndarray | None
+    times_s: dict[str, float]
+    detections: int
+    calibrated_pose: dict[str, float] | None = None
+
+
+@dataclass(frozen=True)
+class MissionOutput:
+    """One mission step's output. ``setpoint``: the controller output to stream (None = keep the last one)."""
+
+    step: str
+    setpoint: ControlOutput | None = None
+    perception: PerceptionRequest = PerceptionRequest()
+    events: tuple[MissionEvent, ...] = ()
+    action: MissionAction = MissionAction.NONE
+    estimate: TargetEstimate | None = None  # set when it changed this step
+    report: MissionReport | None = None
+    done: bool = False
+    extra: dict = field(default_factory=dict)

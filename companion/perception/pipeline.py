@@ -1,0 +1,117 @@
+"""Per-frame perception for the mission: detector, target choice, the top point, the tracker.
+
+One :class:`PerceptionPipeline` owns the detector and the tracker; the runtime calls :meth:`process` on the newest
+frame with the mission's newest :class:`~companion.mission.types.PerceptionRequest`. No I/O and no clocks: the
+time a frame took is measured by the caller.
+
+Which one of several detections is the target (:func:`choose_target`): among detections of the requested class
+at or above the requested confidence, the one nearest ``prefer_uv`` (the target chosen before, so a second tower
+never steals the track); without it, the one whose bearing is nearest ``bearing_hint_rad`` (configured); without
+either, the largest box (the nearest of similar objects), ties by confidence.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from companion.estimation.camera_model import PinholeCamera
+from companion.estimation.pose import Pose
+from companion.frames import wrap_pi
+from companion.mission.types import FramePerception, PerceptionMode, PerceptionRequest
+from companion.perception.detector.infer import Detection, Detector
+from companion.perception.edges import masked_canny, refine_top_row, to_gray, upper_contour_point
+from companion.perception.frame import CameraFrame
+from companion.perception.tracker import Tracker
+from configs.perception import PerceptionConfig
+
+
+TOP_SEARCH_GROWTH = 0.1  # share of the box height searched above its top for the peak
+
+
+def bearing_of(det: Detection, pose: Pose, cam: PinholeCamera) -> float:
+    """World bearing (rad from north) of a detection's centre column, eq. (6) added to the heading at the frame."""
+    return wrap_pi(pose.yaw_rad + math.atan((det.u - cam.cx) / cam.fx))
+
+
+def choose_target(dets: list[Detection] | tuple[Detection, ...], req: PerceptionRequest, cam: PinholeCamera,
+                  pose: Pose | None) -> Detection | None:
+    """The target among ``dets`` (module docstring for the rule); None when none qualifies."""
+    cand = [d for d in dets if d.name == req.target_class and d.confidence >= req.min_confidence]
+    if not cand:
+        return None
+    if req.prefer_uv is not None:
+        pu, pv = req.prefer_uv
+        return min(cand, key=lambda d: math.hypot(d.u - pu, d.v - pv))
+    if req.bearing_hint_rad is not None and pose is not None:
+        return min(cand, key=lambda d: abs(wrap_pi(bearing_of(d, pose, cam) - req.bearing_hint_rad)))
+    return max(cand, key=lambda d: (round(d.w * d.h, -1), d.confidence))
+
+
+def top_point(gray: np.ndarray, box_uvwh, cam: PinholeCamera, pcfg: PerceptionConfig) -> tuple[float, float] | None:
+    """The upper contour point of the masked Canny in ``box_uvwh`` nearest the principal point's column (clipped
+    into the box), its row refined to sub-pixel (:func:`~companion.perception.edges.refine_top_row`).
+
+    The search window is the box grown upwards by ``TOP_SEARCH_GROWTH`` of its height (and 4 px): a detector's box
+    edge is a few pixels off, and a box top below a thin peak would hide the peak from the edge detector (measured:
+    the peak 3 px low at 65 m, 2.7 % on the depth)."""
+    u, v, w, h = (float(a) for a in box_uvwh)
+    grow = TOP_SEARCH_GROWTH * h + 4.0
+    res = masked_canny(gray, (u, v - grow / 2.0, w + 4.0, h + grow), pcfg.edges, with_contours=True)
+    if res.window is None:
+        return None
+    x0, _, x1, _ = res.window
+    col = min(max(cam.cx, x0), x1 - 1)
+    p = upper_contour_point(res.contours, col, pcfg.edges.top_tolerance_px)
+    if p is None:
+        return None
+    v = refine_top_row(gray, p)
+    return float(p[0]), float(v if math.isfinite(v) else p[1])
+
+
+class PerceptionPipeline:
+    def __init__(self, detector: Detector, pcfg: PerceptionConfig) -> None:
+        self.detector = detector
+        self.pcfg = pcfg
+        self.tracker = Tracker(pcfg.tracker, pcfg.edges)
+        self._epoch = -1
+        self._since_detect = 0
+        self.detections_run = 0
+
+    def _detect(self, frame: CameraFrame) -> list[Detection]:
+        self.detections_run += 1
+        return self.detector.detect(frame.rgb)
+
+    def process(self, frame: CameraFrame, pose: Pose | None, req: PerceptionRequest) -> FramePerception:
+        """Run what ``req`` asks on ``frame`` (RGB); never raises for a bad frame (it yields no detection)."""
+        cam = frame.camera
+        if req.mode is PerceptionMode.OFF:
+            return FramePerception(frame.stamp_s, frame.seq, pose, epoch=req.epoch)
+        gray = to_gray(frame.rgb)
+        if req.mode is PerceptionMode.DETECT:
+            dets = self._detect(frame)
+            tgt = choose_target(dets, req, cam, pose)
+            top = top_point(gray, (tgt.u, tgt.v, tgt.w, tgt.h), cam, self.pcfg) if tgt is not None else None
+            return FramePerception(frame.stamp_s, frame.seq, pose, tuple(dets), tgt, top, None, epoch=req.epoch)
+        # TRACK: (re)start from a detection on a new epoch or a lost track; re-seed every redetect_frames
+        dets: list[Detection] = []
+        tgt = None
+        restart = req.epoch != self._epoch or self.tracker.status in ("idle", "lost")
+        if restart or self._since_detect + 1 >= req.redetect_frames:
+            dets = self._detect(frame)
+            tgt = choose_target(dets, req, cam, pose)
+            self._since_detect = 0
+        else:
+            self._since_detect += 1
+        if restart:
+            self.tracker.reset()
+            if tgt is None:
+                return FramePerception(frame.stamp_s, frame.seq, pose, tuple(dets), None, None, None, epoch=req.epoch)
+            self._epoch = req.epoch
+            tr = self.tracker.start(gray, (tgt.u, tgt.v, tgt.w, tgt.h), frame.stamp_s)
+        else:
+            box = (tgt.u, tgt.v, tgt.w, tgt.h) if tgt is not None else None
+            tr = self.tracker.update(gray, frame.stamp_s, detection_box=box)
+        top = top_point(gray, tr.box, cam, self.pcfg) if tr.box is not None else None
+        return FramePerception(frame.stamp_s, frame.seq, pose, tuple(dets), tgt, top, tr, epoch=req.epoch)

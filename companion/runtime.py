@@ -1,0 +1,563 @@
+"""The companion process: camera and MAVLink in, setpoints out, everything on Zenoh and in the flight record.
+
+Threads and what they own:
+- the bridge's own threads (``mavlink_bridge.Vehicle``): the link, the heartbeat and the 50 Hz setpoint stream,
+  which never waits on anything here;
+- ``perception``: takes the newest camera frame (older ones are dropped and counted), finds the vehicle's pose at
+  the frame's stamp in the telemetry buffer, runs :class:`~companion.perception.pipeline.PerceptionPipeline` for the
+  mission's newest request and leaves the result in a one-slot mailbox;
+- the main thread: on every new telemetry sample it steps the mission state machine
+  (:class:`~companion.mission.tower.TowerMission`) with the vehicle's state and the newest perception result, hands
+  its setpoint to the bridge, publishes events, estimates and status, and carries out the mission's end action.
+
+The mission's clock is the autopilot's (the telemetry stamps), so a SITL run faster than real time changes only the
+wall time. SIGINT/SIGTERM: the setpoint stream stops and a hold is commanded at once (within 1 s), then the process
+exits. The companion never arms unless ``takeoff_m`` is given, and never reads simulator truth.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import signal
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from companion.estimation.pose import Pose, PoseBuffer
+from companion.io.setpoints import bridge_target
+from companion.io.zenoh_output import Output
+from companion.mission.types import FramePerception, MissionAction, MissionOutput, PerceptionRequest, VehicleSnapshot
+
+log = logging.getLogger("companion")
+
+
+@dataclass
+class RunOptions:
+    """``python -m companion run`` options (companion/cli.py documents each)."""
+
+    target: str = "electric_tower"
+    mavlink: str = "udpin:0.0.0.0:14540"
+    baud: int = 57600
+    camera: str = "zenoh"
+    camera_calibration: str | None = None
+    vehicle_id: str = "uav1"
+    config: str = "default"
+    zenoh_connect: list[str] = field(default_factory=list)
+    zenoh_listen: list[str] = field(default_factory=list)
+    zenoh_scouting: bool = True
+    takeoff_m: float | None = None
+    record: str | None = None
+    ready_timeout_s: float = 120.0
+    handover_timeout_s: float = 300.0
+
+
+class SetupError(RuntimeError):
+    """The companion cannot start: the message says what to fix (config, camera, link)."""
+
+
+def _percentile(xs, q: float) -> float:
+    return float(np.percentile(np.asarray(xs, dtype=float), q)) if len(xs) else math.nan
+
+
+class ClockMap:
+    """Autopilot time from the companion's monotonic clock: ``offset = max(stamp - t_mono)`` over recent samples
+    (transport delay only ever makes the difference smaller). Valid while the autopilot runs in real time."""
+
+    def __init__(self, window: int = 200) -> None:
+        self._d: deque[float] = deque(maxlen=window)
+        self._lock = threading.Lock()
+
+    def add(self, stamp_s: float, t_mono: float) -> None:
+        with self._lock:
+            self._d.append(stamp_s - t_mono)
+
+    def __call__(self, t_mono: float) -> float:
+        with self._lock:
+            return t_mono + max(self._d) if self._d else math.nan
+
+
+class Runtime:
+    def __init__(self, opts: RunOptions) -> None:
+        from configs.mission import load_mission
+
+        self.opts = opts
+        try:
+            cfg = load_mission(opts.config)
+        except ValueError as exc:
+            raise SetupError(f"mission config: {exc}") from None
+        self.cfg = cfg.model_copy(update={"target": opts.target})
+        if opts.target == "wind_turbine":  # its steps (active inference, blade-tip servoing) build on this mission
+            raise SetupError("the wind turbine's mission steps (active inference, blade-tip servoing) are not built "
+                             "yet; --target electric_tower flies the tower mission")
+        self._stop = threading.Event()
+        self._stop_reason = ""
+        self._poses = PoseBuffer(maxlen=250)
+        self._poses_lock = threading.Lock()
+        self._clock = ClockMap()
+        self._request = PerceptionRequest()
+        self._mailbox: FramePerception | None = None
+        self._mail_lock = threading.Lock()
+        self._perception_ms: deque[float] = deque(maxlen=200)
+        self._latency_ms: deque[float] = deque(maxlen=500)
+        self._frames_done = 0
+        self._frame_stamp_wall: dict[int, float] = {}
+        self.report: dict | None = None
+        self.session = None
+        self.record = None
+        self.out: Output | None = None
+        self.vehicle = None
+        self.camera = None
+        self._perception_thread: threading.Thread | None = None
+        self._faults: list[str] = []
+
+    # ------------------------------------------------------------------ setup
+    def _open(self) -> None:
+        o = self.opts
+        import torch
+
+        torch.set_num_threads(self.cfg.perception_threads)
+        from configs.wire.zenoh_session import ZenohUnavailable, open_session
+
+        try:
+            self.session = open_session(connect=o.zenoh_connect or None, listen=o.zenoh_listen or None,
+                                        multicast_scouting=o.zenoh_scouting)
+        except ZenohUnavailable as exc:
+            raise SetupError(str(exc)) from None
+        if o.record:
+            from companion.io.record import FlightRecord
+
+            self.record = FlightRecord(o.record, o.vehicle_id)
+        self.out = Output(self.session, o.vehicle_id, self.record)
+        from companion.io.camera_source import CameraError, CaptureCamera, ZenohCamera
+
+        try:
+            if o.camera == "zenoh":
+                self.camera = ZenohCamera(self.session, o.vehicle_id)
+            else:
+                if not o.camera_calibration:
+                    raise SetupError(f"camera {o.camera!r} needs --camera-calibration FILE (OpenCV YAML)")
+                self.camera = CaptureCamera(o.camera, o.camera_calibration, self._clock)
+        except CameraError as exc:
+            raise SetupError(str(exc)) from None
+        from companion.perception.detector.infer import Detector
+        from companion.perception.pipeline import PerceptionPipeline
+        from configs.perception import load_perception
+
+        self.pcfg = load_perception()
+        self.pipeline = PerceptionPipeline(Detector.load(), self.pcfg)
+        from mavlink_bridge import Vehicle
+
+        self.vehicle = Vehicle(url=o.mavlink, baud=o.baud)
+        self.vehicle.on_event(self._on_link_event)
+
+    def _on_link_event(self, ev) -> None:
+        from configs.wire.companion import severity_name
+
+        sev = severity_name(ev.severity) if ev.severity is not None else (
+            "warning" if ev.kind in ("link_lost", "offboard_lost", "disarmed_on_ground") else "info")
+        kind = "statustext" if ev.kind == "statustext" else "link"
+        detail = ev.detail if kind == "statustext" else f"{ev.kind}: {ev.detail}"
+        if self.out is not None:
+            self.out.publish("event", self._now(), kind=kind, step=self._step_name, severity=sev, detail=detail)
+
+    _step_name = "startup"
+
+    def _now(self) -> float:
+        """The autopilot's clock now (NaN before the first telemetry sample)."""
+        return self._clock(time.monotonic())
+
+    def _event(self, kind: str, severity: str, detail: str) -> None:
+        log.info("%s %s: %s", severity, kind, detail)
+        if self.out is not None:
+            self.out.publish("event", self._now(), kind=kind, step=self._step_name, severity=severity, detail=detail)
+
+    # ------------------------------------------------------------------ signals
+    def _on_signal(self, signum, frame) -> None:
+        self._stop_reason = signal.Signals(signum).name
+        self._stop.set()
+
+    def install_signals(self) -> None:
+        signal.signal(signal.SIGINT, self._on_signal)
+        signal.signal(signal.SIGTERM, self._on_signal)
+
+    # ------------------------------------------------------------------ threads
+    def _snapshot(self, s) -> VehicleSnapshot:
+        rates = s.rates_frd_radps if np.all(np.isfinite(s.rates_frd_radps)) else np.zeros(3)
+        pose = Pose(float(s.pos_stamp_s), np.array(s.pos_ned_m, dtype=float), np.array(s.vel_ned_mps, dtype=float),
+                    np.array(s.q_wxyz, dtype=float), np.array(rates, dtype=float))
+        v = self.vehicle
+        offboard = bool(v.streaming and v.dialect is not None and v.dialect.is_offboard(s.mode))
+        return VehicleSnapshot(pose, bool(s.armed), s.mode, offboard, bool(v.link_ok), s.accel_frd_mps2)
+
+    def _perception_loop(self) -> None:
+        calibrated = False
+        while not self._stop.is_set():
+            frame = self.camera.next_frame(0.2)
+            if frame is None:
+                continue
+            t0 = time.perf_counter()
+            self._last_frame_camera = frame.camera
+            with self._poses_lock:
+                pose = self._poses.at(frame.stamp_s)
+            req = self._request
+            try:
+                fp = self.pipeline.process(frame, pose, req)
+            except Exception as exc:  # perception must never take the process down; the mission sees no result
+                self._event("fault", "error", f"perception failed on frame {frame.seq}: {type(exc).__name__}: {exc}")
+                continue
+            ms = (time.perf_counter() - t0) * 1000.0
+            fp = dataclasses.replace(fp, perception_ms=ms)
+            self._perception_ms.append(ms)
+            self._frames_done += 1
+            with self._mail_lock:
+                self._mailbox = fp
+            self._publish_perception(fp, frame)
+            if self.record is not None:
+                if not calibrated:
+                    c = frame.camera
+                    self.record.write_calibration(c.width, c.height, c.fx, c.fy, c.cx, c.cy, frame.stamp_s)
+                    calibrated = True
+                ok, buf = cv2.imencode(".jpg", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR),
+                                       [cv2.IMWRITE_JPEG_QUALITY, 80])
+                if ok:
+                    self.record.write_frame(buf.tobytes(), frame.stamp_s, frame.seq, frame.camera.width,
+                                            frame.camera.height)
+
+    def _publish_perception(self, fp: FramePerception, frame) -> None:
+        out, step = self.out, self._step_name
+        if out is None or self._request.mode.value == "off":
+            return
+        dets = [{"u": d.u, "v": d.v, "w": d.w, "h": d.h, "confidence": d.confidence, "cls": d.cls, "name": d.name}
+                for d in fp.detections]
+        chosen = next((i for i, d in enumerate(fp.detections) if d is fp.target), None)
+        if fp.detections or fp.track is None:
+            out.publish("detection", fp.stamp_s, seq=fp.seq, frame_stamp=fp.stamp_s, step=step, detections=dets,
+                        chosen=chosen, perception_ms=fp.perception_ms)
+        cy = frame.camera.cy
+        tr = fp.track
+        box = tr.box if tr is not None else ((fp.target.u, fp.target.v, fp.target.w, fp.target.h)
+                                             if fp.target is not None else None)
+        out.publish("track", fp.stamp_s, frame_stamp=fp.stamp_s, step=step,
+                    status=tr.status if tr is not None else ("tracking" if fp.target is not None else "lost"),
+                    box=list(box) if box is not None else None, uv=list(box[:2]) if box is not None else None,
+                    n_points=tr.n_points if tr is not None else 0,
+                    top_uv=list(fp.top_uv) if fp.top_uv is not None else None,
+                    top_row_error_px=(fp.top_uv[1] - cy) if fp.top_uv is not None else None)
+
+    # ------------------------------------------------------------------ launch
+    def _wait_camera(self, timeout_s: float) -> None:
+        t_end = time.monotonic() + timeout_s
+        while time.monotonic() < t_end and not self._stop.is_set():
+            if self._frames_done > 0:
+                return
+            time.sleep(0.05)
+        rec, _, bad = self.camera.counters
+        raise SetupError(f"no usable camera frame within {timeout_s:.0f} s ({rec} received, {bad} bad"
+                         + (f": {self.camera.last_error}" if self.camera.last_error else "") + ")")
+
+    def _launch(self) -> None:
+        """Take off (only with ``takeoff_m``) or wait for the pilot's hand-over; then stream a hold in offboard."""
+        from mavlink_bridge import PositionTarget
+
+        v, o = self.vehicle, self.opts
+        self._step_name = "launch"
+        if o.takeoff_m is not None:
+            s = v.wait_ready(o.ready_timeout_s)  # names what is missing on timeout
+            self._event("step_started", "info", f"arming and taking off to {o.takeoff_m:.1f} m")
+            v.arm()
+            v.wait_for(lambda st: st.armed, 10.0)
+            v.takeoff(o.takeoff_m)
+            v.wait_for(lambda st: -st.pos_ned_m[2] > o.takeoff_m - 0.5 and abs(st.vel_ned_mps[2]) < 0.3
+                       or self._stop.is_set(), 90.0)
+            s = v.state
+            if not s.readiness.ok:
+                raise SetupError(f"refusing offboard: {', '.join(s.readiness.missing)}")
+            hold = np.array([s.pos_ned_m[0], s.pos_ned_m[1], -o.takeoff_m])
+            v.start_offboard(PositionTarget(hold, yaw_rad=float(s.yaw_rad)))
+            self._event("step_done", "info", f"offboard at {-s.pos_ned_m[2]:.1f} m")
+            return
+        self._event("step_started", "notice", "waiting for the pilot to hand over a hover in OFFBOARD/GUIDED")
+        t_end = time.monotonic() + o.handover_timeout_s
+        streaming = False
+        while not self._stop.is_set():
+            s = v.state
+            if s.armed and s.in_air and s.readiness.ok:
+                if not streaming:  # PX4 accepts OFFBOARD only while setpoints stream: stream a hold of where it is
+                    v.set_setpoint(PositionTarget(np.array(s.pos_ned_m), yaw_rad=float(s.yaw_rad)))
+                    v.streamer.start()
+                    streaming = True
+                if v.dialect.is_offboard(s.mode):
+                    v.start_offboard()  # already in the mode: keeps streaming, confirms it
+                    self._event("step_done", "info", f"handed over in {s.mode}")
+                    return
+            elif streaming:
+                v.streamer.stop("waiting for the hand-over")
+                streaming = False
+            if time.monotonic() > t_end:
+                raise SetupError(f"no hand-over in OFFBOARD/GUIDED within {o.handover_timeout_s:.0f} s")
+            time.sleep(0.05)
+
+    # ------------------------------------------------------------------ main loop
+    def run(self) -> int:
+        """0: the mission measured its target; 1: it failed or was stopped; 2: it could not start."""
+        from mavlink_bridge import BridgeError
+
+        try:
+            self._open()
+            self.vehicle.connect(timeout_s=60.0)
+            self._event("link", "info", f"connected to {self.vehicle.autopilot}, mode {self.vehicle.state.mode}")
+            self._perception_thread = threading.Thread(target=self._perception_loop, name="perception", daemon=True)
+            self._perception_thread.start()
+            self._feed_until(lambda: self._frames_done > 0 or self._stop.is_set(), 30.0)
+            if self._frames_done == 0 and not self._stop.is_set():
+                self._wait_camera(0.1)
+            self._launch_with_feed()
+            if self._stop.is_set():
+                return self._stopped()
+            return self._fly()
+        except SetupError as exc:
+            self._event("abort", "error", str(exc))
+            print(f"companion: {exc}", flush=True)
+            return 2
+        except (BridgeError, TimeoutError) as exc:
+            self._event("abort", "error", f"{type(exc).__name__}: {exc}")
+            print(f"companion: {type(exc).__name__}: {exc}", flush=True)
+            self._safe_stop()
+            return 2
+        finally:
+            self.close()
+
+    def _feed(self) -> None:
+        """Telemetry -> pose buffer and clock map (also while launching)."""
+        s = self.vehicle.state
+        if np.isfinite(s.pos_stamp_s) and np.all(np.isfinite(s.q_wxyz)):
+            vs = self._snapshot(s)
+            with self._poses_lock:
+                new = self._poses.add(vs.pose)
+            if new:
+                self._clock.add(vs.pose.stamp_s, time.monotonic())
+
+    def _feed_until(self, pred, timeout_s: float) -> None:
+        t_end = time.monotonic() + timeout_s
+        while time.monotonic() < t_end and not pred():
+            self._feed()
+            time.sleep(0.01)
+
+    def _launch_with_feed(self) -> None:
+        feeder_stop = threading.Event()
+
+        def feeder():
+            while not feeder_stop.is_set():
+                self._feed()
+                time.sleep(0.01)
+
+        th = threading.Thread(target=feeder, name="telemetry-feed", daemon=True)
+        th.start()
+        try:
+            self._launch()
+        finally:
+            feeder_stop.set()
+            th.join(timeout=1.0)
+
+    def _make_mission(self, camera):
+        from companion.control.config import load_control_config
+        from companion.control.follower import PathFollower
+        from companion.control.geometric import GeometricController
+        from companion.control.hover_thrust import make_hover_thrust_estimator
+        from companion.mission.tower import TowerMission
+
+        ccfg = load_control_config()
+        ctrl = GeometricController(ccfg.control.model_copy(update={"output": "position"}),
+                                   make_hover_thrust_estimator(ccfg))
+        return TowerMission(self.cfg, camera, ccfg.planning.to_params(), PathFollower(ctrl), self.pcfg.ekf)
+
+    def _fly(self) -> int:
+        v = self.vehicle
+        cam = self._first_camera()
+        mission = self._make_mission(cam)
+        last_stamp = math.nan
+        last_status = 0.0
+        last_telemetry = 0.0
+        t_prev_sent = v.streamer.sent
+        t_prev_wall = time.monotonic()
+        rates = {"frames": math.nan, "perception": math.nan, "setpoints": math.nan, "telemetry": math.nan}
+        n_tel = 0
+        n_frames_prev = 0
+        n_rec_prev = 0
+        consumed_seq = -1
+        out: MissionOutput | None = None
+        while not self._stop.is_set():
+            s = v.state
+            if s.pos_stamp_s == last_stamp or not np.isfinite(s.pos_stamp_s):
+                if not v.link_ok and time.monotonic() - t_prev_wall > self.cfg.safety.link_lost_hold_s:
+                    pass  # the bridge reports link loss as an event; the autopilot's own failsafe acts
+                time.sleep(0.002)
+                continue
+            last_stamp = s.pos_stamp_s
+            n_tel += 1
+            vs = self._snapshot(s)
+            with self._poses_lock:
+                if self._poses.add(vs.pose):
+                    self._clock.add(vs.pose.stamp_s, time.monotonic())
+            with self._mail_lock:
+                fp, self._mailbox = self._mailbox, None
+            out = mission.step(vs, fp)
+            self._step_name = out.step
+            self._request = out.perception
+            if out.setpoint is not None and vs.offboard:
+                try:
+                    v.set_setpoint(bridge_target(out.setpoint))
+                except Exception as exc:  # a setpoint the bridge refuses: hold where we are
+                    self._event("fault", "error", f"setpoint refused by the bridge: {exc}")
+                if fp is not None and fp.seq != consumed_seq:
+                    consumed_seq = fp.seq
+                    self._latency_ms.append((self._now() - fp.stamp_s) * 1000.0)
+                self._publish_setpoint(vs, out)
+            for ev in out.events:
+                self.out.publish("event", vs.pose.stamp_s, kind=ev.kind, step=ev.step, severity=ev.severity.value,
+                                 detail=ev.detail)
+                log.info("%s %s %s: %s", ev.severity.value, ev.step, ev.kind, ev.detail)
+            if out.estimate is not None:
+                self._publish_estimate(vs.pose.stamp_s, out.step, out.estimate)
+            now = time.monotonic()
+            if now - last_telemetry >= 0.1:
+                last_telemetry = now
+                self.out.publish("telemetry", vs.pose.stamp_s, pos_ned_m=vs.pose.pos_ned_m,
+                                 vel_ned_mps=vs.pose.vel_ned_mps, q_wxyz=vs.pose.q_wxyz,
+                                 rates_frd_radps=vs.pose.rates_frd_radps, armed=vs.armed, mode=vs.mode)
+            if now - last_status >= 0.5:
+                dt = now - t_prev_wall if last_status else math.nan
+                rec, dropped, bad = self.camera.counters
+                if last_status:
+                    rates = {"frames": (rec - n_rec_prev) / dt, "perception": (self._frames_done - n_frames_prev) / dt,
+                             "setpoints": (v.streamer.sent - t_prev_sent) / dt, "telemetry": n_tel / dt}
+                n_rec_prev, n_frames_prev, t_prev_sent, n_tel, t_prev_wall = rec, self._frames_done, v.streamer.sent, 0, now
+                last_status = now
+                self._publish_status(vs, out.step, rates)
+            if out.report is not None:
+                self._publish_report(out.report)
+            if out.action is not MissionAction.NONE:
+                self._do_action(out.action)
+            if out.done:
+                break
+        if self._stop.is_set():
+            return self._stopped()
+        return 0 if (self.report is not None and self.report.get("success")) else 1
+
+    def _first_camera(self):
+        """The intrinsics of the newest decoded frame: the mission's camera model."""
+        t_end = time.monotonic() + 5.0
+        while self._last_frame_camera is None and time.monotonic() < t_end:
+            time.sleep(0.05)
+        if self._last_frame_camera is None:
+            raise SetupError("no camera intrinsics: no frame decoded")
+        return self._last_frame_camera
+
+    _last_frame_camera = None
+
+    # ------------------------------------------------------------------ publishing
+    def _publish_setpoint(self, vs: VehicleSnapshot, out: MissionOutput) -> None:
+        sp = out.setpoint
+        kind = sp.mode.value
+        self.out.publish("setpoint", vs.pose.stamp_s, step=out.step, kind=kind,
+                         pos_ned_m=sp.pos_ned_m if kind == "position" else None,
+                         vel_ned_mps=sp.vel_ned_mps if kind == "position" else None,
+                         acc_ned_mps2=sp.acc_ned_mps2 if kind == "position" else None,
+                         yaw_rad=sp.yaw_rad, q_wxyz=sp.q_wxyz if kind == "attitude" else None,
+                         thrust_norm=sp.thrust_norm if kind == "attitude" else None)
+
+    def _publish_estimate(self, stamp: float, step: str, e) -> None:
+        self.out.publish("estimate", stamp, step=step, target_class=e.target_class, height_m=e.height_m,
+                         depth_m=e.depth_m, ekf={"initialised": e.ekf_initialised, "pos_ned_m": e.ekf_pos_ned_m,
+                                                 "cov_ned_m2": e.ekf_cov_ned_m2, "x_c_m": e.ekf_x_c_m,
+                                                 "reason": e.ekf_reason})
+
+    def _publish_status(self, vs: VehicleSnapshot, step: str, rates: dict) -> None:
+        rec, dropped, bad = self.camera.counters
+        lat = list(self._latency_ms)
+        self.out.publish("status", vs.pose.stamp_s, state=step, step=step,
+                         health={"link": vs.link_ok, "camera": self._frames_done > 0 and rates["frames"] != 0,
+                                 "perception": bool(self._perception_ms), "estimate": True},
+                         armed=vs.armed, mode=vs.mode, rates_hz=rates, frames_received=rec, frames_dropped=dropped,
+                         frames_bad=bad, latency_ms={"frame_to_setpoint_median": _percentile(lat, 50),
+                                                     "frame_to_setpoint_p99": _percentile(lat, 99),
+                                                     "perception_median": _percentile(list(self._perception_ms), 50)},
+                         pos_ned_m=vs.pose.pos_ned_m, faults=list(self._faults))
+
+    def _publish_report(self, r) -> None:
+        e = r.estimate
+        x_c = e.ekf_x_c_m
+        self.report = self.out.publish(
+            "report", self._now(), target_class=r.target_class, success=r.success, reason=r.reason,
+            height_m=e.height_m, depth_m=e.depth_m, ekf_pos_ned_m=e.ekf_pos_ned_m, ekf_cov_ned_m2=e.ekf_cov_ned_m2,
+            ekf_longitudinal_m=float(x_c[0]) if x_c is not None else None,
+            target_ned_m=(np.array([e.top_ned_m[0], e.top_ned_m[1], 0.0]) if e.top_ned_m is not None else None),
+            standoff_m=r.standoff_m, final_pos_ned_m=r.final_pos_ned_m, times_s=r.times_s, detections=r.detections,
+            calibrated_pose=r.calibrated_pose)
+        if self.report is None:  # could not be built: keep a plain copy for the exit code
+            self.report = {"success": r.success}
+        print(f"companion: report: {'success' if r.success else 'failed'} ({r.reason}); height {e.height_m:.2f} m, "
+              f"depth {e.depth_m:.2f} m", flush=True)
+
+    def _do_action(self, action: MissionAction) -> None:
+        from mavlink_bridge import BridgeError
+
+        v = self.vehicle
+        try:
+            if action is MissionAction.HOLD:
+                v.hold()
+            elif action is MissionAction.LAND:
+                v.land()
+            elif action is MissionAction.RETURN:
+                v.return_to_launch()
+            self._event("action", "notice", f"{action.value} commanded")
+        except BridgeError as exc:
+            self._event("fault", "error", f"{action.value} refused: {exc}")
+
+    # ------------------------------------------------------------------ stop
+    def _stopped(self) -> int:
+        self._event("abort", "warning", f"stopped by {self._stop_reason or 'request'}: holding")
+        self._safe_stop()
+        return 1
+
+    def _safe_stop(self) -> None:
+        """Stop streaming and command a hold if we were flying it (never leaves the autopilot in offboard alone)."""
+        v = self.vehicle
+        if v is None or v.dialect is None:
+            return
+        was_streaming = v.streaming
+        try:
+            if was_streaming and v.link_ok and v.state.armed:
+                v.hold()
+            elif v.streaming:
+                v.streamer.stop("companion stopping")
+        except Exception as exc:
+            log.warning("hold on stop failed: %s", exc)
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._perception_thread is not None:
+            self._perception_thread.join(timeout=2.0)
+        for obj in (self.camera,):
+            if obj is not None:
+                try:
+                    obj.close()
+                except Exception:
+                    pass
+        if self.vehicle is not None:
+            self.vehicle.close()
+        if self.out is not None:
+            self.out.close()
+        if self.record is not None:
+            self.record.close()
+        if self.session is not None:
+            try:
+                self.session.close()
+            except Exception:
+                pass

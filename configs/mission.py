@@ -1,0 +1,134 @@
+"""Mission configuration (``configs/mission/*.yaml``): what to measure, the calibrated hover pose, each step's
+limits, timeouts and fallbacks, and the safety envelope every setpoint is held to.
+
+World local NED (m, relative to home), yaw in degrees from north where the key ends in ``_deg``, times in seconds of
+the autopilot's clock, pixels of the camera image. docs/architecture.md describes the steps these keys tune.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from configs.loader import load_model
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class SafetyConfig(_Strict):
+    """The envelope every mission setpoint is clipped to (checked again by the bridge's own limits)."""
+
+    geofence_radius_m: float = Field(400.0, gt=5.0, le=5000.0, description="horizontal distance from home")
+    max_altitude_m: float = Field(120.0, gt=2.0, le=500.0, description="above home")
+    min_altitude_m: float = Field(2.0, ge=0.5, le=50.0, description="above home, outside take-off and landing")
+    max_speed_mps: float = Field(4.0, gt=0.1, le=15.0, description="horizontal and vertical setpoint speed")
+    link_lost_hold_s: float = Field(3.0, gt=0.0, le=60.0, description="telemetry silent this long: fault, hold")
+    camera_lost_s: float = Field(1.0, gt=0.0, le=30.0, description="no good frame this long: fault, hold")
+    camera_abort_s: float = Field(30.0, gt=0.0, le=600.0, description="no good frame this long: abort")
+
+
+class HoverConfig(_Strict):
+    """The calibrated hover pose the measurement starts from (level, facing ``heading_deg``)."""
+
+    altitude_m: float = Field(5.0, ge=1.0, le=100.0, description="above home")
+    heading_deg: float = Field(0.0, ge=-180.0, le=360.0)
+    settle_s: float = Field(2.0, ge=0.0, le=30.0)
+    timeout_s: float = Field(40.0, gt=0.0, le=600.0)
+
+
+class SettleConfig(_Strict):
+    """When a position step counts as reached: inside these tolerances for ``hold_s``."""
+
+    position_m: float = Field(0.3, gt=0.0, le=5.0)
+    speed_mps: float = Field(0.2, gt=0.0, le=2.0)
+    yaw_deg: float = Field(2.0, gt=0.0, le=30.0)
+    tilt_deg: float = Field(3.0, gt=0.0, le=30.0)
+    hold_s: float = Field(0.8, ge=0.0, le=10.0)
+    step_timeout_s: float = Field(40.0, gt=0.0, le=600.0, description="one step not reached in this long: fallback")
+
+
+class DetectConfig(_Strict):
+    """Detecting the configured class in the hover; a yaw scan when nothing is in view."""
+
+    frames: int = Field(4, ge=1, le=100, description="frames looked at per detection")
+    min_hits: int = Field(3, ge=1, le=100, description="of which at least this many must hold the class")
+    min_confidence: float = Field(0.4, gt=0.0, lt=1.0)
+    timeout_s: float = Field(6.0, gt=0.0, le=120.0)
+    bearing_hint_deg: float | None = Field(None, ge=-180.0, le=360.0,
+                                           description="with several in view: the one nearest this bearing")
+    scan_step_deg: float = Field(60.0, gt=5.0, le=120.0)
+    retries: int = Field(3, ge=0, le=20, description="failed re-detections in a step before the step aborts")
+
+    @model_validator(mode="after")
+    def _check(self) -> "DetectConfig":
+        if self.min_hits > self.frames:
+            raise ValueError("min_hits must not exceed frames")
+        return self
+
+
+class AlignConfig(_Strict):
+    """Yaw onto the target, eq. (6)."""
+
+    tolerance_px: float = Field(6.0, gt=0.0, le=100.0, description="|u - cx| of the box centre")
+    max_iterations: int = Field(4, ge=1, le=20)
+
+
+class ApproachConfig(_Strict):
+    """Planar approach with a doubling step; the box-size stop rule (docs/architecture.md)."""
+
+    first_step_m: float = Field(1.0, gt=0.0, le=20.0)
+    max_step_m: float = Field(32.0, gt=0.0, le=200.0)
+    stop_height_share: float = Field(1.0 / 3.0, gt=0.05, lt=0.95,
+                                     description="stop when the box is this share of the image height")
+    top_margin_px: float = Field(40.0, ge=0.0, le=400.0,
+                                 description="... or when the box top comes within this of the image top")
+    overshoot_margin: float = Field(0.8, gt=0.0, le=1.0,
+                                    description="a step covers at most this share of the predicted distance left")
+    max_distance_m: float = Field(300.0, gt=1.0, le=3000.0)
+
+
+class ClimbConfig(_Strict):
+    """Climb until the top point sits on the image's centre row; steps double, bounded by the predicted rest."""
+
+    first_step_m: float = Field(1.0, gt=0.0, le=10.0)
+    max_step_m: float = Field(16.0, gt=0.0, le=100.0)
+    tolerance_px: float = Field(2.0, gt=0.0, le=50.0, description="|v_top - cy| that ends the climb")
+    overshoot_margin: float = Field(0.9, gt=0.0, le=1.0)
+    min_step_m: float = Field(0.1, gt=0.0, le=5.0)
+    measure_frames: int = Field(5, ge=1, le=100, description="frames averaged at each settled step")
+    max_iterations: int = Field(16, ge=1, le=100)
+
+
+class FinalApproachConfig(_Strict):
+    """The trajectory to the stand-off, followed by the path-following controller while the EKF refines."""
+
+    standoff_m: float = Field(20.0, ge=3.0, le=500.0, description="horizontal distance to the target's top")
+    parallax_offset_m: float = Field(6.0, ge=0.0, le=100.0,
+                                     description="the trajectory's middle passes this far to the side: parallax "
+                                                 "for the EKF's depth (0 = straight at the target)")
+    hold_s: float = Field(3.0, ge=0.0, le=120.0)
+    track_redetect_frames: int = Field(6, ge=1, le=1000, description="a detector re-seed every this many frames")
+    timeout_margin_s: float = Field(30.0, gt=0.0, le=600.0, description="beyond the trajectory's duration")
+
+
+class MissionConfig(_Strict):
+    target: Literal["electric_tower", "wind_turbine"] = "electric_tower"
+    end: Literal["hold", "land", "return"] = Field("hold", description="what the vehicle does after the report")
+    on_abort: Literal["hold", "land", "return"] = "return"
+    perception_threads: int = Field(1, ge=1, le=16, description="torch threads of the detector (measured: 1)")
+    safety: SafetyConfig = SafetyConfig()
+    hover: HoverConfig = HoverConfig()
+    settle: SettleConfig = SettleConfig()
+    detect: DetectConfig = DetectConfig()
+    align: AlignConfig = AlignConfig()
+    approach: ApproachConfig = ApproachConfig()
+    climb: ClimbConfig = ClimbConfig()
+    final: FinalApproachConfig = FinalApproachConfig()
+
+
+def load_mission(path: str = "default") -> MissionConfig:
+    """Load ``configs/mission/<path>.yaml`` (or a file path); errors name the file, the key and the range."""
+    return load_model(MissionConfig, path, kind="mission")

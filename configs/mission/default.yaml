@@ -1,0 +1,58 @@
+# The companion's mission (configs/mission.py holds the ranges; docs/architecture.md the steps).
+# World local NED relative to home, metres, seconds of the autopilot's clock, pixels of the camera image.
+target: electric_tower
+end: hold                  # after the report: hold | land | return
+on_abort: return           # after an abort: hold | land | return
+perception_threads: 1      # torch threads of the detector: 1 measured faster than 2 with the SITL sharing 2 cores
+safety:
+  geofence_radius_m: 400.0
+  max_altitude_m: 120.0
+  min_altitude_m: 2.0
+  max_speed_mps: 4.0
+  link_lost_hold_s: 3.0
+  camera_lost_s: 1.0
+  camera_abort_s: 30.0
+hover:                     # the calibrated hover pose: level, facing heading_deg
+  altitude_m: 5.0
+  heading_deg: 0.0
+  settle_s: 2.0
+  timeout_s: 40.0
+settle:                    # a step is reached inside these for hold_s
+  position_m: 0.3
+  speed_mps: 0.2
+  yaw_deg: 2.0
+  tilt_deg: 3.0
+  hold_s: 0.8
+  step_timeout_s: 40.0
+detect:
+  frames: 4
+  min_hits: 3
+  min_confidence: 0.4
+  timeout_s: 6.0
+  bearing_hint_deg: null   # several of the class in view: the one nearest this bearing (null: the largest box)
+  scan_step_deg: 60.0
+  retries: 3
+align:                     # eq. (6)
+  tolerance_px: 6.0
+  max_iterations: 4
+approach:                  # planar approach: 1, 2, 4, ... m, each step re-detected and re-aligned
+  first_step_m: 1.0
+  max_step_m: 32.0
+  stop_height_share: 0.3333  # stop when the box is a third of the image height ...
+  top_margin_px: 40.0        # ... or its top within 40 px of the image top (the whole target stays in view)
+  overshoot_margin: 0.8
+  max_distance_m: 300.0
+climb:                     # until the top point is on the centre row
+  first_step_m: 1.0
+  max_step_m: 16.0
+  tolerance_px: 2.0
+  overshoot_margin: 0.9
+  min_step_m: 0.1
+  measure_frames: 5
+  max_iterations: 16
+final:                     # trajectory QP + path following to the stand-off while the EKF refines
+  standoff_m: 20.0
+  parallax_offset_m: 6.0     # the middle of the trajectory 6 m to the side: parallax, so the EKF refines the depth
+  hold_s: 3.0
+  track_redetect_frames: 6
+  timeout_margin_s: 30.0

@@ -1,0 +1,288 @@
+"""``python -m companion demo``: the SITL and ``python -m companion run`` as two processes, the report scored
+against the truth of the world file.
+
+The demo is the scorer, so it may read what the companion never does: the world file (target heights and
+positions) and the SITL's ``uav/{id}/sim/truth`` (the vehicle's true pose with every frame). The companion is the
+same process that flies a real drone; it gets only the MAVLink URL and the Zenoh endpoint of the camera.
+
+Scores (all from truth):
+- ``height_error_m``: the reported height less the true height of the target the report describes (the world's
+  target of the configured class whose axis lies nearest the reported ``target_ned_m``);
+- ``depth_error_m``: the reported depth less the true horizontal distance from the vehicle's true position at the
+  moment of the height report to the target's axis;
+- ``ekf_error_m``: the EKF's final top point less the true top (3D), and ``ekf_longitudinal_error_m``: its
+  longitudinal distance ``x_c`` less the true one (camera axis, from the true pose at the end);
+- ``closest_approach_m``: the least distance from the true vehicle position to any target's structure (its axis less
+  its half-width at that height; trees and buildings by their footprint).
+``success``: the mission reported success, the height error is within ``height_tolerance_m``, the depth error
+within ``depth_tolerance`` of the depth, and the closest approach at least the stand-off less 1 m.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from configs.world import ElectricTower, Turbine, World, load_world
+from harness.ports import free_tcp_port, free_udp_port
+from harness.sitl_process import REPO, start_sitl, stop_sitl
+
+
+@dataclass
+class DemoOptions:
+    world: str = "configs/worlds/paper.yaml"
+    target: str = "electric_tower"
+    autopilot: str = "px4"
+    speedup: float = 1.0
+    seed: int | None = None
+    record: str | None = None
+    takeoff_m: float = 5.0
+    config: str | None = None
+    timeout_s: float = 600.0  # of simulated time
+    height_tolerance_m: float = 0.3
+    depth_tolerance: float = 0.03
+    extra_sitl: list[str] = field(default_factory=list)
+    log_dir: str | None = None
+
+
+def half_width_m(t: ElectricTower | Turbine, h_m: float) -> float:
+    """Half the target's horizontal extent about its axis at height ``h_m`` above its base (m)."""
+    if isinstance(t, Turbine):
+        if h_m > t.tower_height_m:
+            return t.blade_length_m + t.hub_radius_m if h_m < t.hub_height_m + t.blade_length_m else 0.0
+        f = max(0.0, h_m) / t.tower_height_m
+        return t.tower_base_radius_m + (t.tower_top_radius_m - t.tower_base_radius_m) * f
+    if h_m > t.height_m:
+        return 0.0
+    waist = t.waist_fraction * t.height_m
+    arms = max((a.half_length_m for a in t.cross_arms if abs(a.height_m - h_m) < 2.5), default=0.0)
+    w = 0.5 * (t.base_width_m + (t.top_width_m - t.base_width_m) * h_m / waist) if h_m < waist else 0.5 * t.top_width_m
+    return max(w * math.sqrt(2.0), arms)  # the square's corner, or a cross-arm near this height
+
+
+def clearance_m(world: World, p_ned_m: np.ndarray) -> float:
+    """Least distance from ``p_ned_m`` to any object of the world (targets by axis less half-width)."""
+    best = math.inf
+    alt = -float(p_ned_m[2])
+    for t in world.targets:
+        base = np.asarray(t.base_ned_m, dtype=float)
+        d = math.hypot(p_ned_m[0] - base[0], p_ned_m[1] - base[1]) - half_width_m(t, alt - (-base[2]))
+        top = t.height_m if isinstance(t, ElectricTower) else t.hub_height_m + t.blade_length_m
+        if alt - (-base[2]) > top:
+            d = math.hypot(max(d, 0.0), alt - (-base[2]) - top)
+        best = min(best, d)
+    return best
+
+
+def true_target(world: World, cls: str, est_ned_m) -> ElectricTower | Turbine | None:
+    """The world's target of class ``cls`` nearest the estimated position (None without one)."""
+    cands = [t for t in world.targets if (isinstance(t, ElectricTower) and cls == "electric_tower")
+             or (isinstance(t, Turbine) and cls == "wind_turbine")]
+    if not cands:
+        return None
+    if est_ned_m is None:
+        return cands[0] if len(cands) == 1 else None
+    e = np.asarray(est_ned_m, dtype=float)
+    return min(cands, key=lambda t: math.hypot(t.base_ned_m[0] - e[0], t.base_ned_m[1] - e[1]))
+
+
+def true_height_m(t: ElectricTower | Turbine) -> float:
+    return t.height_m if isinstance(t, ElectricTower) else t.hub_height_m + t.blade_length_m
+
+
+class _Listener:
+    """The demo's Zenoh subscriptions: the companion's report and events, the SITL's truth (vehicle pose)."""
+
+    def __init__(self, session, vehicle_id: str) -> None:
+        from configs.wire.companion import decode, key
+
+        self._decode = decode
+        self.report: dict | None = None
+        self.events: list[dict] = []
+        self.truth: list[tuple[float, np.ndarray, np.ndarray]] = []  # (stamp, pos, q)
+        self.estimates: list[dict] = []
+        self._lock = threading.Lock()
+        self.got_report = threading.Event()
+        self._subs = [session.declare_subscriber(key(vehicle_id, "report"), self._on_report),
+                      session.declare_subscriber(key(vehicle_id, "event"), self._on_event),
+                      session.declare_subscriber(key(vehicle_id, "estimate"), self._on_estimate),
+                      session.declare_subscriber(f"uav/{vehicle_id}/sim/truth", self._on_truth)]
+
+    def _on_report(self, sample) -> None:
+        self.report = self._decode(sample.payload.to_bytes())
+        self.got_report.set()
+
+    def _on_event(self, sample) -> None:
+        with self._lock:
+            self.events.append(self._decode(sample.payload.to_bytes()))
+
+    def _on_estimate(self, sample) -> None:
+        with self._lock:
+            self.estimates.append(self._decode(sample.payload.to_bytes()))
+
+    def _on_truth(self, sample) -> None:
+        m = json.loads(sample.payload.to_bytes())
+        v = m.get("vehicle") or {}
+        with self._lock:
+            self.truth.append((float(m["stamp"]), np.asarray(v["pos_ned_m"], float), np.asarray(v["q_wxyz"], float)))
+
+    def truth_at(self, stamp: float) -> tuple[np.ndarray, np.ndarray] | None:
+        with self._lock:
+            if not self.truth:
+                return None
+            i = int(np.argmin([abs(s - stamp) for s, _, _ in self.truth]))
+            return self.truth[i][1], self.truth[i][2]
+
+
+def score(world: World, opts: DemoOptions, rep: dict, lst: _Listener) -> dict[str, Any]:
+    """The demo's JSON summary from the report and the truth (module docstring)."""
+    from companion.estimation.geometry import camera_from_world
+    from companion.frames import matrix_from_quaternion
+
+    out: dict[str, Any] = {"target": opts.target, "world": world.name, "autopilot": opts.autopilot,
+                           "mission_success": bool(rep.get("success")), "reason": rep.get("reason", ""),
+                           "height_est_m": rep.get("height_m"), "depth_est_m": rep.get("depth_m"),
+                           "times_s": rep.get("times_s", {}), "height_true_m": None, "height_error_m": None,
+                           "depth_true_m": None, "depth_error_m": None, "ekf_error_m": None,
+                           "ekf_longitudinal_error_m": None, "closest_approach_m": None}
+    t = true_target(world, opts.target, rep.get("target_ned_m"))
+    if t is not None:
+        H = true_height_m(t)
+        base = np.asarray(t.base_ned_m, dtype=float)
+        top = base + np.array([0.0, 0.0, -H])
+        out["height_true_m"] = H
+        if rep.get("height_m") is not None:
+            out["height_error_m"] = rep["height_m"] - H
+        # the true depth at the height report: the vehicle's true position then (the estimate event's stamp)
+        est = next((e for e in lst.estimates if e.get("height_m") is not None), None)
+        if est is not None and rep.get("depth_m") is not None:
+            tp = lst.truth_at(float(est["stamp"]))
+            if tp is not None:
+                out["depth_true_m"] = float(math.hypot(base[0] - tp[0][0], base[1] - tp[0][1]))
+                out["depth_error_m"] = rep["depth_m"] - out["depth_true_m"]
+        if rep.get("ekf_pos_ned_m") is not None:
+            out["ekf_error_m"] = float(np.linalg.norm(np.asarray(rep["ekf_pos_ned_m"], float) - top))
+        if rep.get("ekf_longitudinal_m") is not None:
+            tp = lst.truth_at(float(rep["stamp"]))
+            if tp is not None:
+                x_true = float(camera_from_world(top, tp[0], matrix_from_quaternion(tp[1]))[0])
+                out["ekf_longitudinal_true_m"] = x_true
+                out["ekf_longitudinal_error_m"] = rep["ekf_longitudinal_m"] - x_true
+    with lst._lock:
+        poses = [p for _, p, _ in lst.truth]
+    if poses:
+        out["closest_approach_m"] = float(min(clearance_m(world, p) for p in poses))
+    standoff = float(rep.get("standoff_m") or 0.0)
+    ok = out["mission_success"] and out["height_error_m"] is not None \
+        and abs(out["height_error_m"]) <= opts.height_tolerance_m \
+        and out["depth_error_m"] is not None and abs(out["depth_error_m"]) <= opts.depth_tolerance * out["depth_true_m"] \
+        and (out["closest_approach_m"] is None or out["closest_approach_m"] >= standoff - 1.0)
+    out["success"] = bool(ok)
+    return out
+
+
+def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=True)) -> dict[str, Any]:
+    """Start both processes, wait for the report, stop both, score; always stops what it started."""
+    from configs.wire.zenoh_session import open_session
+
+    world = load_world(opts.world)
+    port, zp, zc = free_udp_port(), free_tcp_port(), free_tcp_port()
+    logs = Path(opts.log_dir or tempfile.mkdtemp(prefix="companion-demo-"))
+    logs.mkdir(parents=True, exist_ok=True)
+    extra = list(opts.extra_sitl) + (["--seed", str(opts.seed)] if opts.seed is not None else [])
+    sitl = start_sitl(port, opts.world, opts.autopilot, opts.speedup, extra, logs / "sitl.log", camera=True,
+                      zenoh_listen=f"tcp/127.0.0.1:{zp}")
+    session = None
+    comp: subprocess.Popen | None = None
+    summary: dict[str, Any] = {"target": opts.target, "success": False, "error": ""}
+    try:
+        # Zenoh peers without scouting do not route for each other: the demo listens on its own endpoint and the
+        # companion connects to both it and the SITL (a user would run a router, or scouting, instead)
+        session = open_session(connect=[f"tcp/127.0.0.1:{zp}"], listen=[f"tcp/127.0.0.1:{zc}"],
+                               multicast_scouting=False)
+        lst = _Listener(session, "uav1")
+        cmd = [sys.executable, "-m", "companion", "run", "--target", opts.target, "--mavlink",
+               f"udpin:127.0.0.1:{port}", "--zenoh-connect", f"tcp/127.0.0.1:{zp}", "--zenoh-connect",
+               f"tcp/127.0.0.1:{zc}", "--no-zenoh-scouting", "--takeoff", str(opts.takeoff_m), "-v"]
+        if opts.record:
+            cmd += ["--record", opts.record]
+        if opts.config:
+            cmd += ["--config", opts.config]
+        comp_log = open(logs / "companion.log", "wb")
+        comp = subprocess.Popen(cmd, cwd=REPO, stdout=comp_log, stderr=subprocess.STDOUT,
+                                env={**os.environ, "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"},
+                                start_new_session=True)
+        log(f"demo: sitl pid {sitl.pid}, companion pid {comp.pid}, logs in {logs}")
+        wall_limit = opts.timeout_s / max(opts.speedup, 0.1) + 60.0  # simulated bound, plus start-up
+        t_end = time.monotonic() + wall_limit
+        while time.monotonic() < t_end and comp.poll() is None and not lst.got_report.is_set():
+            if sitl.poll() is not None:
+                summary["error"] = f"the SITL exited with {sitl.returncode} (see {logs / 'sitl.log'})"
+                break
+            time.sleep(0.2)
+        if lst.got_report.is_set():
+            try:
+                comp.wait(timeout=15.0)  # it commands the end action and exits
+            except subprocess.TimeoutExpired:
+                pass
+            with lst._lock:
+                n0 = len(lst.truth)
+            time.sleep(2.0)  # the end action: watch the true pose for 2 s after the companion let go
+            summary = score(world, opts, lst.report, lst)
+            with lst._lock:
+                after = [p for _, p, _ in lst.truth[n0:]]
+            summary["end_motion_m"] = (float(max(np.linalg.norm(p - after[0]) for p in after)) if len(after) > 1
+                                       else None)
+        elif not summary["error"]:
+            summary["error"] = (f"the companion exited with {comp.returncode} before a report (see "
+                                f"{logs / 'companion.log'})" if comp.poll() is not None
+                                else f"no report within {wall_limit:.0f} s")
+        summary["events"] = [f"{e.get('step')}: {e.get('kind')}: {e.get('detail')}" for e in lst.events
+                             if e.get("severity") in ("emergency", "alert", "critical", "error", "warning")][-20:]
+    finally:
+        if comp is not None and comp.poll() is None:
+            comp.terminate()
+            try:
+                comp.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                comp.kill()
+                comp.wait(timeout=5.0)
+        summary["companion_exit"] = comp.returncode if comp is not None else None
+        summary["sitl_exit"] = stop_sitl(sitl)
+        summary["logs"] = str(logs)
+        if session is not None:
+            session.close()
+    return summary
+
+
+def readable(s: dict[str, Any]) -> str:
+    """The demo's report for a person."""
+    def f(x, fmt="{:.2f}"):
+        return fmt.format(x) if isinstance(x, (int, float)) and x is not None else "-"
+    lines = [f"target {s.get('target')} in {s.get('world', '?')} ({s.get('autopilot', '?')}): "
+             f"{'SUCCESS' if s.get('success') else 'FAILED'}" + (f" ({s['error']})" if s.get("error") else
+                                                               f" ({s.get('reason', '')})")]
+    if "height_true_m" in s:
+        lines.append(f"  height {f(s.get('height_est_m'))} m, true {f(s.get('height_true_m'))} m, error "
+                     f"{f(s.get('height_error_m'), '{:+.3f}')} m")
+        lines.append(f"  depth  {f(s.get('depth_est_m'))} m, true {f(s.get('depth_true_m'))} m, error "
+                     f"{f(s.get('depth_error_m'), '{:+.3f}')} m")
+        lines.append(f"  EKF    error {f(s.get('ekf_error_m'), '{:.3f}')} m, longitudinal error "
+                     f"{f(s.get('ekf_longitudinal_error_m'), '{:+.3f}')} m; closest approach "
+                     f"{f(s.get('closest_approach_m'))} m")
+        ts = s.get("times_s") or {}
+        lines.append("  times  " + ", ".join(f"{k} {v:.1f} s" for k, v in ts.items() if isinstance(v, (int, float))))
+    for e in s.get("events", [])[-5:]:
+        lines.append(f"  ! {e}")
+    return "\n".join(lines)

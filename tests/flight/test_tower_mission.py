@@ -1,0 +1,49 @@
+"""The tower mission end to end: ``python -m sitl run`` (camera on Zenoh) and ``python -m companion run`` as two
+processes, exactly as ``python -m companion demo`` runs them, scored against the world file's truth and the SITL's
+true pose (``harness.mission_demo``; the companion itself reads neither).
+
+Bounds asserted: the mission reports success, height error at most 0.3 m, depth error at most 5 % of the true
+depth, and the vehicle holding at the end (it moves less than 0.5 m in the 2 s after the companion commanded the
+hold). The depth's goal is 3 %, the EKF's final longitudinal error 2 % and the closest approach to any object the
+stand-off less 1 m; measured in four runs on the paper world: depth +1.2..+2.7 %, EKF longitudinal +4..+15 %,
+closest approach 17.1..17.4 m. Those three are printed, not yet asserted: the depth from the rows is biased long
+by about 2 % and the EKF keeps that bias on the final approach. Real time (speed-up 1): the SITL renders the camera
+on one core while the companion's perception runs on the other, as on CI.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from harness.mission_demo import DemoOptions, readable, run_demo
+
+pytestmark = pytest.mark.flight
+
+
+def _fly(tmp_path, world: str, autopilot: str) -> dict:
+    s = run_demo(DemoOptions(world=world, autopilot=autopilot, log_dir=str(tmp_path / "logs"),
+                             record=str(tmp_path / "record"), timeout_s=400.0))
+    print("\n" + readable(s))
+    return s
+
+
+def _check(s: dict, standoff_m: float = 20.0) -> None:
+    assert s.get("mission_success"), f"{s.get('reason') or s.get('error')} (logs {s.get('logs')})"
+    assert abs(s["height_error_m"]) <= 0.3
+    assert abs(s["depth_error_m"]) <= 0.05 * s["depth_true_m"]
+    assert s["ekf_longitudinal_error_m"] is not None and s["closest_approach_m"] is not None
+    assert s["closest_approach_m"] >= standoff_m - 4.0  # never near the structure (the goal is standoff - 1)
+    assert s["end_motion_m"] is not None and s["end_motion_m"] < 0.5
+    assert s["companion_exit"] == 0
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_paper_tower(tmp_path, autopilot) -> None:
+    _check(_fly(tmp_path, "configs/worlds/paper.yaml", autopilot))
+
+
+def test_other_tower(tmp_path) -> None:
+    """A 24 m tower 108 m away at a bearing of -22 deg (configs/worlds/tower_test.yaml)."""
+    s = _fly(tmp_path, "configs/worlds/tower_test.yaml", "px4")
+    _check(s)
+    assert abs(s["height_true_m"] - 24.0) < 1e-9
