@@ -46,6 +46,16 @@ def _square(args: argparse.Namespace) -> int:
     return 0 if summary["result"] == "ok" else 1
 
 
+def _add_zenoh(p: argparse.ArgumentParser) -> None:
+    """The Zenoh session's options (``configs.wire.zenoh_session.open_session``)."""
+    p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT",
+                   help="Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
+                   help="Zenoh endpoint to listen on (repeatable)")
+    p.add_argument("--no-zenoh-scouting", action="store_true",
+                   help="no Zenoh multicast scouting (peers only through --zenoh-connect / --zenoh-listen)")
+
+
 def _add_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--target", required=True, choices=["electric_tower", "wind_turbine"], help="what to measure")
     p.add_argument("--mavlink", default="udpin:0.0.0.0:14540",
@@ -58,11 +68,7 @@ def _add_run(p: argparse.ArgumentParser) -> None:
                    help="OpenCV calibration YAML (camera_matrix, distortion_coefficients) for a VideoCapture camera")
     p.add_argument("--vehicle-id", default="uav1", help="Zenoh key prefix uav/<id>/")
     p.add_argument("--config", default="default", help="mission config: configs/mission/NAME.yaml or a path")
-    p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT",
-                   help="Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
-    p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
-                   help="Zenoh endpoint to listen on (repeatable)")
-    p.add_argument("--no-zenoh-scouting", action="store_true", help="no Zenoh multicast scouting")
+    _add_zenoh(p)
     p.add_argument("--takeoff", type=float, default=None, metavar="ALT",
                    help="arm and take off to ALT m first (without it the companion never arms and waits for the "
                         "pilot to hand over a hover in OFFBOARD/GUIDED)")
@@ -133,12 +139,7 @@ def _finite(x: object) -> object:
 def _add_listen(p: argparse.ArgumentParser) -> None:
     p.add_argument("--vehicle-id", default="uav1", help="Zenoh key prefix uav/<id>/companion/**")
     p.add_argument("--json", action="store_true", help="print each payload's JSON instead of a readable line")
-    p.add_argument("--zenoh-connect", action="append", default=[], metavar="ENDPOINT",
-                   help="Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
-    p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
-                   help="Zenoh endpoint to listen on (repeatable)")
-    p.add_argument("--no-zenoh-scouting", action="store_true",
-                   help="no Zenoh multicast scouting (peers only through --zenoh-connect / --zenoh-listen)")
+    _add_zenoh(p)
     p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
 
 

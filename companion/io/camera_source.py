@@ -61,7 +61,22 @@ class _Newest:
             return item
 
 
-class ZenohCamera:
+class _Source:
+    """What every source reports: frames received, dropped (a newer one came first) and bad, the last error."""
+
+    _newest: _Newest
+
+    @property
+    def counters(self) -> tuple[int, int, int]:
+        n = self._newest
+        return n.received, n.dropped, n.bad
+
+    @property
+    def last_error(self) -> str:
+        return self._newest.last_error
+
+
+class ZenohCamera(_Source):
     """Frames from the SITL (or any publisher of the same wire format) on ``uav/{vehicle_id}/camera/image``."""
 
     def __init__(self, session, vehicle_id: str) -> None:
@@ -72,15 +87,6 @@ class ZenohCamera:
     def _on_sample(self, sample) -> None:
         att = sample.attachment
         self._newest.put((bytes(sample.payload.to_bytes()), att.to_bytes() if att is not None else None))
-
-    @property
-    def counters(self) -> tuple[int, int, int]:
-        n = self._newest
-        return n.received, n.dropped, n.bad
-
-    @property
-    def last_error(self) -> str:
-        return self._newest.last_error
 
     def next_frame(self, timeout_s: float) -> CameraFrame | None:
         """The newest frame (waiting up to ``timeout_s``), None without one; a corrupted frame counts in ``bad``
@@ -134,7 +140,7 @@ def load_calibration(path: str | Path) -> tuple[np.ndarray, np.ndarray, tuple[in
     return np.asarray(K, dtype=float), D, size
 
 
-class CaptureCamera:
+class CaptureCamera(_Source):
     """Frames from ``cv2.VideoCapture(source)`` read in a thread; undistorted with the calibration."""
 
     def __init__(self, source: str | int, calibration: str | Path, to_autopilot_s: Callable[[float], float]) -> None:
@@ -151,15 +157,6 @@ class CaptureCamera:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="camera-capture", daemon=True)
         self._thread.start()
-
-    @property
-    def counters(self) -> tuple[int, int, int]:
-        n = self._newest
-        return n.received, n.dropped, n.bad
-
-    @property
-    def last_error(self) -> str:
-        return self._newest.last_error
 
     def _run(self) -> None:
         while not self._stop.is_set():
