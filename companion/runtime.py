@@ -487,8 +487,17 @@ class Runtime:
                          armed=vs.armed, mode=vs.mode, rates_hz=rates, frames_received=rec, frames_dropped=dropped,
                          frames_bad=bad, latency_ms={"frame_to_setpoint_median": _percentile(lat, 50),
                                                      "frame_to_setpoint_p99": _percentile(lat, 99),
-                                                     "perception_median": _percentile(list(self._perception_ms), 50)},
+                                                     "perception_median": _percentile(list(self._perception_ms), 50),
+                                                     "setpoint_interval_dev_p99": self._stream_jitter_ms()},
                          pos_ned_m=vs.pose.pos_ned_m, faults=list(self._faults))
+
+    def _stream_jitter_ms(self) -> float:
+        """p99 of |interval - period| of the bridge's setpoint stream over its recent sends (ms; NaN if idle)."""
+        st = self.vehicle.streamer
+        t = np.array(list(st.send_times))
+        if len(t) < 10:
+            return math.nan
+        return 1e3 * float(np.percentile(np.abs(np.diff(t) - st.period_s), 99))
 
     def _publish_report(self, r) -> None:
         e = r.estimate

@@ -106,10 +106,20 @@ class FinalApproachConfig(_Strict):
     """The trajectory to the stand-off, followed by the path-following controller while the EKF refines."""
 
     standoff_m: float = Field(20.0, ge=3.0, le=500.0, description="horizontal distance to the target's top")
+    depth_margin: float = Field(0.03, ge=0.0, le=0.5,
+                                description="the stand-off goal lies this share of the measured depth further out: "
+                                            "the stand-off holds even when the depth is that much too long")
+    altitude_offset_m: float = Field(4.0, ge=0.0, le=50.0,
+                                     description="the stand-off lies this far above the measured top: the top is "
+                                                 "seen below the horizon, not on it, where its edge is ambiguous")
     parallax_offset_m: float = Field(6.0, ge=0.0, le=100.0,
                                      description="the trajectory's middle passes this far to the side: parallax "
                                                  "for the EKF's depth (0 = straight at the target)")
     hold_s: float = Field(3.0, ge=0.0, le=120.0)
+    refine_dz_m: float = Field(8.0, ge=0.0, le=20.0,
+                               description="at the stand-off: measure the top's row, climb this far, measure "
+                                           "again: height and depth from the two rows at close range (0 = off)")
+    refine_speed_mps: float = Field(1.0, gt=0.05, le=10.0, description="the refinement's climb speed")
     track_redetect_frames: int = Field(6, ge=1, le=1000, description="a detector re-seed every this many frames")
     timeout_margin_s: float = Field(30.0, gt=0.0, le=600.0, description="beyond the trajectory's duration")
 

@@ -112,11 +112,15 @@ class _Listener:
         self.events: list[dict] = []
         self.truth: list[tuple[float, np.ndarray, np.ndarray]] = []  # (stamp, pos, q)
         self.estimates: list[dict] = []
+        self.statuses: list[dict] = []
+        self.telemetry: list[dict] = []
         self._lock = threading.Lock()
         self.got_report = threading.Event()
         self._subs = [session.declare_subscriber(key(vehicle_id, "report"), self._on_report),
                       session.declare_subscriber(key(vehicle_id, "event"), self._on_event),
                       session.declare_subscriber(key(vehicle_id, "estimate"), self._on_estimate),
+                      session.declare_subscriber(key(vehicle_id, "status"), self._on_status),
+                      session.declare_subscriber(key(vehicle_id, "telemetry"), self._on_telemetry),
                       session.declare_subscriber(f"uav/{vehicle_id}/sim/truth", self._on_truth)]
 
     def _on_report(self, sample) -> None:
@@ -131,6 +135,14 @@ class _Listener:
         with self._lock:
             self.estimates.append(self._decode(sample.payload.to_bytes()))
 
+    def _on_status(self, sample) -> None:
+        with self._lock:
+            self.statuses.append(self._decode(sample.payload.to_bytes()))
+
+    def _on_telemetry(self, sample) -> None:
+        with self._lock:
+            self.telemetry.append(self._decode(sample.payload.to_bytes()))
+
     def _on_truth(self, sample) -> None:
         m = json.loads(sample.payload.to_bytes())
         v = m.get("vehicle") or {}
@@ -143,6 +155,51 @@ class _Listener:
                 return None
             i = int(np.argmin([abs(s - stamp) for s, _, _ in self.truth]))
             return self.truth[i][1], self.truth[i][2]
+
+
+def _estimate_errors(lst: _Listener) -> dict[str, Any]:
+    """The autopilot's estimate (the companion's telemetry) against the true pose at the measurement events:
+    altitude error (estimate - truth, m) and pitch error (deg) where the rows of the height measurement were taken."""
+    from companion.frames import euler_zyx_from_matrix, matrix_from_quaternion
+
+    with lst._lock:
+        tel = list(lst.telemetry)
+        evs = [e for e in lst.events if e.get("kind") == "measurement" and e.get("step") in ("measure", "climb")]
+    out: dict[str, Any] = {}
+    for e in evs:
+        if not tel:
+            break
+        s = float(e["stamp"])
+        m = min(tel, key=lambda x: abs(float(x["stamp"]) - s))
+        tp = lst.truth_at(float(m["stamp"]))
+        if tp is None or m.get("pos_ned_m") is None or m.get("q_wxyz") is None:
+            continue
+        pitch_est = euler_zyx_from_matrix(matrix_from_quaternion(np.asarray(m["q_wxyz"], float)))[1]
+        pitch_true = euler_zyx_from_matrix(matrix_from_quaternion(tp[1]))[1]
+        out[e["step"]] = {"altitude_error_m": float(-m["pos_ned_m"][2] + tp[0][2]),
+                          "horizontal_error_m": float(np.hypot(*(np.asarray(m["pos_ned_m"][:2]) - tp[0][:2]))),
+                          "pitch_error_deg": float(np.degrees(pitch_est - pitch_true))}
+    return out
+
+
+def _write_truth(path: Path, world: World, opts: DemoOptions, rep: dict, lst: _Listener) -> None:
+    """The truth beside the record, for ``python -m companion report DIR --truth DIR/truth.json``: the target's
+    base and height, and the true longitudinal distance ``x_c`` of its top from the true camera pose per frame."""
+    from companion.estimation.geometry import camera_from_world
+    from companion.frames import matrix_from_quaternion
+
+    t = true_target(world, opts.target, rep.get("target_ned_m"))
+    if t is None:
+        return
+    base = np.asarray(t.base_ned_m, dtype=float)
+    top = base + np.array([0.0, 0.0, -true_height_m(t)])
+    with lst._lock:
+        samples = list(lst.truth)
+    lon = [[s, float(camera_from_world(top, p, matrix_from_quaternion(q))[0])] for s, p, q in samples]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"target_base_ned_m": base.tolist(), "target_height_m": true_height_m(t),
+                                "longitudinal_m": lon,
+                                "vehicle_ned_m": [[s, *p.tolist()] for s, p, _ in samples]}))
 
 
 def score(world: World, opts: DemoOptions, rep: dict, lst: _Listener) -> dict[str, Any]:
@@ -179,6 +236,7 @@ def score(world: World, opts: DemoOptions, rep: dict, lst: _Listener) -> dict[st
                 x_true = float(camera_from_world(top, tp[0], matrix_from_quaternion(tp[1]))[0])
                 out["ekf_longitudinal_true_m"] = x_true
                 out["ekf_longitudinal_error_m"] = rep["ekf_longitudinal_m"] - x_true
+    out["estimate_error"] = _estimate_errors(lst)
     with lst._lock:
         poses = [p for _, p, _ in lst.truth]
     if poses:
@@ -192,8 +250,10 @@ def score(world: World, opts: DemoOptions, rep: dict, lst: _Listener) -> dict[st
     return out
 
 
-def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=True)) -> dict[str, Any]:
-    """Start both processes, wait for the report, stop both, score; always stops what it started."""
+def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=True),
+             keep_statuses: bool = False) -> dict[str, Any]:
+    """Start both processes, wait for the report, stop both, score; always stops what it started.
+    ``keep_statuses``: the summary also holds every ``status`` message the companion published (benches)."""
     from configs.wire.zenoh_session import open_session
 
     world = load_world(opts.world)
@@ -244,10 +304,15 @@ def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=Tr
                 after = [p for _, p, _ in lst.truth[n0:]]
             summary["end_motion_m"] = (float(max(np.linalg.norm(p - after[0]) for p in after)) if len(after) > 1
                                        else None)
+            if opts.record:
+                _write_truth(Path(opts.record) / "truth.json", world, opts, lst.report, lst)
         elif not summary["error"]:
             summary["error"] = (f"the companion exited with {comp.returncode} before a report (see "
                                 f"{logs / 'companion.log'})" if comp.poll() is not None
                                 else f"no report within {wall_limit:.0f} s")
+        if keep_statuses:
+            with lst._lock:
+                summary["statuses"] = list(lst.statuses)
         summary["events"] = [f"{e.get('step')}: {e.get('kind')}: {e.get('detail')}" for e in lst.events
                              if e.get("severity") in ("emergency", "alert", "critical", "error", "warning")][-20:]
     finally:

@@ -3,7 +3,8 @@
 Steps: ``hover`` (the calibrated hover pose) -> ``detect`` (a yaw ``scan`` when nothing is in view) -> ``align``
 (eq. 6) -> ``approach`` (planar, step doubling, box-size stop rule) -> ``measure`` (the top point's row at the
 stop) -> ``climb`` (until the top point sits on the centre row) -> ``final_approach`` (trajectory QP, path
-following, tracker -> EKF) -> ``standoff`` (hold, report) -> ``done``; any step may end in ``abort``.
+following, tracker -> EKF) -> ``standoff`` (hold) -> ``refine`` (the top's row at the stand-off and a few metres
+lower: the height again at close range) -> ``done`` (report); any step may end in ``abort``.
 
 :meth:`TowerMission.step` takes the vehicle's state at one telemetry sample and the newest perception result (None
 when no frame arrived since the last call) and returns the setpoint, the perception it wants, events, and at the end
@@ -48,8 +49,8 @@ from companion.planning.planner import PlannerParams, plan_trajectory
 from configs.mission import MissionConfig
 from configs.perception import EkfConfig
 
-STEPS = ("hover", "detect", "scan", "align", "approach", "measure", "climb", "final_approach", "standoff", "done",
-         "abort")
+STEPS = ("hover", "detect", "scan", "align", "approach", "measure", "climb", "final_approach", "standoff", "refine",
+         "done", "abort")
 
 
 @dataclass
@@ -61,6 +62,7 @@ class _Goal:
     carrot_ned_m: np.ndarray
     t_start_s: float
     settled_since_s: float = math.nan
+    speed_mps: float | None = None  # the carrot's speed; None = the mission's (3/4 of the safety limit)
 
 
 @dataclass
@@ -150,9 +152,10 @@ class TowerMission:
         self._samples = []
         self._event("step_started", Severity.INFO, name)
 
-    def _goto(self, pos_ned_m: np.ndarray, yaw_rad: float, t_s: float, from_ned_m: np.ndarray) -> None:
+    def _goto(self, pos_ned_m: np.ndarray, yaw_rad: float, t_s: float, from_ned_m: np.ndarray,
+              speed_mps: float | None = None) -> None:
         carrot = self._goal.carrot_ned_m.copy() if self._goal is not None else np.array(from_ned_m, dtype=float)
-        self._goal = _Goal(np.array(pos_ned_m, dtype=float), wrap_pi(yaw_rad), carrot, t_s)
+        self._goal = _Goal(np.array(pos_ned_m, dtype=float), wrap_pi(yaw_rad), carrot, t_s, speed_mps=speed_mps)
         self._samples = []
 
     def _carrot_output(self, pose, dt_s: float) -> ControlOutput:
@@ -161,7 +164,8 @@ class TowerMission:
         assert g is not None
         d = g.pos_ned_m - g.carrot_ned_m
         dist = float(np.linalg.norm(d))
-        v = self.cfg.safety.max_speed_mps * 0.75
+        v = self.cfg.safety.max_speed_mps * 0.75 if g.speed_mps is None else min(g.speed_mps,
+                                                                                  self.cfg.safety.max_speed_mps)
         stepm = v * max(0.0, min(dt_s, 0.1))
         if dist <= stepm or dist < 1e-6:
             g.carrot_ned_m = g.pos_ned_m.copy()
@@ -192,15 +196,18 @@ class TowerMission:
     def _sample(self, fp: FramePerception) -> _Sample | None:
         """The target's measurement in a frame taken at a settled pose, or None without target or pose."""
         g = self._goal
-        if fp.pose is None or fp.target is None or g is None or not math.isfinite(g.settled_since_s) \
+        box = (fp.target.u, fp.target.v, fp.target.w, fp.target.h) if fp.target is not None else None
+        if box is None and fp.track is not None and fp.track.status == "tracking":
+            box = fp.track.box  # TRACK mode between the detector's re-seeds: the tracked box
+        if fp.pose is None or box is None or g is None or not math.isfinite(g.settled_since_s) \
                 or fp.stamp_s < g.settled_since_s:
             return None
-        t, cam, R = fp.target, self.cam, fp.pose.R
-        u_l, _ = level_pixel((t.u, t.v), R, cam.cx, cam.cy, cam.fx, cam.fy)
+        cam, R = self.cam, fp.pose.R
+        u_l, _ = level_pixel(box[:2], R, cam.cx, cam.cy, cam.fx, cam.fy)
         row = math.nan
         if fp.top_uv is not None:
             row = cam.cy - level_pixel(fp.top_uv, R, cam.cx, cam.cy, cam.fx, cam.fy)[1]
-        return _Sample(fp.stamp_s, t.u, t.v, t.w, t.h, fp.top_uv, row, u_l, fp.pose.altitude_m,
+        return _Sample(fp.stamp_s, *(float(b) for b in box), fp.top_uv, row, u_l, fp.pose.altitude_m,
                        fp.pose.pos_ned_m.copy(), fp.pose.yaw_rad)
 
     def _collect(self, vs: VehicleSnapshot, fp: FramePerception | None, n: int) -> list[_Sample] | None:
@@ -283,7 +290,7 @@ class TowerMission:
 
     def _needs_frames(self) -> bool:
         return self.step_name in ("detect", "scan", "align", "approach", "measure", "climb", "final_approach",
-                                  "standoff")
+                                  "standoff", "refine")
 
     def _run(self, vs: VehicleSnapshot, fp: FramePerception | None, t: float, dt: float) -> ControlOutput:
         cfg = self.cfg
@@ -577,8 +584,10 @@ class TowerMission:
         d = top[:2] - p.pos_ned_m[:2]
         dist = float(np.linalg.norm(d))
         goal = p.pos_ned_m.copy()
-        if dist > self.cfg.final.standoff_m:
-            goal[:2] = top[:2] - d / dist * self.cfg.final.standoff_m
+        keep = self.cfg.final.standoff_m + self.cfg.final.depth_margin * self.estimate.depth_m
+        if dist > keep:
+            goal[:2] = top[:2] - d / dist * keep
+        goal[2] = top[2] - self.cfg.final.altitude_offset_m  # NED: above the top
         self._final_goal = goal
         via = 0.5 * (p.pos_ned_m + goal)
         if dist > 1e-6:  # to the side (right of the line of sight): motion across the ray makes depth observable
@@ -592,7 +601,7 @@ class TowerMission:
             return
         self.follower.start(plan.trajectory, t)
         self._goal = None
-        self._event("measurement", Severity.INFO, f"trajectory to the stand-off {dist - self.cfg.final.standoff_m:.1f}"
+        self._event("measurement", Severity.INFO, f"trajectory to the stand-off {dist - keep:.1f}"
                     f" m in {plan.trajectory.duration_s:.1f} s")
 
     def _ekf_step(self, fp: FramePerception | None) -> None:
@@ -600,7 +609,10 @@ class TowerMission:
         if fp is None or fp.pose is None:
             return
         pose = fp.pose
-        uv = fp.top_uv if (fp.track is not None and fp.track.status == "tracking") else None
+        if fp.track is not None:
+            uv = fp.top_uv if fp.track.status == "tracking" else None
+        else:  # DETECT mode: the top point in the detection's box
+            uv = fp.top_uv if fp.target is not None else None
         if not self.ekf.initialised:
             if uv is None or self.estimate.top_ned_m is None:
                 return
@@ -648,10 +660,55 @@ class TowerMission:
             if not math.isfinite(self._standoff_since_s):
                 self._standoff_since_s = t
             if t - self._standoff_since_s >= self.cfg.final.hold_s:
-                self._enter("done", t)
-                self._finish(t, True, "measured", self.cfg.end)
+                if self.cfg.final.refine_dz_m > 0.0:
+                    self._enter("refine", t)
+                    self._refine = []  # perception stays in TRACK mode: the tracker and the EKF go on undisturbed
+                    self._standoff_goal = self._goal.pos_ned_m.copy()
+                else:
+                    self._enter("done", t)
+                    self._finish(t, True, "measured", self.cfg.end)
         elif self._step_timed_out(t, self.cfg.settle.step_timeout_s):
             self._finish(t, True, "measured (the stand-off hold did not settle)", self.cfg.end)
+        return None
+
+    def _on_refine(self, vs, fp, t):
+        """At the stand-off: the top's row here and ``refine_dz_m`` higher (two rows, eq. 4, at close range, where a
+        pixel is a third of what it was at the approach stop); the mission ends there. The EKF keeps updating: the
+        vertical motion is parallax for its depth."""
+        c = self.cfg.climb
+        self._ekf_step(fp)
+        if len(self._refine) < 2:
+            got = self._collect(vs, fp, c.measure_frames)
+            if got is not None:
+                rows = [s.top_row_level_px for s in got if math.isfinite(s.top_row_level_px)]
+                if len(rows) < max(1, c.measure_frames // 2 + 1):
+                    if self._redetect_failed(t, "refine"):
+                        return None
+                    return None
+                self._refine.append((float(np.median([s.alt_m for s in got])), float(np.median(rows))))
+                if len(self._refine) == 1:  # up: above the top, clear of the structure (cross-arms hang below it)
+                    goal = self._standoff_goal.copy()
+                    goal[2] -= self.cfg.final.refine_dz_m
+                    # slowly: every frame of the climb is a parallax measurement for the EKF's depth
+                    self._goto(goal, self._heading_rad, t, vs.pose.pos_ned_m, self.cfg.final.refine_speed_mps)
+                else:
+                    (a0, r0), (a1, r1) = self._refine  # a0 at the stand-off, a1 above it
+                    H, x = height_and_depth_from_two_rows(a0, r0, a1, r1, self.cam.fx)
+                    if math.isfinite(H) and abs(H - self.estimate.height_m) < 0.1 * self.estimate.height_m:
+                        self._event("measurement", Severity.NOTICE, f"height at the stand-off {H:.2f} m (from "
+                                    f"{r0:+.2f} px at {a0:.2f} m and {r1:+.2f} px at {a1:.2f} m), depth {x:.2f} m; "
+                                    f"at the approach stop it was {self.estimate.height_m:.2f} m")
+                        self.estimate = dataclasses.replace(self.estimate, height_m=H)
+                        self._estimate_changed = True
+                    else:
+                        self._event("fallback", Severity.NOTICE, f"the stand-off rows give {H:.2f} m: keeping "
+                                    f"{self.estimate.height_m:.2f} m")
+                    # the mission ends up here: looking down on the top, not level with it, where the top point
+                    # meets the horizon and the tracker's top is ambiguous (measured: the EKF's depth jumped 3 m)
+                    self._enter("done", t)
+                    self._finish(t, True, "measured", self.cfg.end)
+        if self._step_timed_out(t, self.cfg.settle.step_timeout_s * 3) and self.step_name == "refine":
+            self._finish(t, True, "measured (the stand-off refinement timed out)", self.cfg.end)
         return None
 
     def _on_done(self, vs, fp, t):

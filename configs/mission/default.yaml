@@ -38,7 +38,7 @@ align:                     # eq. (6)
 approach:                  # planar approach: 1, 2, 4, ... m, each step re-detected and re-aligned
   first_step_m: 1.0
   max_step_m: 32.0
-  stop_height_share: 0.3333  # stop when the box is a third of the image height ...
+  stop_height_share: 0.45    # stop when the box is 45 % of the image height (216 px) ...
   top_margin_px: 40.0        # ... or its top within 40 px of the image top (the whole target stays in view)
   overshoot_margin: 0.8
   max_distance_m: 300.0
@@ -52,7 +52,12 @@ climb:                     # until the top point is on the centre row
   max_iterations: 16
 final:                     # trajectory QP + path following to the stand-off while the EKF refines
   standoff_m: 20.0
+  depth_margin: 0.03         # aim 3 % of the measured depth further out: the stand-off holds with a depth 3 % long
+  altitude_offset_m: 4.0     # the stand-off 4 m above the top: the top seen below the horizon (64 px at 20 m), not on it
   parallax_offset_m: 6.0     # the middle of the trajectory 6 m to the side: parallax, so the EKF refines the depth
   hold_s: 3.0
+  refine_dz_m: 8.0           # at the stand-off: the top's row, 8 m higher the row again: height and depth at close
+                             #   range; the climb is parallax for the EKF
+  refine_speed_mps: 1.0      # slowly: each frame of that climb is parallax for the EKF (8 s, 100 frames)
   track_redetect_frames: 6
   timeout_margin_s: 30.0

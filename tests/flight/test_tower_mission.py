@@ -2,13 +2,11 @@
 processes, exactly as ``python -m companion demo`` runs them, scored against the world file's truth and the SITL's
 true pose (``harness.mission_demo``; the companion itself reads neither).
 
-Bounds asserted: the mission reports success, height error at most 0.3 m, depth error at most 5 % of the true
-depth, and the vehicle holding at the end (it moves less than 0.5 m in the 2 s after the companion commanded the
-hold). The depth's goal is 3 %, the EKF's final longitudinal error 2 % and the closest approach to any object the
-stand-off less 1 m; measured in four runs on the paper world: depth +1.2..+2.7 %, EKF longitudinal +4..+15 %,
-closest approach 17.1..17.4 m. Those three are printed, not yet asserted: the depth from the rows is biased long
-by about 2 % and the EKF keeps that bias on the final approach. Real time (speed-up 1): the SITL renders the camera
-on one core while the companion's perception runs on the other, as on CI.
+Bounds: height error at most 0.3 m, depth error (eq. 4 at the approach stop) at most 3 % of the true depth, the
+EKF's final longitudinal distance within 2 % of the true one, no contact (closest approach to any object at least
+the stand-off less 1 m), and the vehicle holding at the end (it moves less than 0.5 m in the 2 s after the
+companion commanded the hold). Real time (speed-up 1): the SITL renders the camera on one core while the
+companion's perception runs on the other, as on CI.
 """
 
 from __future__ import annotations
@@ -30,10 +28,11 @@ def _fly(tmp_path, world: str, autopilot: str) -> dict:
 def _check(s: dict, standoff_m: float = 20.0) -> None:
     assert s.get("mission_success"), f"{s.get('reason') or s.get('error')} (logs {s.get('logs')})"
     assert abs(s["height_error_m"]) <= 0.3
-    assert abs(s["depth_error_m"]) <= 0.05 * s["depth_true_m"]
-    assert s["ekf_longitudinal_error_m"] is not None and s["closest_approach_m"] is not None
-    assert s["closest_approach_m"] >= standoff_m - 4.0  # never near the structure (the goal is standoff - 1)
+    assert abs(s["depth_error_m"]) <= 0.03 * s["depth_true_m"]
+    assert abs(s["ekf_longitudinal_error_m"]) <= 0.02 * s["ekf_longitudinal_true_m"]
+    assert s["closest_approach_m"] >= standoff_m - 1.0
     assert s["end_motion_m"] is not None and s["end_motion_m"] < 0.5
+    assert s["success"]
     assert s["companion_exit"] == 0
 
 

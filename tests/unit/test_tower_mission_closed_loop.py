@@ -241,10 +241,13 @@ def _check_measured(fl: Flight, tower: Tower) -> None:
     assert -pos[2] == pytest.approx(tower.height, abs=0.1)  # the climb ended with the top on the centre row
     assert est.top_ned_m[2] == pytest.approx(-tower.height, abs=0.05)
     assert tower.horizontal_distance(est.top_ned_m) < 0.5
-    # the stand-off: the configured distance from the tower's axis, at the tower's height
+    # the stand-off: the configured distance (and margin) from the tower's axis, refine_dz_m above the tower's top (the
+    # refinement's upper row is where the mission ends)
     for p in (rep.final_pos_ned_m, fl.pos):
-        assert tower.horizontal_distance(p) == pytest.approx(fl.cfg.final.standoff_m, abs=1.0)
-        assert -p[2] == pytest.approx(tower.height, abs=0.5)
+        keep = fl.cfg.final.standoff_m + fl.cfg.final.depth_margin * est.depth_m  # the depth's margin added
+        assert tower.horizontal_distance(p) == pytest.approx(keep, abs=1.0)
+        assert -p[2] == pytest.approx(tower.height + fl.cfg.final.altitude_offset_m + fl.cfg.final.refine_dz_m,
+                                      abs=0.5)
     # the approach's stop distance is the distance actually flown from the align pose
     i_stop, travelled = _approach_stop_distance(fl)
     i_app = fl.first_step_in("approach")
@@ -256,6 +259,7 @@ def _check_measured(fl: Flight, tower: Tower) -> None:
 def test_nominal_mission_measures_the_tower_and_holds_the_standoff():
     fl = Flight([TOWER]).run()
     assert fl.steps() == ["hover", "detect", "align", "approach", "measure", "climb", "final_approach", "standoff",
+                          "refine",
                           "done"]
     assert fl.done_at < MAX_STEPS
     _check_silent_after_done(fl)
@@ -363,6 +367,7 @@ def test_camera_loss_mid_approach_clears_when_frames_return_and_the_mission_goes
     (i_clear, e), = fl.events("fault_cleared")
     assert i_clear == k_back > i_fault
     assert fl.steps() == ["hover", "detect", "align", "approach", "measure", "climb", "final_approach", "standoff",
+                          "refine",
                           "done"]
     _check_silent_after_done(fl)
     _check_measured(fl, TOWER)
@@ -405,6 +410,7 @@ def test_a_second_tower_in_view_after_detection_does_not_steal_the_target():
     boxes = {d.h: d for d, _ in _see([TOWER, tower_b], pose)}
     assert len(boxes) == 2 and max(boxes) == _see([tower_b], pose)[0][0].h
     assert fl.steps() == ["hover", "detect", "align", "approach", "measure", "climb", "final_approach", "standoff",
+                          "refine",
                           "done"]
     _check_silent_after_done(fl)
     _check_measured(fl, TOWER)

@@ -1,0 +1,94 @@
+"""The paper's Table I, tower row, from flights through the SITL: randomised start, heading and sensor seed.
+
+    .venv/bin/python bench/table1.py --target electric_tower --runs 10 [--autopilot px4] [--seed 0]
+
+Each run is ``python -m companion demo`` (two processes, real time) on ``configs/worlds/paper.yaml`` with, drawn
+from ``--seed``: the tower moved by up to 15 m north and east (the start relative to the target, the world's truth
+height unchanged), the calibrated hover heading off the tower's bearing by up to 35 deg (it stays in the field of
+view), and the SITL's sensor-noise seed. Prints each run and the row beside the paper's (AirSim): truth
+31.88 m, estimate 30.98 +- 0.01 m, RMSE 0.89 m. Goal: RMSE at most 0.10 m. About 2.5 min per run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from harness.mission_demo import DemoOptions, run_demo  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+PAPER = {"electric_tower": (31.88, 30.98, 0.01, 0.89)}
+
+
+def variant(rng: np.random.Generator, tmp: Path, i: int) -> tuple[str, str, dict]:
+    """A world with the tower moved and a mission config with another hover heading; returns their paths."""
+    w = yaml.safe_load((REPO / "configs/worlds/paper.yaml").read_text())
+    et = w["electric_towers"][0]
+    dn, de = rng.uniform(-15.0, 15.0, 2)
+    n, e = et["position_ned_m"][0] + dn, et["position_ned_m"][1] + de
+    et["position_ned_m"] = [float(n), float(e)]
+    bearing = math.degrees(math.atan2(e, n))
+    heading = bearing + float(rng.uniform(-35.0, 35.0))
+    wp, mp = tmp / f"world-{i}.yaml", tmp / f"mission-{i}.yaml"
+    wp.write_text(yaml.safe_dump(w))
+    m = yaml.safe_load((REPO / "configs/mission/default.yaml").read_text())
+    m["hover"]["heading_deg"] = heading
+    mp.write_text(yaml.safe_dump(m))
+    return str(wp), str(mp), {"tower_ned_m": [round(float(n), 1), round(float(e), 1)], "heading_deg": round(heading, 1)}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--target", default="electric_tower", choices=sorted(PAPER))
+    ap.add_argument("--runs", type=int, default=10)
+    ap.add_argument("--autopilot", default="px4", choices=["px4", "ardupilot"])
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    rng = np.random.default_rng(args.seed)
+    rows = []
+    with tempfile.TemporaryDirectory() as td:
+        for i in range(args.runs):
+            wp, mp, what = variant(rng, Path(td), i)
+            s = run_demo(DemoOptions(world=wp, target=args.target, autopilot=args.autopilot, config=mp,
+                                     seed=int(rng.integers(1, 1_000_000))))
+            rows.append((what, s))
+            print(f"run {i + 1}: {what} -> height {s.get('height_est_m')} err {s.get('height_error_m')} "
+                  f"depth err {s.get('depth_error_m')} ({s.get('reason') or s.get('error')})", flush=True)
+    print(f"\nTable I, {args.target}, {args.autopilot}, {args.runs} runs (seed {args.seed})")
+    print("| run | tower (n, e) m | heading deg | mission | height (m) | error (m) | depth error (%) | EKF error (m) "
+          "| time (s) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for i, (what, s) in enumerate(rows):
+        h, e, de = s.get("height_est_m"), s.get("height_error_m"), s.get("depth_error_m")
+        dt = s.get("depth_true_m")
+        pct = f"{100 * de / dt:+.2f}" if de is not None and dt else "-"
+        fmt = (lambda x, f="{:.3f}": f.format(x) if isinstance(x, (int, float)) else "-")
+        print(f"| {i + 1} | {what['tower_ned_m']} | {what['heading_deg']} | "
+              f"{'ok' if s.get('mission_success') else 'failed'} | {fmt(h, '{:.2f}')} | {fmt(e, '{:+.3f}')} | {pct} | "
+              f"{fmt(s.get('ekf_error_m'), '{:.2f}')} | {fmt((s.get('times_s') or {}).get('total'), '{:.1f}')} |")
+    hs = np.array([s["height_est_m"] for _, s in rows if s.get("height_error_m") is not None])
+    es = np.array([s["height_error_m"] for _, s in rows if s.get("height_error_m") is not None])
+    ts = np.array([(s.get("times_s") or {}).get("total", np.nan) for _, s in rows if s.get("mission_success")])
+    truth, p_est, p_std, p_rmse = PAPER[args.target]
+    print("\n| | truth (m) | estimate (m) | RMSE (m) | mission time (s) | runs measured |")
+    print("|---|---|---|---|---|---|")
+    print(f"| paper (AirSim) | {truth:.2f} | {p_est:.2f} +- {p_std:.2f} | {p_rmse:.2f} | - | 10 |")
+    if len(hs):
+        print(f"| this SITL | {truth:.2f} | {hs.mean():.2f} +- {hs.std(ddof=1) if len(hs) > 1 else 0.0:.2f} | "
+              f"{math.sqrt(float(np.mean(es ** 2))):.3f} | {np.nanmean(ts):.1f} | {len(hs)} of {len(rows)} |")
+    else:
+        print(f"| this SITL | {truth:.2f} | - | - | - | 0 of {len(rows)} |")
+    print("goal: RMSE <= 0.10 m")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
