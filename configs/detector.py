@@ -3,16 +3,14 @@ thresholds, training hyper-parameters, augmentations and dataset generation. Def
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
-from configs.loader import load_model
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+from configs.loader import Strict, load_model
 
 
-class ModelCfg(_Strict):
+
+
+class ModelCfg(Strict):
     reg_max: int = Field(8, ge=2, le=32, description="DFL bins per side")
     widths: list[int] = Field(min_length=5, max_length=5)
     depths: list[int] = Field(min_length=4, max_length=4)
@@ -20,7 +18,7 @@ class ModelCfg(_Strict):
     head_width: int = Field(ge=8, le=512)
 
 
-class InferenceCfg(_Strict):
+class InferenceCfg(Strict):
     input_width: int = Field(320, ge=64, le=1280, multiple_of=32)
     input_height: int = Field(256, ge=64, le=1280, multiple_of=32)
     conf_thres: float = Field(0.25, gt=0.0, lt=1.0)
@@ -29,7 +27,7 @@ class InferenceCfg(_Strict):
     min_std: float = Field(2.0, ge=0.0, le=50.0, description="frames whose grey-level std is below this are blank")
 
 
-class AugmentCfg(_Strict):
+class AugmentCfg(Strict):
     hsv_h: float = Field(0.015, ge=0.0, le=0.5)
     hsv_s: float = Field(0.5, ge=0.0, le=1.0)
     hsv_v: float = Field(0.35, ge=0.0, le=1.0)
@@ -40,7 +38,7 @@ class AugmentCfg(_Strict):
     noise: float = Field(0.2, ge=0.0, le=1.0, description="probability of Gaussian pixel noise")
 
 
-class TrainCfg(_Strict):
+class TrainCfg(Strict):
     epochs: int = Field(40, ge=1, le=1000)
     batch: int = Field(32, ge=1, le=512)
     lr: float = Field(2e-3, gt=0.0, le=1.0)
@@ -63,7 +61,7 @@ class TrainCfg(_Strict):
         return self
 
 
-class DatasetCfg(_Strict):
+class DatasetCfg(Strict):
     split: list[float] = Field(min_length=3, max_length=3, description="train/val/test shares")
     empty_share: float = Field(0.1, ge=0.0, le=0.5)
     min_box_px: float = Field(4.0, ge=1.0, le=100.0, description="truth boxes smaller than this are dropped")
@@ -79,7 +77,7 @@ class DatasetCfg(_Strict):
         return self
 
 
-class ApnetCfg(_Strict):
+class ApnetCfg(Strict):
     crop: int = Field(32, ge=8, le=256, description="input crop side (paper: 32)")
     epochs: int = Field(60, ge=1, le=2000)
     batch: int = Field(64, ge=1, le=4096)
@@ -104,7 +102,7 @@ class ApnetCfg(_Strict):
         return self
 
 
-class DetectorConfig(_Strict):
+class DetectorConfig(Strict):
     classes: list[str] = Field(min_length=1, max_length=16)
     weights: str = Field(description="weights file, relative to companion/perception/weights/ or absolute")
     model: ModelCfg

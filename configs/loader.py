@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import yaml
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError
 
 CONFIG_DIR = Path(__file__).resolve().parent
 
@@ -79,3 +79,9 @@ def load_model(model: type[M], path: str | Path, kind: str | None = None) -> M:
     """Load and validate ``path`` (or ``configs/<kind>/<path>.yaml``) as ``model``."""
     p, data = load_yaml(path, kind)
     return validate(model, data, p)
+
+
+class Strict(BaseModel):
+    """The base of every config model: an unknown key is an error (a typo must not fall back to a default)."""
+
+    model_config = ConfigDict(extra="forbid")

@@ -9,16 +9,14 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
-from configs.loader import load_model
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+from configs.loader import Strict, load_model
 
 
-class SafetyConfig(_Strict):
+
+
+class SafetyConfig(Strict):
     """The envelope every mission setpoint is clipped to (checked again by the bridge's own limits)."""
 
     geofence_radius_m: float = Field(400.0, gt=5.0, le=5000.0, description="horizontal distance from home")
@@ -30,7 +28,7 @@ class SafetyConfig(_Strict):
     camera_abort_s: float = Field(30.0, gt=0.0, le=600.0, description="no good frame this long: abort")
 
 
-class HoverConfig(_Strict):
+class HoverConfig(Strict):
     """The calibrated hover pose the measurement starts from (level, facing ``heading_deg``)."""
 
     altitude_m: float = Field(5.0, ge=1.0, le=100.0, description="above home")
@@ -39,7 +37,7 @@ class HoverConfig(_Strict):
     timeout_s: float = Field(40.0, gt=0.0, le=600.0)
 
 
-class SettleConfig(_Strict):
+class SettleConfig(Strict):
     """When a position step counts as reached: inside these tolerances for ``hold_s``."""
 
     position_m: float = Field(0.3, gt=0.0, le=5.0)
@@ -50,7 +48,7 @@ class SettleConfig(_Strict):
     step_timeout_s: float = Field(40.0, gt=0.0, le=600.0, description="one step not reached in this long: fallback")
 
 
-class DetectConfig(_Strict):
+class DetectConfig(Strict):
     """Detecting the configured class in the hover; a yaw scan when nothing is in view."""
 
     frames: int = Field(4, ge=1, le=100, description="frames looked at per detection")
@@ -69,14 +67,14 @@ class DetectConfig(_Strict):
         return self
 
 
-class AlignConfig(_Strict):
+class AlignConfig(Strict):
     """Yaw onto the target, eq. (6)."""
 
     tolerance_px: float = Field(6.0, gt=0.0, le=100.0, description="|u - cx| of the box centre")
     max_iterations: int = Field(4, ge=1, le=20)
 
 
-class ApproachConfig(_Strict):
+class ApproachConfig(Strict):
     """Planar approach with a doubling step; the box-size stop rule (docs/architecture.md)."""
 
     first_step_m: float = Field(1.0, gt=0.0, le=20.0)
@@ -90,7 +88,7 @@ class ApproachConfig(_Strict):
     max_distance_m: float = Field(300.0, gt=1.0, le=3000.0)
 
 
-class ClimbConfig(_Strict):
+class ClimbConfig(Strict):
     """Climb until the top point sits on the image's centre row; steps double, bounded by the predicted rest."""
 
     first_step_m: float = Field(1.0, gt=0.0, le=10.0)
@@ -102,7 +100,7 @@ class ClimbConfig(_Strict):
     max_iterations: int = Field(16, ge=1, le=100)
 
 
-class FinalApproachConfig(_Strict):
+class FinalApproachConfig(Strict):
     """The trajectory to the stand-off, followed by the path-following controller while the EKF refines."""
 
     standoff_m: float = Field(20.0, ge=3.0, le=500.0, description="horizontal distance to the target's top")
@@ -124,7 +122,7 @@ class FinalApproachConfig(_Strict):
     timeout_margin_s: float = Field(30.0, gt=0.0, le=600.0, description="beyond the trajectory's duration")
 
 
-class MissionConfig(_Strict):
+class MissionConfig(Strict):
     target: Literal["electric_tower", "wind_turbine"] = "electric_tower"
     end: Literal["hold", "land", "return"] = Field("hold", description="what the vehicle does after the report")
     on_abort: Literal["hold", "land", "return"] = "return"

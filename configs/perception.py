@@ -5,16 +5,14 @@ One section per algorithm; see docs/perception.md for what each key does and the
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
-from configs.loader import load_model
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+from configs.loader import Strict, load_model
 
 
-class EdgesConfig(_Strict):
+
+
+class EdgesConfig(Strict):
     """Masked Canny and the upper contour point (paper III.C climb stage, III.D seeding)."""
 
     blur_ksize: int = Field(ge=1, le=15)
@@ -37,7 +35,7 @@ class EdgesConfig(_Strict):
         return self
 
 
-class MotionConfig(_Strict):
+class MotionConfig(Strict):
     """Frame-difference motion detection, eq. (7), and its rotating / still hysteresis."""
 
     frame_gap: int = Field(ge=1, le=50)
@@ -59,7 +57,7 @@ class MotionConfig(_Strict):
         return self
 
 
-class BladesConfig(_Strict):
+class BladesConfig(Strict):
     """Blade kinematics fit, eq. (8)."""
 
     min_frames: int = Field(ge=3, le=10000)
@@ -70,7 +68,7 @@ class BladesConfig(_Strict):
     n_blades: int = Field(ge=1, le=8)
 
 
-class TrackerConfig(_Strict):
+class TrackerConfig(Strict):
     """Pyramidal Lucas-Kanade and the 8-state constant-velocity box Kalman filter (paper III.D)."""
 
     win_px: int = Field(ge=5, le=101)
@@ -90,7 +88,7 @@ class TrackerConfig(_Strict):
     r_ratio: float = Field(gt=0.0, le=10.0)
 
 
-class EkfConfig(_Strict):
+class EkfConfig(Strict):
     """EKF localisation: process eq. (12), measurement eq. (4)."""
 
     pixel_sigma_px: float = Field(gt=0.0, le=100.0)
@@ -113,7 +111,7 @@ class EkfConfig(_Strict):
         return self
 
 
-class ServoConfig(_Strict):
+class ServoConfig(Strict):
     """Lambda estimation, eqs. (9)-(10), and the eq. (11) altitude step bound."""
 
     lambda_m_steps: int = Field(ge=1, le=100)
@@ -122,7 +120,7 @@ class ServoConfig(_Strict):
     max_step_m: float = Field(gt=0.0, le=50.0)
 
 
-class PerceptionConfig(_Strict):
+class PerceptionConfig(Strict):
     """All sections are required: the defaults live in ``configs/perception/default.yaml`` only."""
 
     edges: EdgesConfig

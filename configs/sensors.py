@@ -7,25 +7,23 @@ The ``estimator`` block tunes :class:`sitl.autopilot.estimator.Estimator` for th
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
-from configs.loader import load_model
+from configs.loader import Strict, load_model
 
 Vec3 = tuple[float, float, float]
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
 
 
-class ImuConfig(_Strict):
+class ImuConfig(Strict):
     accel_noise_mps2: float = Field(ge=0.0, le=5.0)
     accel_bias_mps2: Vec3 = (0.0, 0.0, 0.0)
     gyro_noise_radps: float = Field(ge=0.0, le=1.0)
     gyro_bias_radps: Vec3 = (0.0, 0.0, 0.0)
 
 
-class GpsConfig(_Strict):
+class GpsConfig(Strict):
     rate_hz: float = Field(ge=1.0, le=20.0)
     pos_noise_h_m: float = Field(ge=0.0, le=20.0)
     pos_noise_v_m: float = Field(ge=0.0, le=30.0)
@@ -36,13 +34,13 @@ class GpsConfig(_Strict):
     fix_type: int = Field(3, ge=0, le=6, description="MAVLink GPS_FIX_TYPE (3 = 3D fix)")
 
 
-class BaroConfig(_Strict):
+class BaroConfig(Strict):
     rate_hz: float = Field(ge=1.0, le=200.0)
     alt_noise_m: float = Field(ge=0.0, le=10.0, description="white noise on pressure altitude")
     alt_bias_m: float = Field(0.0, ge=-100.0, le=100.0)
 
 
-class MagConfig(_Strict):
+class MagConfig(Strict):
     enabled: bool = True
     rate_hz: float = Field(ge=1.0, le=400.0)
     declination_deg: float = Field(ge=-180.0, le=180.0)
@@ -52,7 +50,7 @@ class MagConfig(_Strict):
     bias_gauss: Vec3 = (0.0, 0.0, 0.0)
 
 
-class EstimatorGains(_Strict):
+class EstimatorGains(Strict):
     """Complementary-filter gains (see sitl/autopilot/estimator.py for what each does)."""
 
     att_window_s: float = Field(ge=0.05, le=5.0, description="GPS-aided tilt/heading correction window")
@@ -67,7 +65,7 @@ class EstimatorGains(_Strict):
                                    "(m/s^2 per m/s of GPS velocity error)")
 
 
-class SensorConfig(_Strict):
+class SensorConfig(Strict):
     imu: ImuConfig
     gps: GpsConfig
     baro: BaroConfig

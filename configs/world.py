@@ -21,9 +21,9 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
 
-from configs.loader import load_model
+from configs.loader import Strict, load_model
 
 RGB = Annotated[list[float], Field(min_length=3, max_length=3)]
 
@@ -39,11 +39,9 @@ def _check_rgb(v: list[float]) -> list[float]:
     return v
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
 
 
-class Home(_Strict):
+class Home(Strict):
     """Home: the local NED origin (geodetic WGS84) and the vehicle's initial heading."""
 
     lat_deg: float = Field(ge=-89.0, le=89.0)
@@ -52,7 +50,7 @@ class Home(_Strict):
     yaw_deg: float = Field(0.0, ge=-180.0, le=360.0, description="initial heading (0 = north)")
 
 
-class _Grounded(_Strict):
+class _Grounded(Strict):
     """An object standing on the ground at ``position_ned_m`` = [N, E] or [N, E, 0]."""
 
     name: str = Field(min_length=1)
@@ -174,7 +172,7 @@ class Turbine(_Grounded):
         return self.tip_height_m
 
 
-class CrossArm(_Strict):
+class CrossArm(Strict):
     """A horizontal cross-arm on an electric tower; conductors hang from insulators at both tips."""
 
     height_m: float = Field(gt=2.0, le=150.0, description="arm height above ground")
@@ -238,7 +236,7 @@ class ElectricTower(_Grounded):
         return max(self.base_width_m / math.sqrt(2.0), arms)
 
 
-class ConductorSpan(_Strict):
+class ConductorSpan(Strict):
     """Conductors strung between consecutive towers of ``towers`` (every attachment point, catenaries)."""
 
     towers: list[str] = Field(min_length=2)
@@ -290,7 +288,7 @@ class Building(_Grounded):
         return 0.5 * math.hypot(self.size_m[0], self.size_m[1])
 
 
-class Marker(_Strict):
+class Marker(Strict):
     """A small calibration cube at a known 3D point (may float; for tests and camera checks)."""
 
     name: str = Field(min_length=1)
@@ -307,7 +305,7 @@ class Marker(_Strict):
         return self
 
 
-class Ground(_Strict):
+class Ground(Strict):
     """Flat textured ground (procedural, tileable, mip-mapped)."""
 
     size_m: float = Field(6000.0, ge=100.0, le=50000.0, description="side of the square ground plane")
@@ -319,7 +317,7 @@ class Ground(_Strict):
     check_color = field_validator("color_a", "color_b")(_check_rgb)
 
 
-class Sky(_Strict):
+class Sky(Strict):
     """Sky gradient from the horizon to the zenith, with a glow around the sun."""
 
     zenith: RGB = [0.30, 0.50, 0.85]
@@ -328,7 +326,7 @@ class Sky(_Strict):
     check_color = field_validator("zenith", "horizon")(_check_rgb)
 
 
-class Light(_Strict):
+class Light(Strict):
     """Sun (directional) light: Lambert shading ``ambient + diffuse * max(n . s, 0)``."""
 
     sun_azimuth_deg: float = Field(200.0, ge=-360.0, le=360.0, description="heading towards the sun")
@@ -338,7 +336,7 @@ class Light(_Strict):
     exposure: float = Field(1.0, gt=0.05, le=4.0, description="camera exposure gain")
 
 
-class Haze(_Strict):
+class Haze(Strict):
     """Optional exponential haze: ``c = mix(c, haze, 1 - exp(-density * distance))``."""
 
     density_per_m: float = Field(0.0, ge=0.0, le=0.05)
@@ -350,7 +348,7 @@ class Haze(_Strict):
         return None if v is None else _check_rgb(v)
 
 
-class World(_Strict):
+class World(Strict):
     """A world file: home, targets (turbines, electric towers), conductors, distractors, appearance."""
 
     name: str

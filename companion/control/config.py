@@ -10,15 +10,15 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Field, model_validator
 
-from configs.loader import load_model
+from configs.loader import Strict, load_model
 
 Vec3 = tuple[float, float, float]
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+class _Strict(Strict):
+    model_config = ConfigDict(extra="forbid", frozen=True)  # control configs are also immutable
 
 
 def _positive3(v: Vec3, name: str, allow_zero: bool = False) -> None:

@@ -19,12 +19,13 @@ import numpy as np
 import pytest
 
 from companion.control.config import load_control_config
+from companion.control.follower import PathFollower
 from companion.control.geometric import GeometricController
 from companion.control.hover_thrust import make_hover_thrust_estimator
 from companion.control.pid import HoverPid
+from companion.estimation.pose import Pose
 from companion.io.setpoints import bridge_target
 from companion.planning.planner import plan_trajectory
-from companion.planning.reference import sample
 from harness.ports import free_udp_port
 from harness.sitl_process import start_sitl, stop_sitl
 from mavlink_bridge import PositionTarget, Vehicle
@@ -94,10 +95,17 @@ def fly(v: Vehicle, ctrl, reference, duration_s: float, yaw_rad: float = 0.0) ->
 
 
 def follow(traj):
+    """The companion's own loop (:class:`companion.control.follower.PathFollower`) on the trajectory."""
+    follower: PathFollower | None = None
+
     def step(ctrl, s, t_rel, dt, f_z, yaw):
-        ref = sample(traj, traj.t_knots_s[0] + t_rel)
-        out = ctrl.step(s.pos_ned_m, s.vel_ned_mps, s.q_wxyz, ref, yaw, dt, 0.0, f_z)
-        return ref.pos_ned_m, out
+        nonlocal follower
+        if follower is None:
+            follower = PathFollower(ctrl)
+            follower.start(traj, s.pos_stamp_s - t_rel)
+        pose = Pose(s.pos_stamp_s, s.pos_ned_m, s.vel_ned_mps, s.q_wxyz, np.zeros(3))
+        out = follower.step(pose, s.pos_stamp_s, s.accel_frd_mps2, yaw)
+        return follower.last_reference.pos_ned_m, out
     return step
 
 
