@@ -91,6 +91,8 @@ class Runtime:
             cfg = load_mission(opts.config)
         except ValueError as exc:
             raise SetupError(f"mission config: {exc}") from None
+        if opts.camera != "zenoh" and not opts.camera_calibration:
+            raise SetupError(f"camera {opts.camera!r} needs --camera-calibration FILE (OpenCV YAML)")
         self.cfg = cfg.model_copy(update={"target": opts.target})
         if opts.target == "wind_turbine":  # its steps (active inference, blade-tip servoing) build on this mission
             raise SetupError("the wind turbine's mission steps (active inference, blade-tip servoing) are not built "
@@ -140,8 +142,6 @@ class Runtime:
             if o.camera == "zenoh":
                 self.camera = ZenohCamera(self.session, o.vehicle_id)
             else:
-                if not o.camera_calibration:
-                    raise SetupError(f"camera {o.camera!r} needs --camera-calibration FILE (OpenCV YAML)")
                 self.camera = CaptureCamera(o.camera, o.camera_calibration, self._clock)
         except CameraError as exc:
             raise SetupError(str(exc)) from None
@@ -392,13 +392,27 @@ class Runtime:
         n_rec_prev = 0
         consumed_seq = -1
         out: MissionOutput | None = None
+        t_last_sample = time.monotonic()
+        silent = False
         while not self._stop.is_set():
             s = v.state
             if s.pos_stamp_s == last_stamp or not np.isfinite(s.pos_stamp_s):
-                if not v.link_ok and time.monotonic() - t_prev_wall > self.cfg.safety.link_lost_hold_s:
-                    pass  # the bridge reports link loss as an event; the autopilot's own failsafe acts
+                # no telemetry: nothing new to decide on; the bridge's stream keeps the last (bounded) setpoint and
+                # the autopilot's offboard-loss failsafe acts if the link is really gone
+                quiet = time.monotonic() - t_last_sample
+                if quiet > self.cfg.safety.link_lost_hold_s and not silent:
+                    silent = True
+                    self._event("fault", "warning", f"no telemetry for {quiet:.1f} s (link ok: {v.link_ok})")
+                if quiet > self.cfg.safety.link_abort_s:
+                    self._event("abort", "error", f"no telemetry for {quiet:.0f} s: the companion stops")
+                    self._safe_stop()
+                    return 1
                 time.sleep(0.002)
                 continue
+            if silent:
+                silent = False
+                self._event("fault_cleared", "notice", "telemetry is back")
+            t_last_sample = time.monotonic()
             last_stamp = s.pos_stamp_s
             n_tel += 1
             vs = self._snapshot(s)

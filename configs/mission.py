@@ -24,6 +24,9 @@ class SafetyConfig(Strict):
     min_altitude_m: float = Field(2.0, ge=0.5, le=50.0, description="above home, outside take-off and landing")
     max_speed_mps: float = Field(4.0, gt=0.1, le=15.0, description="horizontal and vertical setpoint speed")
     link_lost_hold_s: float = Field(3.0, gt=0.0, le=60.0, description="telemetry silent this long: fault, hold")
+    link_abort_s: float = Field(60.0, gt=0.0, le=3600.0,
+                                description="telemetry silent this long: the companion stops (the autopilot's own "
+                                            "offboard-loss failsafe has long acted)")
     camera_lost_s: float = Field(1.0, gt=0.0, le=30.0, description="no good frame this long: fault, hold")
     camera_abort_s: float = Field(30.0, gt=0.0, le=600.0, description="no good frame this long: abort")
 

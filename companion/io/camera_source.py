@@ -117,17 +117,22 @@ def load_calibration(path: str | Path) -> tuple[np.ndarray, np.ndarray, tuple[in
     p = Path(path)
     if not p.is_file():
         raise CameraError(f"{p}: no such calibration file")
+    # open() rather than the constructor: OpenCV 5's binding turns a constructor's parse error into a SystemError
+    fs = cv2.FileStorage()
     try:
-        fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
-    except cv2.error as exc:
-        raise CameraError(f"{p}: not an OpenCV calibration file ({exc})") from None
-    try:
-        if not fs.isOpened():
+        if not fs.open(str(p), cv2.FILE_STORAGE_READ) or not fs.isOpened():
             raise CameraError(f"{p}: cannot be read as an OpenCV calibration file")
         K = fs.getNode("camera_matrix").mat()
         D = fs.getNode("distortion_coefficients").mat()
         w, h = fs.getNode("image_width"), fs.getNode("image_height")
-        size = (int(w.real()), int(h.real())) if not w.empty() and not h.empty() else None
+        if w.empty() or h.empty():
+            size = None
+        elif not all(n.isInt() or n.isReal() for n in (w, h)) or not (0 < w.real() <= 1e5 and 0 < h.real() <= 1e5):
+            raise CameraError(f"{p}: image_width and image_height must be positive numbers of pixels")
+        else:
+            size = (int(w.real()), int(h.real()))
+    except cv2.error as exc:  # not YAML/XML/JSON, or a matrix whose data does not match its rows x cols
+        raise CameraError(f"{p}: not a readable OpenCV calibration file ({' '.join(str(exc).split())})") from None
     finally:
         fs.release()
     if K is None or K.shape != (3, 3) or not np.all(np.isfinite(K)) or K[0, 0] <= 0 or K[1, 1] <= 0:
@@ -150,6 +155,10 @@ class CaptureCamera(_Source):
         if not self.cap.isOpened():
             raise CameraError(f"camera {source!r} does not open")
         self._to_ap = to_autopilot_s
+        # a file plays at its own frame rate, as the camera that recorded it did (read as fast as it decodes, all
+        # but the newest frames would be dropped); devices and streams deliver at their own pace
+        fps = float(self.cap.get(cv2.CAP_PROP_FPS) or 0.0) if isinstance(src, str) and Path(src).is_file() else 0.0
+        self._period_s = 1.0 / fps if 0.0 < fps <= 240.0 else 0.0
         self._newest = _Newest()
         self._maps: tuple[np.ndarray, np.ndarray] | None = None
         self.camera: PinholeCamera | None = None
@@ -159,7 +168,12 @@ class CaptureCamera(_Source):
         self._thread.start()
 
     def _run(self) -> None:
+        t_next = time.monotonic()
         while not self._stop.is_set():
+            if self._period_s > 0.0:
+                t_next += self._period_s
+                if self._stop.wait(max(0.0, t_next - time.monotonic())):
+                    break
             ok, bgr = self.cap.read()
             t = time.monotonic()
             if not ok or bgr is None:

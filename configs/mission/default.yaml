@@ -10,6 +10,7 @@ safety:
   min_altitude_m: 2.0
   max_speed_mps: 4.0
   link_lost_hold_s: 3.0
+  link_abort_s: 60.0
   camera_lost_s: 1.0
   camera_abort_s: 30.0
 hover:                     # the calibrated hover pose: level, facing heading_deg

@@ -6,13 +6,21 @@ Bounds: height error at most 0.3 m, depth error (eq. 4 at the approach stop) at 
 EKF's final longitudinal distance within 2 % of the true one, no contact (closest approach to any object at least
 the stand-off less 1 m), and the vehicle holding at the end (it moves less than 0.5 m in the 2 s after the
 companion commanded the hold). Real time (speed-up 1): the SITL renders the camera on one core while the
-companion's perception runs on the other, as on CI.
+companion's perception runs on the other, as on CI. Each flight's MCAP record is checked too: every companion
+message against its JSON Schema, and the report's plots made from it.
 """
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
+import cv2
 import pytest
 
+from companion.io.record import read_record
+from companion.report import make_report
+from configs.schemas import validate_message
 from harness.mission_demo import DemoOptions, readable, run_demo
 
 pytestmark = pytest.mark.flight
@@ -22,7 +30,30 @@ def _fly(tmp_path, world: str, autopilot: str) -> dict:
     s = run_demo(DemoOptions(world=world, autopilot=autopilot, log_dir=str(tmp_path / "logs"),
                              record=str(tmp_path / "record"), timeout_s=400.0))
     print("\n" + readable(s))
+    _check_record(tmp_path / "record")
     return s
+
+
+def _check_record(record: Path) -> None:
+    """Every companion message of the flight record satisfies its JSON Schema, every kind is there, frames were
+    recorded, and ``python -m companion report`` makes its three plots from the record and the demo's truth."""
+    kinds: dict[str, int] = {}
+    frames = 0
+    for topic, msg, _ in read_record(record):
+        if topic.endswith("/camera/image"):
+            frames += 1
+            continue
+        if "/companion/" in topic:
+            validate_message(msg)
+            kinds[topic.rsplit("/", 1)[1]] = kinds.get(topic.rsplit("/", 1)[1], 0) + 1
+    assert set(kinds) >= {"status", "detection", "track", "estimate", "setpoint", "event", "report", "telemetry"}, kinds
+    assert kinds["report"] == 1 and kinds["status"] >= 100 and frames >= 500, (kinds, frames)
+    truth = json.loads((record / "truth.json").read_text())
+    pngs = make_report(record, record / "plots", truth)
+    assert len(pngs) == 3
+    for p in pngs:
+        img = cv2.imread(str(p))
+        assert img is not None and img.shape[0] > 100 and img.shape[1] > 100, p
 
 
 def _check(s: dict, standoff_m: float = 20.0) -> None:

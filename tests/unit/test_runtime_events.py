@@ -38,3 +38,12 @@ def test_the_wind_turbine_target_is_refused_until_its_steps_exist() -> None:
 
     with pytest.raises(SetupError, match="wind turbine"):
         Runtime(RunOptions(target="wind_turbine"))
+
+
+def test_a_capture_camera_without_its_calibration_is_refused_before_anything_opens() -> None:
+    import pytest
+
+    from companion.runtime import SetupError
+
+    with pytest.raises(SetupError, match="--camera-calibration"):
+        Runtime(RunOptions(target="electric_tower", camera="/dev/video0"))
