@@ -8,7 +8,8 @@ perception runs / the bridge's recent setpoint sends), collected by the demo har
 - frame -> setpoint: from a frame's stamp (the autopilot's clock of the exposure) to the first setpoint the mission
   computed with that frame's perception (the companion maps its clock onto the autopilot's; valid at speed-up 1);
 - perception per frame: the detector, target choice, top point and tracker on one frame (ms);
-- the setpoint stream's p99 |interval - 20 ms| while perception runs.
+- the setpoint stream's p99 lateness, max(0, interval - 20 ms), while perception runs (a new setpoint goes out at
+  once, between the ticks, so shorter intervals are normal).
 ``--threads``: the detector's torch threads (the mission config's ``perception_threads``), one row per value.
 Goals: frame -> setpoint median at most 50 ms; stream p99 jitter at most 5 ms. Prints one table.
 """

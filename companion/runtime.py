@@ -506,12 +506,17 @@ class Runtime:
                          pos_ned_m=vs.pose.pos_ned_m, faults=list(self._faults))
 
     def _stream_jitter_ms(self) -> float:
-        """p99 of |interval - period| of the bridge's setpoint stream over its recent sends (ms; NaN if idle)."""
+        """p99 of how much later than one period each setpoint followed the one before (ms; NaN if idle).
+
+        A new setpoint goes out at once when the mission sets it (the bridge's rule), between the 50 Hz ticks, so
+        intervals shorter than the period are normal; what the autopilot feels is a setpoint arriving late, so
+        only the excess over the period counts (measured with ``|interval - period|`` it read 19.4 ms: the
+        early sends, not lateness)."""
         st = self.vehicle.streamer
         t = np.array(list(st.send_times))
         if len(t) < 10:
             return math.nan
-        return 1e3 * float(np.percentile(np.abs(np.diff(t) - st.period_s), 99))
+        return 1e3 * float(np.percentile(np.maximum(np.diff(t) - st.period_s, 0.0), 99))
 
     def _publish_report(self, r) -> None:
         e = r.estimate
