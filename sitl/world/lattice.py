@@ -1,9 +1,9 @@
 """Lattice electric tower geometry: four legs, cross bracing, cross-arms, insulators (NED, metres).
 
 The legs taper from ``base_width_m`` at the ground to ``top_width_m`` at ``waist_fraction * height_m``, run
-straight up to the cage top, and meet in a small pyramid whose apex is the tower's peak at ``height_m``
-(the truth height). Cross-arms are horizontal along the tower's ``yaw_deg`` heading; an insulator string hangs
-from each tip and the conductor attaches at its bottom (:meth:`ElectricTower.attachment_points_ned_m`).
+straight up to the cage top, and meet in a small pyramid whose top is the tower's peak at ``height_m``
+(the truth height: no part of the mesh rises above it). Cross-arms are horizontal along the tower's ``yaw_deg``
+heading; an insulator string hangs from each tip and the conductor attaches at its bottom (:meth:`ElectricTower.attachment_points_ned_m`).
 """
 
 from __future__ import annotations
@@ -28,6 +28,17 @@ def _half_width(t: ElectricTower, h: float) -> float:
 
 def _cage_top_m(t: ElectricTower) -> float:
     return t.height_m - max(1.2 * t.top_width_m, 1.0)
+
+
+def _apex(t: ElectricTower, corners: list[np.ndarray], base: np.ndarray, w: float) -> list[M.Mesh]:
+    """The pyramid's four beams from the cage corners, their meeting point lowered until the highest corner of
+    their end faces is at ``height_m`` (beams ending at the peak itself rose 7 cm above the truth height)."""
+    h = t.height_m
+    for _ in range(4):  # the excess shrinks by orders of magnitude per pass (the beams' tilt barely changes)
+        beams = [M.beam(c, base + np.array([0.0, 0.0, -h]), w, t.color) for c in corners]
+        top = max(float(-np.asarray(b.pos).reshape(-1, 3)[:, 2].min()) for b in beams)
+        h -= top - t.height_m
+    return beams
 
 
 def mesh(t: ElectricTower) -> M.Mesh:
@@ -57,9 +68,7 @@ def mesh(t: ElectricTower) -> M.Mesh:
     for i in range(4):  # legs, segment by segment so they follow the taper
         for h0, h1 in zip(levels[:-1], levels[1:]):
             parts.append(M.beam(corner(i, h0), corner(i, h1), 1.6 * w, col))
-    peak = base + t.height_m * up
-    for i in range(4):
-        parts.append(M.beam(corner(i, cage), peak, w, col))
+    parts += _apex(t, [corner(i, cage) for i in range(4)], base, w)
     for h0, h1 in zip(levels[:-1], levels[1:]):
         for i in range(4):
             j = (i + 1) % 4

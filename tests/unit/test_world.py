@@ -109,7 +109,12 @@ def test_rotor_model_matrix_is_a_rotation_about_the_axis():
 def test_lattice_top_is_the_tower_height_and_arms_carry_insulators():
     t = World.model_validate(world_dict()).electric_towers[0]
     m = lattice.mesh(t)
-    assert -m.pos[:, 2].min() == pytest.approx(t.height_m, abs=0.3)  # apex (member thickness aside)
+    # the mesh's highest point is the truth height: the pyramid's beams must not rise above their meeting point
+    # (they did by 7 cm with 0.28 m members, which the measured height then carried as an error)
+    assert -m.pos[:, 2].min() == pytest.approx(t.height_m, abs=1e-3)
+    for width in (0.1, 0.28, 0.5):
+        t2 = t.model_copy(update={"member_width_m": width})
+        assert -lattice.mesh(t2).pos[:, 2].min() == pytest.approx(t.height_m, abs=1e-3)
     assert m.pos[:, 2].max() == pytest.approx(0.0, abs=1e-3)
     pts = t.attachment_points_ned_m()
     assert len(pts) == 2 and pts[0][2] == pytest.approx(-(22.0 - 2.0))
