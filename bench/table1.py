@@ -12,6 +12,7 @@ view), and the SITL's sensor-noise seed. Prints each run and the row beside the 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 import tempfile
@@ -22,7 +23,7 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from harness.mission_demo import DemoOptions, run_demo  # noqa: E402
+from harness.mission_demo import DemoOptions, readable, run_demo  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = {"electric_tower": (31.88, 30.98, 0.01, 0.89)}
@@ -51,6 +52,7 @@ def main() -> int:
     ap.add_argument("--runs", type=int, default=10)
     ap.add_argument("--autopilot", default="px4", choices=["px4", "ardupilot"])
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", help="also write each run's demo summary (JSON lines) to this file")
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
     rows = []
@@ -60,8 +62,10 @@ def main() -> int:
             s = run_demo(DemoOptions(world=wp, target=args.target, autopilot=args.autopilot, config=mp,
                                      seed=int(rng.integers(1, 1_000_000))))
             rows.append((what, s))
-            print(f"run {i + 1}: {what} -> height {s.get('height_est_m')} err {s.get('height_error_m')} "
-                  f"depth err {s.get('depth_error_m')} ({s.get('reason') or s.get('error')})", flush=True)
+            if args.out:
+                with open(args.out, "a") as f:
+                    f.write(json.dumps({"run": i + 1, **what, **s}) + "\n")
+            print(f"run {i + 1}: {what}\n" + readable(s), flush=True)
     print(f"\nTable I, {args.target}, {args.autopilot}, {args.runs} runs (seed {args.seed})")
     print("| run | tower (n, e) m | heading deg | mission | height (m) | error (m) | depth error (%) | EKF error (m) "
           "| time (s) |")

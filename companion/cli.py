@@ -108,6 +108,9 @@ def _add_demo(p: argparse.ArgumentParser) -> None:
     p.add_argument("--record", default=None, metavar="DIR", help="the companion's flight record (MCAP) into DIR")
     p.add_argument("--config", default=None, help="the companion's mission config")
     p.add_argument("--logs", default=None, metavar="DIR", help="where the two processes' logs go")
+    p.add_argument("--handover", action="store_true",
+                   help="a ground-station pilot takes off and hands the hover over (the companion runs without "
+                        "--takeoff)")
     p.add_argument("--json", action="store_true", help="the last line of stdout is the summary as one JSON object")
 
 
@@ -118,7 +121,8 @@ def _demo(args: argparse.Namespace) -> int:
         print("demo: --speedup 0.1..10", file=sys.stderr)
         return 2
     s = run_demo(DemoOptions(world=args.world, target=args.target, autopilot=args.autopilot, speedup=args.speedup,
-                             seed=args.seed, record=args.record, config=args.config, log_dir=args.logs))
+                             seed=args.seed, record=args.record, config=args.config, log_dir=args.logs,
+                             handover=args.handover))
     print(readable(s), flush=True)
     if args.json:
         print(json.dumps(_finite(s), allow_nan=False, default=str))

@@ -32,9 +32,13 @@ import numpy as np
 from companion.estimation.pose import Pose, PoseBuffer
 from companion.io.setpoints import bridge_target
 from companion.io.zenoh_output import Output
-from companion.mission.types import FramePerception, MissionAction, MissionOutput, PerceptionRequest, VehicleSnapshot
+from companion.mission.types import (FAULTS, FramePerception, MissionAction, MissionOutput, PerceptionRequest,
+                                     VehicleSnapshot)
 
 log = logging.getLogger("companion")
+
+STALE_SAMPLE_S = 0.1  # a perception result steps the mission with the newest sample only while it is this fresh (s)
+FAULT_SHOW_S = 5.0  # a one-off fault (an EKF reset, a clipped setpoint) stays in the status's list this long (s)
 
 
 @dataclass
@@ -61,8 +65,19 @@ class SetupError(RuntimeError):
     """The companion cannot start: the message says what to fix (config, camera, link)."""
 
 
+class OffboardRefused(SetupError):
+    """OFFBOARD/GUIDED was refused after the companion's own take-off, every try: the vehicle is in the air in the
+    autopilot's mode, and the companion carries out its ``on_abort`` action before it exits."""
+
+
 def _percentile(xs, q: float) -> float:
     return float(np.percentile(np.asarray(xs, dtype=float), q)) if len(xs) else math.nan
+
+
+def _measurement_json(m) -> dict:
+    """A :class:`~companion.mission.types.HeightMeasurement` as the report's JSON carries it."""
+    return {"step": m.step, "height_m": m.height_m, "depth_m": m.depth_m, "used": m.used,
+            "sightings": [{"stamp": x.stamp_s, "alt_m": x.alt_m, "row_px": x.row_px} for x in (m.low, m.high)]}
 
 
 class ClockMap:
@@ -116,7 +131,7 @@ class Runtime:
         self.vehicle = None
         self.camera = None
         self._perception_thread: threading.Thread | None = None
-        self._faults: list[str] = []
+        self._faults: dict[str, tuple[float, bool]] = {}  # name -> (monotonic time raised, lasts until cleared)
 
     # ------------------------------------------------------------------ setup
     def _open(self) -> None:
@@ -163,8 +178,24 @@ class Runtime:
             "warning" if ev.kind in ("link_lost", "offboard_lost", "disarmed_on_ground") else "info")
         kind = "statustext" if ev.kind == "statustext" else "link"
         detail = ev.detail if kind == "statustext" else f"{ev.kind}: {ev.detail}"
+        fault = {"link_lost": "link", "link_restored": "link", "offboard_lost": "offboard"}.get(ev.kind, "")
+        if fault:
+            self._note_fault(fault, ev.kind != "link_restored", persistent=True)
         if self.out is not None:
-            self.out.publish("event", self._now(), kind=kind, step=self._step_name, severity=sev, detail=detail)
+            self.out.publish("event", self._now(), kind=kind, step=self._step_name, severity=sev, detail=detail,
+                             fault=fault or None)
+
+    def _note_fault(self, name: str, raised: bool, persistent: bool) -> None:
+        """Keep the status's fault list: a raised fault is listed until cleared (``persistent``) or for
+        FAULT_SHOW_S (one occurrence)."""
+        if raised:
+            self._faults[name] = (time.monotonic(), persistent)
+        else:
+            self._faults.pop(name, None)
+
+    def active_faults(self) -> list[str]:
+        now = time.monotonic()
+        return sorted(n for n, (t, keep) in list(self._faults.items()) if keep or now - t < FAULT_SHOW_S)
 
     _step_name = "startup"
 
@@ -172,10 +203,15 @@ class Runtime:
         """The autopilot's clock now (NaN before the first telemetry sample)."""
         return self._clock(time.monotonic())
 
-    def _event(self, kind: str, severity: str, detail: str) -> None:
+    def _event(self, kind: str, severity: str, detail: str, fault: str = "", persistent: bool = False) -> None:
+        """Log and publish an event of the runtime's own; ``fault``: the fault it raises (kind ``fault``) or
+        clears (``fault_cleared``) in the status's list."""
         log.info("%s %s: %s", severity, kind, detail)
+        if fault:
+            self._note_fault(fault, kind == "fault", persistent)
         if self.out is not None:
-            self.out.publish("event", self._now(), kind=kind, step=self._step_name, severity=severity, detail=detail)
+            self.out.publish("event", self._now(), kind=kind, step=self._step_name, severity=severity, detail=detail,
+                             fault=fault or None)
 
     # ------------------------------------------------------------------ signals
     def _on_signal(self, signum, frame) -> None:
@@ -209,7 +245,8 @@ class Runtime:
             try:
                 fp = self.pipeline.process(frame, pose, req)
             except Exception as exc:  # perception must never take the process down; the mission sees no result
-                self._event("fault", "error", f"perception failed on frame {frame.seq}: {type(exc).__name__}: {exc}")
+                self._event("fault", "error", f"perception failed on frame {frame.seq}: {type(exc).__name__}: {exc}",
+                            "perception")
                 continue
             ms = (time.perf_counter() - t0) * 1000.0
             fp = dataclasses.replace(fp, perception_ms=ms)
@@ -276,25 +313,39 @@ class Runtime:
             v.wait_for(lambda st: -st.pos_ned_m[2] > o.takeoff_m - 0.5 and abs(st.vel_ned_mps[2]) < 0.3
                        or self._stop.is_set(), 90.0)
             s = v.state
-            if not s.readiness.ok:
-                raise SetupError(f"refusing offboard: {', '.join(s.readiness.missing)}")
             hold = np.array([s.pos_ned_m[0], s.pos_ned_m[1], -o.takeoff_m])
-            v.start_offboard(PositionTarget(hold, yaw_rad=float(s.yaw_rad)))
-            self._event("step_done", "info", f"offboard at {-s.pos_ned_m[2]:.1f} m")
+            self._enter_offboard(PositionTarget(hold, yaw_rad=float(s.yaw_rad)))
+            self._event("step_done", "info", f"offboard at {-v.state.pos_ned_m[2]:.1f} m")
             return
         self._event("step_started", "notice", "waiting for the pilot to hand over a hover in OFFBOARD/GUIDED")
         t_end = time.monotonic() + o.handover_timeout_s
         streaming = False
+        # a hand-over is a switch into OFFBOARD/GUIDED made in the air while we wait: a vehicle already in that mode
+        # (another program flies it, or this companion was restarted) is never taken by itself, nor is an
+        # ArduPilot take-off in GUIDED (the switch was made on the ground)
+        was_offboard: bool | None = None
         while not self._stop.is_set():
             s = v.state
-            if s.armed and s.in_air and s.readiness.ok:
+            in_offboard = v.dialect.is_offboard(s.mode)
+            airborne = s.armed and s.in_air
+            if was_offboard is None:
+                self._event("link", "info", f"vehicle in {s.mode}" + (": it is handed over by a switch to "
+                            "OFFBOARD/GUIDED in the air" if not in_offboard else ": waiting for the pilot to take "
+                            "it, then to switch to OFFBOARD/GUIDED"))
+            switched = in_offboard and was_offboard is False and airborne
+            was_offboard = in_offboard
+            if switched and not s.readiness.ok:
+                self._event("fault", "warning", f"switched to {s.mode} while not ready "
+                            f"({', '.join(s.readiness.missing)}): not taking it", "offboard")
+            if airborne and s.readiness.ok and (not in_offboard or switched):
                 if not streaming:  # PX4 accepts OFFBOARD only while setpoints stream: stream a hold of where it is
                     v.set_setpoint(PositionTarget(np.array(s.pos_ned_m), yaw_rad=float(s.yaw_rad)))
                     v.streamer.start()
                     streaming = True
-                if v.dialect.is_offboard(s.mode):
-                    v.start_offboard()  # already in the mode: keeps streaming, confirms it
-                    self._event("step_done", "info", f"handed over in {s.mode}")
+                if switched:
+                    # hold where it is now (the stream held where it was when it started)
+                    v.start_offboard(PositionTarget(np.array(s.pos_ned_m), yaw_rad=float(s.yaw_rad)))
+                    self._event("step_done", "info", f"handed over in {s.mode} at {-s.pos_ned_m[2]:.1f} m")
                     return
             elif streaming:
                 v.streamer.stop("waiting for the hand-over")
@@ -302,6 +353,35 @@ class Runtime:
             if time.monotonic() > t_end:
                 raise SetupError(f"no hand-over in OFFBOARD/GUIDED within {o.handover_timeout_s:.0f} s")
             time.sleep(0.05)
+
+    def _enter_offboard(self, target) -> None:
+        """OFFBOARD/GUIDED streaming ``target``, never while the vehicle is not ready; a refusal (with the autopilot's
+        reason) or an unready vehicle is a fault event and is tried again ``safety.offboard_retries`` times, every
+        ``safety.offboard_retry_s``. Then :class:`OffboardRefused` (the caller gives the vehicle back)."""
+        from mavlink_bridge import BridgeError
+
+        v, sc = self.vehicle, self.cfg.safety
+        why = ""
+        for attempt in range(1, sc.offboard_retries + 2):
+            if self._stop.is_set():
+                return
+            s = v.state
+            if not s.readiness.ok:
+                why = f"not ready: {', '.join(s.readiness.missing)}"
+            else:
+                try:
+                    v.start_offboard(target)
+                    if attempt > 1:
+                        self._event("fault_cleared", "notice", f"offboard accepted on try {attempt}", "offboard")
+                    return
+                except (BridgeError, TimeoutError) as exc:
+                    reasons = "; ".join(getattr(exc, "reasons", ()) or ())
+                    why = f"{type(exc).__name__}: {exc}" + (f" ({reasons})" if reasons else "")
+            self._event("fault", "warning", f"offboard refused (try {attempt} of {sc.offboard_retries + 1}): {why}",
+                        "offboard", persistent=True)
+            if attempt <= sc.offboard_retries:
+                self._stop.wait(sc.offboard_retry_s)
+        raise OffboardRefused(f"offboard refused {sc.offboard_retries + 1} times, last: {why}")
 
     # ------------------------------------------------------------------ main loop
     def run(self) -> int:
@@ -324,6 +404,8 @@ class Runtime:
         except SetupError as exc:
             self._event("abort", "error", str(exc))
             print(f"companion: {exc}", flush=True)
+            if isinstance(exc, OffboardRefused):  # airborne after our own take-off: abort as configured
+                self._do_action(MissionAction(self.cfg.on_abort))
             return 2
         except (BridgeError, TimeoutError) as exc:
             self._event("abort", "error", f"{type(exc).__name__}: {exc}")
@@ -394,31 +476,39 @@ class Runtime:
         out: MissionOutput | None = None
         t_last_sample = time.monotonic()
         silent = False
+        vs: VehicleSnapshot | None = None
         while not self._stop.is_set():
             s = v.state
-            if s.pos_stamp_s == last_stamp or not np.isfinite(s.pos_stamp_s):
+            fresh = s.pos_stamp_s != last_stamp and bool(np.isfinite(s.pos_stamp_s))
+            # a perception result steps the mission at once with the newest sample (it need not wait up to a
+            # telemetry period for the next one: that wait was 10 ms of the frame -> setpoint latency on average)
+            mail = self._mailbox is not None and vs is not None and time.monotonic() - t_last_sample < STALE_SAMPLE_S
+            if not fresh and not mail:
                 # no telemetry: nothing new to decide on; the bridge's stream keeps the last (bounded) setpoint and
                 # the autopilot's offboard-loss failsafe acts if the link is really gone
                 quiet = time.monotonic() - t_last_sample
                 if quiet > self.cfg.safety.link_lost_hold_s and not silent:
                     silent = True
-                    self._event("fault", "warning", f"no telemetry for {quiet:.1f} s (link ok: {v.link_ok})")
+                    self._event("fault", "warning", f"no telemetry for {quiet:.1f} s (link ok: {v.link_ok})",
+                                "telemetry", persistent=True)
                 if quiet > self.cfg.safety.link_abort_s:
                     self._event("abort", "error", f"no telemetry for {quiet:.0f} s: the companion stops")
                     self._safe_stop()
                     return 1
                 time.sleep(0.002)
                 continue
-            if silent:
-                silent = False
-                self._event("fault_cleared", "notice", "telemetry is back")
-            t_last_sample = time.monotonic()
-            last_stamp = s.pos_stamp_s
-            n_tel += 1
-            vs = self._snapshot(s)
-            with self._poses_lock:
-                if self._poses.add(vs.pose):
-                    self._clock.add(vs.pose.stamp_s, time.monotonic())
+            if fresh:
+                if silent:
+                    silent = False
+                    self._event("fault_cleared", "notice", "telemetry is back", "telemetry")
+                t_last_sample = time.monotonic()
+                last_stamp = s.pos_stamp_s
+                n_tel += 1
+                vs = self._snapshot(s)
+                with self._poses_lock:
+                    if self._poses.add(vs.pose):
+                        self._clock.add(vs.pose.stamp_s, time.monotonic())
+            assert vs is not None
             with self._mail_lock:
                 fp, self._mailbox = self._mailbox, None
             out = mission.step(vs, fp)
@@ -428,19 +518,21 @@ class Runtime:
                 try:
                     v.set_setpoint(bridge_target(out.setpoint))
                 except Exception as exc:  # a setpoint the bridge refuses: hold where we are
-                    self._event("fault", "error", f"setpoint refused by the bridge: {exc}")
+                    self._event("fault", "error", f"setpoint refused by the bridge: {exc}", "setpoint_refused")
                 if fp is not None and fp.seq != consumed_seq:
                     consumed_seq = fp.seq
                     self._latency_ms.append((self._now() - fp.stamp_s) * 1000.0)
                 self._publish_setpoint(vs, out)
             for ev in out.events:
+                if ev.fault:
+                    self._note_fault(ev.fault, ev.kind == "fault", FAULTS.get(ev.fault, False))
                 self.out.publish("event", vs.pose.stamp_s, kind=ev.kind, step=ev.step, severity=ev.severity.value,
-                                 detail=ev.detail)
+                                 detail=ev.detail, fault=ev.fault or None)
                 log.info("%s %s %s: %s", ev.severity.value, ev.step, ev.kind, ev.detail)
             if out.estimate is not None:
                 self._publish_estimate(vs.pose.stamp_s, out.step, out.estimate)
             now = time.monotonic()
-            if now - last_telemetry >= 0.1:
+            if fresh and now - last_telemetry >= 0.1:
                 last_telemetry = now
                 self.out.publish("telemetry", vs.pose.stamp_s, pos_ned_m=vs.pose.pos_ned_m,
                                  vel_ned_mps=vs.pose.vel_ned_mps, q_wxyz=vs.pose.q_wxyz,
@@ -503,7 +595,7 @@ class Runtime:
                                                      "frame_to_setpoint_p99": _percentile(lat, 99),
                                                      "perception_median": _percentile(list(self._perception_ms), 50),
                                                      "setpoint_interval_dev_p99": self._stream_jitter_ms()},
-                         pos_ned_m=vs.pose.pos_ned_m, faults=list(self._faults))
+                         pos_ned_m=vs.pose.pos_ned_m, faults=self.active_faults())
 
     def _stream_jitter_ms(self) -> float:
         """p99 of how much later than one period each setpoint followed the one before (ms; NaN if idle).
@@ -527,7 +619,7 @@ class Runtime:
             ekf_longitudinal_m=float(x_c[0]) if x_c is not None else None,
             target_ned_m=(np.array([e.top_ned_m[0], e.top_ned_m[1], 0.0]) if e.top_ned_m is not None else None),
             standoff_m=r.standoff_m, final_pos_ned_m=r.final_pos_ned_m, times_s=r.times_s, detections=r.detections,
-            calibrated_pose=r.calibrated_pose)
+            calibrated_pose=r.calibrated_pose, measurements=[_measurement_json(m) for m in r.measurements])
         if self.report is None:  # could not be built: keep a plain copy for the exit code
             self.report = {"success": r.success}
         print(f"companion: report: {'success' if r.success else 'failed'} ({r.reason}); height {e.height_m:.2f} m, "
@@ -546,7 +638,7 @@ class Runtime:
                 v.return_to_launch()
             self._event("action", "notice", f"{action.value} commanded")
         except BridgeError as exc:
-            self._event("fault", "error", f"{action.value} refused: {exc}")
+            self._event("fault", "error", f"{action.value} refused: {exc}", "action_refused")
 
     # ------------------------------------------------------------------ stop
     def _stopped(self) -> int:

@@ -29,6 +29,10 @@ class SafetyConfig(Strict):
                                             "offboard-loss failsafe has long acted)")
     camera_lost_s: float = Field(1.0, gt=0.0, le=30.0, description="no good frame this long: fault, hold")
     camera_abort_s: float = Field(30.0, gt=0.0, le=600.0, description="no good frame this long: abort")
+    offboard_retries: int = Field(3, ge=0, le=20,
+                                  description="OFFBOARD/GUIDED refused (or the vehicle not ready): tries again this "
+                                              "many times before the companion gives up")
+    offboard_retry_s: float = Field(2.0, gt=0.0, le=60.0, description="wait between OFFBOARD/GUIDED tries")
 
 
 class HoverConfig(Strict):

@@ -23,6 +23,11 @@ class EdgesConfig(Strict):
     max_points: int = Field(ge=4, le=10000)
     grid_px: int = Field(ge=1, le=64)
     top_tolerance_px: float = Field(ge=0.0, le=50.0)
+    horizon_above_px: float = Field(3.0, ge=0.0, le=50.0,
+                                    description="looking down on the top: edges this far above the level line "
+                                                "(the levelled centre row) are the horizon's")
+    horizon_below_px: float = Field(8.0, ge=0.0, le=100.0,
+                                    description="... and this far below it (the visible horizon dips below level)")
 
     @model_validator(mode="after")
     def _check(self) -> "EdgesConfig":

@@ -20,6 +20,7 @@ within ``depth_tolerance`` of the depth, and the closest approach at least the s
 
 from __future__ import annotations
 
+import bisect
 import json
 import math
 import os
@@ -48,6 +49,7 @@ class DemoOptions:
     seed: int | None = None
     record: str | None = None
     takeoff_m: float = 5.0
+    handover: bool = False  # a ground-station pilot takes off to takeoff_m and hands over (harness.pilot)
     config: str | None = None
     timeout_s: float = 600.0  # of simulated time
     height_tolerance_m: float = 0.3
@@ -111,6 +113,7 @@ class _Listener:
         self.report: dict | None = None
         self.events: list[dict] = []
         self.truth: list[tuple[float, np.ndarray, np.ndarray]] = []  # (stamp, pos, q)
+        self._truth_stamps: list[float] = []
         self.estimates: list[dict] = []
         self.statuses: list[dict] = []
         self.telemetry: list[dict] = []
@@ -148,37 +151,45 @@ class _Listener:
         v = m.get("vehicle") or {}
         with self._lock:
             self.truth.append((float(m["stamp"]), np.asarray(v["pos_ned_m"], float), np.asarray(v["q_wxyz"], float)))
+            self._truth_stamps.append(float(m["stamp"]))
 
     def truth_at(self, stamp: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """The true (position, quaternion) nearest ``stamp`` (the SITL's truth arrives in stamp order)."""
         with self._lock:
-            if not self.truth:
+            ts = self._truth_stamps
+            if not ts:
                 return None
-            i = int(np.argmin([abs(s - stamp) for s, _, _ in self.truth]))
+            i = bisect.bisect_left(ts, stamp)
+            i = min(range(max(0, i - 1), min(len(ts), i + 1)), key=lambda k: abs(ts[k] - stamp))
             return self.truth[i][1], self.truth[i][2]
 
 
-def _estimate_errors(lst: _Listener) -> dict[str, Any]:
-    """The autopilot's estimate (the companion's telemetry) against the true pose at the measurement events:
-    altitude error (estimate - truth, m) and pitch error (deg) where the rows of the height measurement were taken."""
+def measurement_errors(rep: dict, top_ned_m: np.ndarray, lst: _Listener, fx_px: float) -> list[dict[str, Any]]:
+    """Each of the report's height measurements against the truth: its height and depth errors, and for each of
+    its two sightings the autopilot's altitude error (estimate - truth, m) and the top's row error (measured -
+    true, px; the true row from the true pose, levelled as the companion levels it, at the camera's ``fx_px``)."""
     from companion.frames import euler_zyx_from_matrix, matrix_from_quaternion
 
-    with lst._lock:
-        tel = list(lst.telemetry)
-        evs = [e for e in lst.events if e.get("kind") == "measurement" and e.get("step") in ("measure", "climb")]
-    out: dict[str, Any] = {}
-    for e in evs:
-        if not tel:
-            break
-        s = float(e["stamp"])
-        m = min(tel, key=lambda x: abs(float(x["stamp"]) - s))
-        tp = lst.truth_at(float(m["stamp"]))
-        if tp is None or m.get("pos_ned_m") is None or m.get("q_wxyz") is None:
-            continue
-        pitch_est = euler_zyx_from_matrix(matrix_from_quaternion(np.asarray(m["q_wxyz"], float)))[1]
-        pitch_true = euler_zyx_from_matrix(matrix_from_quaternion(tp[1]))[1]
-        out[e["step"]] = {"altitude_error_m": float(-m["pos_ned_m"][2] + tp[0][2]),
-                          "horizontal_error_m": float(np.hypot(*(np.asarray(m["pos_ned_m"][:2]) - tp[0][:2]))),
-                          "pitch_error_deg": float(np.degrees(pitch_est - pitch_true))}
+    H = -float(top_ned_m[2])
+    out = []
+    for m in rep.get("measurements") or []:
+        d: dict[str, Any] = {"step": m["step"], "used": m["used"], "height_error_m": None, "depth_error_m": None,
+                             "sightings": []}
+        if m.get("height_m") is not None:
+            d["height_error_m"] = m["height_m"] - H
+        for k, sg in enumerate(m["sightings"]):
+            tp = lst.truth_at(float(sg["stamp"]))
+            if tp is None:
+                continue
+            yaw = euler_zyx_from_matrix(matrix_from_quaternion(tp[1]))[2]
+            rel = top_ned_m - tp[0]
+            x_c = math.cos(yaw) * rel[0] + math.sin(yaw) * rel[1]  # along the level optical axis
+            row_true = fx_px * (-rel[2]) / x_c
+            d["sightings"].append({"alt_error_m": sg["alt_m"] + float(tp[0][2]), "row_error_px": sg["row_px"] - row_true,
+                                   "depth_true_m": x_c})
+            if k == 0 and m.get("depth_m") is not None:
+                d["depth_error_m"] = m["depth_m"] - x_c
+        out.append(d)
     return out
 
 
@@ -236,7 +247,10 @@ def score(world: World, opts: DemoOptions, rep: dict, lst: _Listener) -> dict[st
                 x_true = float(camera_from_world(top, tp[0], matrix_from_quaternion(tp[1]))[0])
                 out["ekf_longitudinal_true_m"] = x_true
                 out["ekf_longitudinal_error_m"] = rep["ekf_longitudinal_m"] - x_true
-    out["estimate_error"] = _estimate_errors(lst)
+        from configs.camera import load_camera
+
+        cam = opts.extra_sitl[opts.extra_sitl.index("--camera") + 1] if "--camera" in opts.extra_sitl else "default"
+        out["measurement_errors"] = measurement_errors(rep, top, lst, load_camera(cam).fx)
     with lst._lock:
         poses = [p for _, p, _ in lst.truth]
     if poses:
@@ -250,6 +264,30 @@ def score(world: World, opts: DemoOptions, rep: dict, lst: _Listener) -> dict[st
     return out
 
 
+def _start_pilot(url: str, altitude_m: float, stop: threading.Event):
+    """The ground-station pilot (harness.pilot) in a thread: take off, hand over; its link closes when done."""
+    from harness.pilot import PilotLog, connect_pilot, hand_over
+
+    log = PilotLog()
+
+    def fly() -> None:
+        try:
+            v = connect_pilot(url)
+        except Exception as exc:
+            log.error = f"pilot link: {type(exc).__name__}: {exc}"
+            log.done.set()
+            return
+        try:
+            hand_over(v, altitude_m, log, stop=stop)
+            stop.wait()  # stays connected, as a ground station does, until the demo ends
+        finally:
+            v.close()
+
+    th = threading.Thread(target=fly, name="pilot", daemon=True)
+    th.start()
+    return log, th
+
+
 def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=True),
              keep_statuses: bool = False) -> dict[str, Any]:
     """Start both processes, wait for the report, stop both, score; always stops what it started.
@@ -261,10 +299,15 @@ def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=Tr
     logs = Path(opts.log_dir or tempfile.mkdtemp(prefix="companion-demo-"))
     logs.mkdir(parents=True, exist_ok=True)
     extra = list(opts.extra_sitl) + (["--seed", str(opts.seed)] if opts.seed is not None else [])
+    pilot_port = free_udp_port() if opts.handover else None
+    if pilot_port is not None:
+        extra += ["--mavlink-out", f"udp:127.0.0.1:{pilot_port}"]
     sitl = start_sitl(port, opts.world, opts.autopilot, opts.speedup, extra, logs / "sitl.log", camera=True,
                       zenoh_listen=f"tcp/127.0.0.1:{zp}")
     session = None
     comp: subprocess.Popen | None = None
+    pilot: threading.Thread | None = None
+    pilot_stop = threading.Event()
     summary: dict[str, Any] = {"target": opts.target, "success": False, "error": ""}
     try:
         # Zenoh peers without scouting do not route for each other: the demo listens on its own endpoint and the
@@ -274,7 +317,9 @@ def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=Tr
         lst = _Listener(session, "uav1")
         cmd = [sys.executable, "-m", "companion", "run", "--target", opts.target, "--mavlink",
                f"udpin:127.0.0.1:{port}", "--zenoh-connect", f"tcp/127.0.0.1:{zp}", "--zenoh-connect",
-               f"tcp/127.0.0.1:{zc}", "--no-zenoh-scouting", "--takeoff", str(opts.takeoff_m), "-v"]
+               f"tcp/127.0.0.1:{zc}", "--no-zenoh-scouting", "-v"]
+        if not opts.handover:
+            cmd += ["--takeoff", str(opts.takeoff_m)]
         if opts.record:
             cmd += ["--record", opts.record]
         if opts.config:
@@ -284,6 +329,8 @@ def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=Tr
                                 env={**os.environ, "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"},
                                 start_new_session=True)
         log(f"demo: sitl pid {sitl.pid}, companion pid {comp.pid}, logs in {logs}")
+        if pilot_port is not None:
+            pilot_log, pilot = _start_pilot(f"udpin:127.0.0.1:{pilot_port}", opts.takeoff_m, pilot_stop)
         wall_limit = opts.timeout_s / max(opts.speedup, 0.1) + 60.0  # simulated bound, plus start-up
         t_end = time.monotonic() + wall_limit
         while time.monotonic() < t_end and comp.poll() is None and not lst.got_report.is_set():
@@ -316,6 +363,10 @@ def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=Tr
         summary["events"] = [f"{e.get('step')}: {e.get('kind')}: {e.get('detail')}" for e in lst.events
                              if e.get("severity") in ("emergency", "alert", "critical", "error", "warning")][-20:]
     finally:
+        pilot_stop.set()
+        if pilot is not None:
+            pilot.join(timeout=10.0)
+            summary["pilot"] = {"steps": [f"{t:.1f} s: {w}" for t, w in pilot_log.steps], "error": pilot_log.error}
         if comp is not None and comp.poll() is None:
             comp.terminate()
             try:
@@ -346,6 +397,11 @@ def readable(s: dict[str, Any]) -> str:
         lines.append(f"  EKF    error {f(s.get('ekf_error_m'), '{:.3f}')} m, longitudinal error "
                      f"{f(s.get('ekf_longitudinal_error_m'), '{:+.3f}')} m; closest approach "
                      f"{f(s.get('closest_approach_m'))} m")
+        for m in s.get("measurement_errors") or []:
+            sg = " / ".join(f"row {f(x['row_error_px'], '{:+.2f}')} px, altitude {f(x['alt_error_m'], '{:+.3f}')} m "
+                            f"at {f(x['depth_true_m'], '{:.1f}')} m" for x in m["sightings"])
+            lines.append(f"  {m['step']:<6} height error {f(m['height_error_m'], '{:+.3f}')} m, depth error "
+                         f"{f(m['depth_error_m'], '{:+.3f}')} m{' (reported)' if m['used'] else ''}; {sg}")
         ts = s.get("times_s") or {}
         lines.append("  times  " + ", ".join(f"{k} {v:.1f} s" for k, v in ts.items() if isinstance(v, (int, float))))
     for e in s.get("events", [])[-5:]:

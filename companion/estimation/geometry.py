@@ -143,24 +143,34 @@ def depth_along_ray_to_altitude(ray_c: np.ndarray, pos_ned_m: np.ndarray, R_body
     return s if s > 0.0 and math.isfinite(s) else math.nan
 
 
-def level_pixel(uv_px: np.ndarray, R_body_to_ned: np.ndarray, cx_px: float, cy_px: float, fx_px: float,
-                fy_px: float) -> tuple[float, float]:
-    """The pixel at which a level camera with the same heading would see what ``uv_px`` shows (eqs. 3-4).
+def level_pixels(uv_px: np.ndarray, R_body_to_ned: np.ndarray, cx_px: float, cy_px: float, fx_px: float,
+                 fy_px: float) -> np.ndarray:
+    """The pixels at which a level camera with the same heading would see what ``uv_px`` (N, 2) shows (eqs. 3-4),
+    as an (N, 2) array; NaN rows where the ray points backwards in the level frame.
 
     The climb compares image rows across hover poses; a 1 deg pitch moves every row by ``f tan(1 deg)`` (5.6 px
-    at f = 320 px), more than the accuracy sought, so rows are compared in this levelled image. NaN when the
-    ray points backwards in the level frame.
+    at f = 320 px), more than the accuracy sought, so rows are compared in this levelled image.
     """
-    u, v = (float(a) for a in np.asarray(uv_px, dtype=float).reshape(2))
+    uv = np.asarray(uv_px, dtype=float).reshape(-1, 2)
     R = np.asarray(R_body_to_ned, dtype=float)
-    ray_c = np.array([1.0, (u - cx_px) / fx_px, (v - cy_px) / fy_px])
-    d_w = R @ ray_c
+    rays = np.stack([np.ones(len(uv)), (uv[:, 0] - cx_px) / fx_px, (uv[:, 1] - cy_px) / fy_px], axis=1)
+    d_w = rays @ R.T
     yaw = math.atan2(R[1, 0], R[0, 0])
     c, s = math.cos(yaw), math.sin(yaw)
-    d_l = np.array([c * d_w[0] + s * d_w[1], -s * d_w[0] + c * d_w[1], d_w[2]])  # Rz(yaw)^T d_w
-    if d_l[0] <= 1e-9:
-        return math.nan, math.nan
-    return cx_px + fx_px * d_l[1] / d_l[0], cy_px + fy_px * d_l[2] / d_l[0]
+    x_l = c * d_w[:, 0] + s * d_w[:, 1]  # Rz(yaw)^T d_w
+    y_l = -s * d_w[:, 0] + c * d_w[:, 1]
+    out = np.full((len(uv), 2), np.nan)
+    ok = x_l > 1e-9
+    out[ok, 0] = cx_px + fx_px * y_l[ok] / x_l[ok]
+    out[ok, 1] = cy_px + fy_px * d_w[ok, 2] / x_l[ok]
+    return out
+
+
+def level_pixel(uv_px: np.ndarray, R_body_to_ned: np.ndarray, cx_px: float, cy_px: float, fx_px: float,
+                fy_px: float) -> tuple[float, float]:
+    """:func:`level_pixels` of one pixel, as ``(u, v)`` (NaN when the ray points backwards)."""
+    u, v = level_pixels(uv_px, R_body_to_ned, cx_px, cy_px, fx_px, fy_px)[0]
+    return float(u), float(v)
 
 
 def height_and_depth_from_two_rows(alt0_m: float, row0_px: float, alt1_m: float, row1_px: float,

@@ -43,8 +43,9 @@ from companion.estimation.geometry import (camera_from_world, height_and_depth_f
                                           yaw_to_target)
 from companion.frames import wrap_pi
 from companion.mission.safety import bound_setpoint, hold_output
-from companion.mission.types import (FramePerception, MissionAction, MissionEvent, MissionOutput, MissionReport,
-                                     PerceptionMode, PerceptionRequest, Severity, TargetEstimate, VehicleSnapshot)
+from companion.mission.types import (FramePerception, HeightMeasurement, MissionAction, MissionEvent, MissionOutput,
+                                     MissionReport, PerceptionMode, PerceptionRequest, RowSighting, Severity,
+                                     TargetEstimate, VehicleSnapshot)
 from companion.planning.planner import PlannerParams, plan_trajectory
 from configs.mission import MissionConfig
 from configs.perception import EkfConfig
@@ -80,6 +81,13 @@ class _Sample:
     alt_m: float
     pos_ned_m: np.ndarray
     yaw_rad: float
+
+
+def _sighting(got: list[_Sample]) -> RowSighting:
+    """The medians of the frames' stamps, altitudes and levelled top rows (frames without a top row left out)."""
+    with_row = [s for s in got if math.isfinite(s.top_row_level_px)]
+    return RowSighting(float(np.median([s.stamp_s for s in with_row])), float(np.median([s.alt_m for s in with_row])),
+                       float(np.median([s.top_row_level_px for s in with_row])))
 
 
 @dataclass
@@ -126,7 +134,8 @@ class TowerMission:
         self._align_iter = 0
         self._approach = _Approach(cfg.approach.first_step_m)
         self._climb = _Climb(cfg.climb.first_step_m)
-        self._measure0: tuple[float, float, float] | None = None  # (alt, row, box h) at the approach stop
+        self._measure0: RowSighting | None = None  # the top seen at the approach stop
+        self._measurements: list[HeightMeasurement] = []
         self.estimate = TargetEstimate(cfg.target)
         self._estimate_changed = False
         self._report: MissionReport | None = None
@@ -139,8 +148,8 @@ class TowerMission:
         self._last_setpoint: ControlOutput | None = None
 
     # ------------------------------------------------------------------ helpers
-    def _event(self, kind: str, severity: Severity, detail: str) -> None:
-        self._events.append(MissionEvent(kind, self.step_name, severity, detail))
+    def _event(self, kind: str, severity: Severity, detail: str, fault: str = "") -> None:
+        self._events.append(MissionEvent(kind, self.step_name, severity, detail, fault))
 
     def _enter(self, name: str, t_s: float, detail: str = "") -> None:
         if self.step_name != name:
@@ -236,7 +245,8 @@ class TowerMission:
         self.times_s["total"] = t_s - self.t_start_s if math.isfinite(self.t_start_s) else 0.0
         self._report = MissionReport(self.cfg.target, success, reason, self.estimate, self.cfg.final.standoff_m,
                                      self._last_pos.copy() if self._last_pos is not None else None,
-                                     dict(self.times_s), self.n_detections, self._calibrated_pose)
+                                     dict(self.times_s), self.n_detections, self._calibrated_pose,
+                                     tuple(self._measurements))
         self._action = {"hold": MissionAction.HOLD, "land": MissionAction.LAND,
                         "return": MissionAction.RETURN}[end]
         self._event("report", Severity.NOTICE if success else Severity.WARNING,
@@ -269,7 +279,7 @@ class TowerMission:
             if not vs.offboard or not vs.armed:
                 # the pilot (or a failsafe) took the vehicle: never fight it, stop here without any command
                 self._event("fault", Severity.WARNING, f"left offboard control (mode {vs.mode}, "
-                            f"{'armed' if vs.armed else 'disarmed'}): the mission stops")
+                            f"{'armed' if vs.armed else 'disarmed'}): the mission stops", "offboard")
                 self._finish(t, False, f"offboard control lost (mode {vs.mode})", "hold")
                 self._action = MissionAction.NONE
             else:
@@ -277,7 +287,7 @@ class TowerMission:
         if setpoint is not None:
             setpoint, clipped = bound_setpoint(setpoint, self.cfg.safety, vs.pose.pos_ned_m)
             if clipped and (self._last_setpoint is None or clipped != getattr(self, "_last_clipped", None)):
-                self._event("fault", Severity.WARNING, f"setpoint clipped: {', '.join(clipped)}")
+                self._event("fault", Severity.WARNING, f"setpoint clipped: {', '.join(clipped)}", "setpoint_clipped")
             self._last_clipped = clipped
             self._last_setpoint = setpoint
         ev, self._events = tuple(self._events), []
@@ -306,7 +316,7 @@ class TowerMission:
             if gap > cfg.safety.camera_lost_s:
                 if not self._camera_fault:
                     self._camera_fault = True
-                    self._event("fault", Severity.WARNING, f"no camera frame for {gap:.1f} s: holding")
+                    self._event("fault", Severity.WARNING, f"no camera frame for {gap:.1f} s: holding", "camera")
                     if self._goal is not None:
                         if self.step_name == "approach":  # the step ends at the carrot: count only that far
                             self._approach.travelled_m -= float(np.linalg.norm(self._goal.pos_ned_m
@@ -316,7 +326,7 @@ class TowerMission:
                 return self._carrot_output(p, dt) if self._goal is not None else hold_output(p.pos_ned_m, p.yaw_rad)
             if self._camera_fault:
                 self._camera_fault = False
-                self._event("fault_cleared", Severity.NOTICE, "camera frames are back")
+                self._event("fault_cleared", Severity.NOTICE, "camera frames are back", "camera")
         elif self._needs_frames() and not math.isfinite(self._last_frame_s):
             self._last_frame_s = t  # the watchdog starts with the first step that needs frames
         handler = getattr(self, f"_on_{self.step_name}")
@@ -496,15 +506,12 @@ class TowerMission:
                 self._redetect_failed(t, "measure")
                 return None
             self._detect_tries = 0
-            alt = float(np.median([s.alt_m for s in got]))
-            row = float(np.median(rows))
-            h = float(np.median([s.h for s in got]))
-            self._measure0 = (alt, row, h)
-            self._event("measurement", Severity.INFO, f"top {row:.2f} px above the centre row at {alt:.2f} m "
-                        f"(box {h:.0f} px)")
-            self._climb = _Climb(c.first_step_m, last=(alt, row))
+            m0 = self._measure0 = _sighting(got)
+            self._event("measurement", Severity.INFO, f"top {m0.row_px:.2f} px above the centre row at "
+                        f"{m0.alt_m:.2f} m (box {float(np.median([s.h for s in got])):.0f} px)")
+            self._climb = _Climb(c.first_step_m, last=(m0.alt_m, m0.row_px))
             self._enter("climb", t)
-            self._climb_step(row, alt, vs, t)
+            self._climb_step(m0.row_px, m0.alt_m, vs, t)
         elif self._step_timed_out(t, self.cfg.settle.step_timeout_s):
             self._abort(t, "measurement at the approach stop timed out")
         return None
@@ -541,8 +548,8 @@ class TowerMission:
                     self._abort(t, "the top point was lost during the climb")
                 return None
             st.lost = 0
-            row = float(np.median(rows))
-            alt = float(np.median([s.alt_m for s in got]))
+            here = _sighting(got)
+            row, alt = here.row_px, here.alt_m
             self._req = dataclasses.replace(self._req, prefer_uv=(float(np.median([s.u for s in got])),
                                                                   float(np.median([s.v for s in got]))))
             if st.last is not None and abs(alt - st.last[0]) > 0.05:
@@ -551,16 +558,17 @@ class TowerMission:
                     st.lam_px_per_m = lam
             st.last = (alt, row)
             if abs(row) <= c.tolerance_px or st.iterations >= c.max_iterations:
-                self._measure_height(alt, row, vs, t)
+                self._measure_height(here, vs, t)
                 return None
             self._climb_step(row, alt, vs, t)
         elif self._step_timed_out(t, self.cfg.settle.step_timeout_s * c.max_iterations):
             self._abort(t, "climb timed out")
         return None
 
-    def _measure_height(self, alt1: float, row1: float, vs, t) -> None:
-        assert self._measure0 is not None
-        alt0, row0, _ = self._measure0
+    def _measure_height(self, high: RowSighting, vs, t) -> None:
+        low = self._measure0
+        assert low is not None
+        alt0, row0, alt1, row1 = low.alt_m, low.row_px, high.alt_m, high.row_px
         H, x = height_and_depth_from_two_rows(alt0, row0, alt1, row1, self.cam.fx)
         if not (math.isfinite(H) and math.isfinite(x) and 0.5 < x < self.ekf.cfg.max_depth_m and H > 0.0):
             self._abort(t, f"height from rows {row0:.1f}/{row1:.1f} px at {alt0:.2f}/{alt1:.2f} m is degenerate")
@@ -568,11 +576,14 @@ class TowerMission:
         hd = np.array([math.cos(self._heading_rad), math.sin(self._heading_rad)])
         top = np.array([*(np.asarray(self._goal.pos_ned_m[:2]) + hd * x), -H])
         self.estimate = TargetEstimate(self.cfg.target, height_m=H, depth_m=x, top_ned_m=top)
+        self._measurements.append(HeightMeasurement("climb", H, x, low, high))
         self._estimate_changed = True
         self._event("measurement", Severity.NOTICE, f"height {H:.2f} m (altitude {alt1:.2f} m, residual "
                     f"{row1:+.2f} px), depth {x:.2f} m")
         self._enter("final_approach", t, f"height {H:.2f} m")
-        self._req = dataclasses.replace(self._req, mode=PerceptionMode.TRACK, epoch=self._req.epoch + 1)
+        # from here on the camera rises above the top and looks down on it, where the horizon lies just above it
+        self._req = dataclasses.replace(self._req, mode=PerceptionMode.TRACK, epoch=self._req.epoch + 1,
+                                        top_ned_m=tuple(float(c) for c in top))
         self._last_frame_s = t
         self._plan_final(vs, t)
 
@@ -624,7 +635,8 @@ class TowerMission:
                            np.asarray(uv) if uv is not None else None)
         self._ekf_last_s = fp.stamp_s
         if st.reset:
-            self._event("fault", Severity.WARNING, f"EKF reset ({st.reason}); re-initialised from the measured depth")
+            self._event("fault", Severity.WARNING, f"EKF reset ({st.reason}); re-initialised from the measured depth",
+                        "ekf_reset")
         pw, Pw = self.ekf.world(pose.pos_ned_m, pose.R) if self.ekf.initialised else (None, None)
         self.estimate = dataclasses.replace(self.estimate, ekf_initialised=self.ekf.initialised, ekf_pos_ned_m=pw,
                                             ekf_cov_ned_m2=Pw, ekf_x_c_m=self.ekf.x_c_m if self.ekf.initialised
@@ -639,7 +651,7 @@ class TowerMission:
         yaw = yaw_to_target(p.pos_ned_m, self.estimate.top_ned_m)  # eq. (2): keep the measured top in view
         out = self.follower.step(p, t, vs.accel_frd_mps2, yaw)
         if out.is_fault:
-            self._event("fault", Severity.WARNING, f"controller fallback ({out.flags!r}): holding")
+            self._event("fault", Severity.WARNING, f"controller fallback ({out.flags!r}): holding", "controller")
             self._goto(p.pos_ned_m, self._heading_rad, t, p.pos_ned_m)
             self._enter("standoff", t)
             return None
@@ -685,16 +697,20 @@ class TowerMission:
                     if self._redetect_failed(t, "refine"):
                         return None
                     return None
-                self._refine.append((float(np.median([s.alt_m for s in got])), float(np.median(rows))))
+                self._refine.append(_sighting(got))
                 if len(self._refine) == 1:  # up: above the top, clear of the structure (cross-arms hang below it)
                     goal = self._standoff_goal.copy()
                     goal[2] -= self.cfg.final.refine_dz_m
                     # slowly: every frame of the climb is a parallax measurement for the EKF's depth
                     self._goto(goal, self._heading_rad, t, vs.pose.pos_ned_m, self.cfg.final.refine_speed_mps)
                 else:
-                    (a0, r0), (a1, r1) = self._refine  # a0 at the stand-off, a1 above it
+                    low, high = self._refine  # at the stand-off, and above it
+                    (a0, r0), (a1, r1) = (low.alt_m, low.row_px), (high.alt_m, high.row_px)
                     H, x = height_and_depth_from_two_rows(a0, r0, a1, r1, self.cam.fx)
-                    if math.isfinite(H) and abs(H - self.estimate.height_m) < 0.1 * self.estimate.height_m:
+                    use = math.isfinite(H) and abs(H - self.estimate.height_m) < 0.1 * self.estimate.height_m
+                    self._measurements.append(HeightMeasurement("refine", H, x, low, high, used=use))
+                    if use:
+                        self._measurements[0] = dataclasses.replace(self._measurements[0], used=False)
                         self._event("measurement", Severity.NOTICE, f"height at the stand-off {H:.2f} m (from "
                                     f"{r0:+.2f} px at {a0:.2f} m and {r1:+.2f} px at {a1:.2f} m), depth {x:.2f} m; "
                                     f"at the approach stop it was {self.estimate.height_m:.2f} m")

@@ -46,6 +46,9 @@ class PerceptionRequest:
     prefer_uv: tuple[float, float] | None = None  # ... or, once chosen, the one nearest this pixel
     min_confidence: float = 0.4
     redetect_frames: int = 6  # TRACK: a detector re-seed every this many frames
+    # the measured top (world NED) once the camera rises above it: edges in the horizon's band are not the top's,
+    # and no top is given while the top's predicted row lies in that band
+    top_ned_m: tuple[float, float, float] | None = None
     epoch: int = 0  # bumped to restart the tracker from the next detection
 
 
@@ -81,10 +84,20 @@ class Severity(str, enum.Enum):
 
 @dataclass(frozen=True)
 class MissionEvent:
-    kind: str  # step_started, step_done, timeout, fallback, fault, abort, measurement, report
+    kind: str  # step_started, step_done, timeout, fallback, fault, fault_cleared, abort, measurement, report
     step: str
     severity: Severity
     detail: str
+    fault: str = ""  # fault / fault_cleared: which one (FAULTS)
+
+
+FAULTS = {  # fault name -> whether it lasts until a fault_cleared event (else it is one occurrence)
+    "camera": True,  # no good frame for safety.camera_lost_s: the mission holds
+    "offboard": True,  # the pilot or a failsafe took the vehicle out of OFFBOARD/GUIDED
+    "setpoint_clipped": False,  # a setpoint outside the safety envelope was clipped to it
+    "ekf_reset": False,  # the target EKF reset and re-initialised from the measured depth
+    "controller": False,  # the path-following controller fell back to a hold
+}
 
 
 class MissionAction(str, enum.Enum):
@@ -113,6 +126,29 @@ class TargetEstimate:
 
 
 @dataclass(frozen=True)
+class RowSighting:
+    """The target's top seen from one settled pose (medians over the frames taken there)."""
+
+    stamp_s: float
+    alt_m: float  # the autopilot's altitude above home (m)
+    row_px: float  # the top's row above the centre row in the levelled image (px)
+
+
+@dataclass(frozen=True)
+class HeightMeasurement:
+    """Height and depth from two sightings at different altitudes (eq. 4, the residual row at the measured depth):
+    ``climb`` from the approach stop to the climb's end, ``refine`` at the stand-off. ``used``: the report's
+    height is this one."""
+
+    step: str
+    height_m: float
+    depth_m: float
+    low: RowSighting
+    high: RowSighting
+    used: bool = True
+
+
+@dataclass(frozen=True)
 class MissionReport:
     target_class: str
     success: bool
@@ -123,6 +159,7 @@ class MissionReport:
     times_s: dict[str, float]
     detections: int
     calibrated_pose: dict[str, float] | None = None
+    measurements: tuple[HeightMeasurement, ...] = ()
 
 
 @dataclass(frozen=True)

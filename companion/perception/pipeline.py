@@ -21,6 +21,7 @@ from companion.estimation.pose import Pose
 from companion.frames import wrap_pi
 from companion.mission.types import FramePerception, PerceptionMode, PerceptionRequest
 from companion.perception.detector.infer import Detection, Detector
+from companion.estimation.geometry import level_pixels
 from companion.perception.edges import masked_canny, refine_top_row, to_gray, upper_contour_point
 from companion.perception.frame import CameraFrame
 from companion.perception.tracker import Tracker
@@ -28,6 +29,7 @@ from configs.perception import PerceptionConfig
 
 
 TOP_SEARCH_GROWTH = 0.1  # share of the box height searched above its top for the peak
+HORIZON_CLEAR_PX = 4.0  # a top predicted this close to the horizon's band may be in it: no top in that frame
 
 
 def bearing_of(det: Detection, pose: Pose, cam: PinholeCamera) -> float:
@@ -49,13 +51,39 @@ def choose_target(dets: list[Detection] | tuple[Detection, ...], req: Perception
     return max(cand, key=lambda d: (round(d.w * d.h, -1), d.confidence))
 
 
-def top_point(gray: np.ndarray, box_uvwh, cam: PinholeCamera, pcfg: PerceptionConfig) -> tuple[float, float] | None:
+def horizon_band(cam: PinholeCamera, pcfg: PerceptionConfig) -> tuple[float, float]:
+    """Rows of the levelled image (px) where the horizon's edge lies: from ``horizon_above_px`` above to
+    ``horizon_below_px`` below the level line (the centre row)."""
+    return cam.cy - pcfg.edges.horizon_above_px, cam.cy + pcfg.edges.horizon_below_px
+
+
+def top_in_horizon_band(top_ned_m: np.ndarray, pose: Pose, cam: PinholeCamera, pcfg: PerceptionConfig) -> bool:
+    """Whether the top's predicted row (levelled image, from the measured top and the pose) lies within
+    HORIZON_CLEAR_PX of the horizon's band, where its edge and the horizon's cannot be told apart."""
+    rel = np.asarray(top_ned_m, dtype=float) - pose.pos_ned_m
+    yaw = pose.yaw_rad
+    x_l = math.cos(yaw) * rel[0] + math.sin(yaw) * rel[1]
+    if x_l <= 1e-6:
+        return True
+    row = cam.cy + cam.fy * rel[2] / x_l
+    lo, hi = horizon_band(cam, pcfg)
+    return bool(lo - HORIZON_CLEAR_PX <= row <= hi + HORIZON_CLEAR_PX)
+
+
+def top_point(gray: np.ndarray, box_uvwh, cam: PinholeCamera, pcfg: PerceptionConfig,
+              R_body_to_ned: np.ndarray | None = None) -> tuple[float, float] | None:
     """The upper contour point of the masked Canny in ``box_uvwh`` nearest the principal point's column (clipped
     into the box), its row refined to sub-pixel (:func:`~companion.perception.edges.refine_top_row`).
 
     The search window is the box grown upwards by ``TOP_SEARCH_GROWTH`` of its height (and 4 px): a detector's box
     edge is a few pixels off, and a box top below a thin peak would hide the peak from the edge detector (measured:
-    the peak 3 px low at 65 m, 2.7 % on the depth)."""
+    the peak 3 px low at 65 m, 2.7 % on the depth).
+
+    With the camera's attitude ``R_body_to_ned`` (when the camera looks down on the top), edges in the horizon's
+    band (:func:`horizon_band`) are left out. Seen from above, the top lies below the horizon, whose edge was
+    taken for it (measured: the top stuck within 2 px of the centre row for 10 s of the final approach and the
+    EKF's depth drifted 17 m before it reset); while the top itself is in the band the pipeline gives no top
+    (:func:`top_in_horizon_band`)."""
     u, v, w, h = (float(a) for a in box_uvwh)
     grow = TOP_SEARCH_GROWTH * h + 4.0
     res = masked_canny(gray, (u, v - grow / 2.0, w + 4.0, h + grow), pcfg.edges, with_contours=True)
@@ -63,7 +91,17 @@ def top_point(gray: np.ndarray, box_uvwh, cam: PinholeCamera, pcfg: PerceptionCo
         return None
     x0, _, x1, _ = res.window
     col = min(max(cam.cx, x0), x1 - 1)
-    p = upper_contour_point(res.contours, col, pcfg.edges.top_tolerance_px)
+    contours = res.contours
+    if R_body_to_ned is not None:  # looking down on the top: the horizon's edge is not the top's
+        lo, hi = horizon_band(cam, pcfg)
+        kept = []
+        for c in contours:
+            v_l = level_pixels(c, R_body_to_ned, cam.cx, cam.cy, cam.fx, cam.fy)[:, 1]
+            c = c[~((v_l >= lo) & (v_l <= hi))]
+            if len(c):
+                kept.append(c)
+        contours = kept
+    p = upper_contour_point(contours, col, pcfg.edges.top_tolerance_px)
     if p is None:
         return None
     v = refine_top_row(gray, p)
@@ -89,10 +127,15 @@ class PerceptionPipeline:
         if req.mode is PerceptionMode.OFF:
             return FramePerception(frame.stamp_s, frame.seq, pose, epoch=req.epoch)
         gray = to_gray(frame.rgb)
+        R, no_top = None, False
+        if req.top_ned_m is not None and pose is not None:  # looking down on the measured top
+            R = pose.R
+            no_top = top_in_horizon_band(np.asarray(req.top_ned_m), pose, cam, self.pcfg)
         if req.mode is PerceptionMode.DETECT:
             dets = self._detect(frame)
             tgt = choose_target(dets, req, cam, pose)
-            top = top_point(gray, (tgt.u, tgt.v, tgt.w, tgt.h), cam, self.pcfg) if tgt is not None else None
+            top = top_point(gray, (tgt.u, tgt.v, tgt.w, tgt.h), cam, self.pcfg, R) if tgt is not None \
+                and not no_top else None
             return FramePerception(frame.stamp_s, frame.seq, pose, tuple(dets), tgt, top, None, epoch=req.epoch)
         # TRACK: (re)start from a detection on a new epoch or a lost track; re-seed every redetect_frames
         dets: list[Detection] = []
@@ -113,5 +156,5 @@ class PerceptionPipeline:
         else:
             box = (tgt.u, tgt.v, tgt.w, tgt.h) if tgt is not None else None
             tr = self.tracker.update(gray, frame.stamp_s, detection_box=box)
-        top = top_point(gray, tr.box, cam, self.pcfg) if tr.box is not None else None
+        top = top_point(gray, tr.box, cam, self.pcfg, R) if tr.box is not None and not no_top else None
         return FramePerception(frame.stamp_s, frame.seq, pose, tuple(dets), tgt, top, tr, epoch=req.epoch)

@@ -13,6 +13,8 @@ safety:
   link_abort_s: 60.0
   camera_lost_s: 1.0
   camera_abort_s: 30.0
+  offboard_retries: 3       # OFFBOARD/GUIDED refused after the companion's take-off: tries again, then returns
+  offboard_retry_s: 2.0
 hover:                     # the calibrated hover pose: level, facing heading_deg
   altitude_m: 5.0
   heading_deg: 0.0

@@ -11,6 +11,8 @@ edges:                       # masked Canny (paper III.C, III.D)
   max_points: 100            # LK seeds: edge points thinned on a grid to at most this many
   grid_px: 4                 # thinning cell size
   top_tolerance_px: 2.0      # "uppermost" = within this many rows of the top edge point
+  horizon_above_px: 3.0      # looking down on the measured top: edges from this far above the level line ...
+  horizon_below_px: 8.0      # ... to this far below it are the horizon's (it dips below level), not the top's
 
 motion:                      # eq. (7) frame difference + hysteresis
   frame_gap: 3               # difference with the frame this many frames earlier (1 = eq. 7 literally): slow or

@@ -26,9 +26,9 @@ from harness.mission_demo import DemoOptions, readable, run_demo
 pytestmark = pytest.mark.flight
 
 
-def _fly(tmp_path, world: str, autopilot: str) -> dict:
+def _fly(tmp_path, world: str, autopilot: str, handover: bool = False) -> dict:
     s = run_demo(DemoOptions(world=world, autopilot=autopilot, log_dir=str(tmp_path / "logs"),
-                             record=str(tmp_path / "record"), timeout_s=400.0))
+                             record=str(tmp_path / "record"), timeout_s=400.0, handover=handover))
     print("\n" + readable(s))
     _check_record(tmp_path / "record")
     return s
@@ -72,8 +72,17 @@ def test_paper_tower(tmp_path, autopilot) -> None:
     _check(_fly(tmp_path, "configs/worlds/paper.yaml", autopilot))
 
 
-def test_other_tower(tmp_path) -> None:
-    """A 24 m tower 108 m away at a bearing of -22 deg (configs/worlds/tower_test.yaml)."""
-    s = _fly(tmp_path, "configs/worlds/tower_test.yaml", "px4")
+def test_other_tower_from_a_pilots_hand_over(tmp_path) -> None:
+    """A 24 m tower 108 m away at a bearing of -22 deg (configs/worlds/tower_test.yaml), flown from a hover a
+    ground-station pilot took off into and handed over in OFFBOARD (the companion runs without ``--takeoff``: it
+    never arms)."""
+    s = _fly(tmp_path, "configs/worlds/tower_test.yaml", "px4", handover=True)
+    pilot = s["pilot"]
+    assert pilot["error"] is None, pilot
+    assert any("handed over in OFFBOARD" in x for x in pilot["steps"]), pilot
+    assert any("armed" == x.split(": ", 1)[1] for x in pilot["steps"]), pilot  # the pilot armed, not the companion
     _check(s)
     assert abs(s["height_true_m"] - 24.0) < 1e-9
+    events = [e for _, e, _ in read_record(tmp_path / "record") if e.get("kind") == "step_done"
+              and e.get("step") == "launch"]
+    assert len(events) == 1 and events[0]["detail"].startswith("handed over in OFFBOARD"), events

@@ -262,3 +262,26 @@ def test_closed_loop_s_curve_on_a_lagged_point_mass():
     assert float(np.sqrt(np.mean(errs**2))) <= 0.10
     assert float(errs.max()) <= 0.25
     assert ctrl.hover_thrust == pytest.approx(0.50, abs=0.01)  # the online estimate found the true hover thrust
+
+
+def test_follower_steps_its_controller_once_per_sample_stamp():
+    """The mission steps again on the same telemetry sample when a frame's perception arrives: the follower then
+    returns that sample's output, and the controller's integral advances once per stamp, not once per call."""
+    from companion.control.follower import PathFollower
+    from companion.estimation.pose import Pose
+
+    x = np.linspace(0.0, 10.0, 3)
+    plan = plan_trajectory(np.stack([x, np.zeros(3), np.full(3, -5.0)], axis=1), CFG.planning.to_params())
+    once, twice = (PathFollower(GeometricController(CFG.control.model_copy(update={"output": "position"})))
+                   for _ in range(2))
+    once.start(plan.trajectory, 0.0)
+    twice.start(plan.trajectory, 0.0)
+    for k in range(1, 60):
+        t = 0.02 * k
+        pose = Pose(t, np.array([0.3, -0.2, -5.1]), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3))
+        a = once.step(pose, t, None, 0.0)
+        b = twice.step(pose, t, None, 0.0)
+        assert twice.step(pose, t, None, 0.0) is b  # the repeated stamp: the same output
+        np.testing.assert_allclose(a.vel_ned_mps, b.vel_ned_mps, atol=1e-12)
+    assert np.abs(once.controller.i_ned).max() > 1e-3  # the integral did grow (so the comparison means something)
+    np.testing.assert_allclose(once.controller.i_ned, twice.controller.i_ned, atol=1e-12)

@@ -47,3 +47,103 @@ def test_a_capture_camera_without_its_calibration_is_refused_before_anything_ope
 
     with pytest.raises(SetupError, match="--camera-calibration"):
         Runtime(RunOptions(target="electric_tower", camera="/dev/video0"))
+
+
+class _Readiness:
+    def __init__(self, ok: bool) -> None:
+        self.ok, self.missing = ok, () if ok else ("position estimate",)
+
+
+class _RefusingVehicle:
+    """A bridge stand-in whose OFFBOARD entry is refused ``refusals`` times (the autopilot's text attached)."""
+
+    def __init__(self, refusals: int, ready_after: int = 0) -> None:
+        from types import SimpleNamespace
+
+        self.refusals, self.ready_after, self.calls, self.polls = refusals, ready_after, 0, 0
+        self._state = SimpleNamespace(readiness=_Readiness(True))
+        self.actions: list[str] = []
+
+    @property
+    def state(self):
+        self.polls += 1
+        self._state.readiness = _Readiness(self.polls > self.ready_after)
+        return self._state
+
+    def start_offboard(self, target) -> None:
+        from mavlink_bridge.errors import CommandRefused
+
+        self.calls += 1
+        if self.calls <= self.refusals:
+            raise CommandRefused(176, "DO_SET_MODE", 4, "FAILED", 0, ("Mode change to GUIDED failed: requires position",))
+
+    def return_to_launch(self) -> None:
+        self.actions.append("return")
+
+
+def _runtime_with(vehicle, tmp_path):
+    rt = Runtime(RunOptions(target="electric_tower"))
+    rt.cfg = rt.cfg.model_copy(update={"safety": rt.cfg.safety.model_copy(update={"offboard_retry_s": 0.01})})
+    rec = FlightRecord(tmp_path, "uav1")
+    rt.out = Output(None, "uav1", rec)
+    rt.vehicle = vehicle
+    rt._clock.add(5.0, 0.0)
+    return rt, rec
+
+
+def _events(rec):
+    rec.close()
+    return [m for topic, m, _ in read_record(rec.path) if topic == "uav/uav1/companion/event"]
+
+
+def test_offboard_refused_twice_is_tried_again_with_the_autopilots_reason(tmp_path) -> None:
+    v = _RefusingVehicle(refusals=2)
+    rt, rec = _runtime_with(v, tmp_path)
+    rt._enter_offboard(object())
+    assert v.calls == 3
+    assert rt.active_faults() == []  # cleared by the accepted try
+    evs = _events(rec)
+    faults = [m for m in evs if m["kind"] == "fault"]
+    assert len(faults) == 2 and all(m["fault"] == "offboard" for m in faults)
+    assert "requires position" in faults[0]["detail"] and "try 1 of 4" in faults[0]["detail"]
+    assert [m["kind"] for m in evs][-1] == "fault_cleared"
+    for m in evs:
+        validate_message(m)
+
+
+def test_offboard_never_requested_while_the_vehicle_is_not_ready(tmp_path) -> None:
+    v = _RefusingVehicle(refusals=0, ready_after=2)
+    rt, rec = _runtime_with(v, tmp_path)
+    rt._enter_offboard(object())
+    assert v.calls == 1  # asked only once readiness was there
+    details = [m["detail"] for m in _events(rec) if m["kind"] == "fault"]
+    assert len(details) == 2 and all("not ready: position estimate" in d for d in details)
+
+
+def test_offboard_refused_every_time_gives_up_after_the_configured_tries(tmp_path) -> None:
+    import pytest
+
+    from companion.runtime import OffboardRefused
+
+    v = _RefusingVehicle(refusals=100)
+    rt, rec = _runtime_with(v, tmp_path)
+    with pytest.raises(OffboardRefused, match="refused 4 times"):
+        rt._enter_offboard(object())
+    assert v.calls == rt.cfg.safety.offboard_retries + 1 == 4
+    assert rt.active_faults() == ["offboard"]
+    _events(rec)
+
+
+def test_status_faults_list_lasting_faults_until_cleared_and_one_offs_for_a_while(monkeypatch) -> None:
+    import companion.runtime as runtime
+
+    rt = Runtime(RunOptions(target="electric_tower"))
+    now = [100.0]
+    monkeypatch.setattr(runtime.time, "monotonic", lambda: now[0])
+    rt._event("fault", "warning", "no camera frame for 1.2 s: holding", "camera", persistent=True)
+    rt._event("fault", "warning", "EKF reset", "ekf_reset")
+    assert rt.active_faults() == ["camera", "ekf_reset"]
+    now[0] += runtime.FAULT_SHOW_S + 0.1
+    assert rt.active_faults() == ["camera"]
+    rt._event("fault_cleared", "notice", "camera frames are back", "camera")
+    assert rt.active_faults() == []

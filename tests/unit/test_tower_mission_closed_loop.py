@@ -241,6 +241,17 @@ def _check_measured(fl: Flight, tower: Tower) -> None:
     assert -pos[2] == pytest.approx(tower.height, abs=0.1)  # the climb ended with the top on the centre row
     assert est.top_ned_m[2] == pytest.approx(-tower.height, abs=0.05)
     assert tower.horizontal_distance(est.top_ned_m) < 0.5
+    # both measurements in the report, the stand-off's the one reported; each sighting's row is the true one
+    climb, refine = rep.measurements
+    assert (climb.step, climb.used, refine.step, refine.used) == ("climb", False, "refine", True)
+    assert refine.height_m == est.height_m and climb.height_m == pytest.approx(tower.height, abs=0.05)
+    for m in (climb, refine):
+        assert m.high.alt_m - m.low.alt_m > 1.0 and m.low.stamp_s < m.high.stamp_s
+        for sg in (m.low, m.high):
+            i = int(np.argmin(np.abs(np.array(fl.stamps) - sg.stamp_s)))
+            assert sg.alt_m == pytest.approx(-fl.poses[i][2], abs=0.05)
+            row_true = CAM.fx * (tower.height - sg.alt_m) / tower.horizontal_distance(fl.poses[i])
+            assert sg.row_px == pytest.approx(row_true, abs=0.6)
     # the stand-off: the configured distance (and margin) from the tower's axis, refine_dz_m above the tower's top (the
     # refinement's upper row is where the mission ends)
     for p in (rep.final_pos_ned_m, fl.pos):
