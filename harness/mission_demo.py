@@ -166,8 +166,9 @@ class _Listener:
 
 def measurement_errors(rep: dict, top_ned_m: np.ndarray, lst: _Listener, fx_px: float) -> list[dict[str, Any]]:
     """Each of the report's height measurements against the truth: its height and depth errors, and for each of
-    its two sightings the autopilot's altitude error (estimate - truth, m) and the top's row error (measured -
-    true, px; the true row from the true pose, levelled as the companion levels it, at the camera's ``fx_px``)."""
+    its two sightings the autopilot's altitude error (estimate - truth, m), its pitch error (deg, the companion's
+    telemetry sample nearest the sighting; 1 deg moves a levelled row by ``fx tan(1 deg)``) and the top's row
+    error (measured - true, px; the true row from the true pose, levelled as the companion levels it)."""
     from companion.frames import euler_zyx_from_matrix, matrix_from_quaternion
 
     H = -float(top_ned_m[2])
@@ -185,8 +186,14 @@ def measurement_errors(rep: dict, top_ned_m: np.ndarray, lst: _Listener, fx_px: 
             rel = top_ned_m - tp[0]
             x_c = math.cos(yaw) * rel[0] + math.sin(yaw) * rel[1]  # along the level optical axis
             row_true = fx_px * (-rel[2]) / x_c
+            pitch_err = None
+            with lst._lock:
+                tel = min(lst.telemetry, key=lambda m: abs(float(m["stamp"]) - float(sg["stamp"])), default=None)
+            if tel is not None and tel.get("q_wxyz") is not None:
+                pitch_est = euler_zyx_from_matrix(matrix_from_quaternion(np.asarray(tel["q_wxyz"], float)))[1]
+                pitch_err = math.degrees(pitch_est - euler_zyx_from_matrix(matrix_from_quaternion(tp[1]))[1])
             d["sightings"].append({"alt_error_m": sg["alt_m"] + float(tp[0][2]), "row_error_px": sg["row_px"] - row_true,
-                                   "depth_true_m": x_c})
+                                   "depth_true_m": x_c, "pitch_error_deg": pitch_err})
             if k == 0 and m.get("depth_m") is not None:
                 d["depth_error_m"] = m["depth_m"] - x_c
         out.append(d)
@@ -398,8 +405,9 @@ def readable(s: dict[str, Any]) -> str:
                      f"{f(s.get('ekf_longitudinal_error_m'), '{:+.3f}')} m; closest approach "
                      f"{f(s.get('closest_approach_m'))} m")
         for m in s.get("measurement_errors") or []:
-            sg = " / ".join(f"row {f(x['row_error_px'], '{:+.2f}')} px, altitude {f(x['alt_error_m'], '{:+.3f}')} m "
-                            f"at {f(x['depth_true_m'], '{:.1f}')} m" for x in m["sightings"])
+            sg = " / ".join(f"row {f(x['row_error_px'], '{:+.2f}')} px, altitude {f(x['alt_error_m'], '{:+.3f}')} m, "
+                            f"pitch {f(x.get('pitch_error_deg'), '{:+.2f}')} deg at {f(x['depth_true_m'], '{:.1f}')} m"
+                            for x in m["sightings"])
             lines.append(f"  {m['step']:<6} height error {f(m['height_error_m'], '{:+.3f}')} m, depth error "
                          f"{f(m['depth_error_m'], '{:+.3f}')} m{' (reported)' if m['used'] else ''}; {sg}")
         ts = s.get("times_s") or {}

@@ -74,3 +74,33 @@ def test_start_sitl_runs_that_command(monkeypatch, tmp_path) -> None:
     assert log.is_file()
     sp.start_sitl(14605, "empty")
     assert seen["stdout"] == subprocess.DEVNULL and "--no-camera" in seen["args"]
+
+
+def test_measurement_errors_against_a_known_truth() -> None:
+    """The demo's per-measurement scoring: a sighting 20 m from a 30 m top, taken from 34 m with the top 64 px
+    below the centre row, is exact; one whose row is 1.5 px high and whose altitude reads 0.1 m low scores so."""
+    import math
+
+    import numpy as np
+
+    from harness.mission_demo import _Listener, measurement_errors
+
+    lst = _Listener.__new__(_Listener)  # no Zenoh session: fill what the scoring reads
+    import threading
+
+    lst._lock = threading.Lock()
+    pitch = math.radians(0.2)
+    q = [math.cos(pitch / 2), 0.0, math.sin(pitch / 2), 0.0]
+    lst.truth = [(10.0, np.array([-20.0, 0.0, -34.0]), np.array([1.0, 0, 0, 0])),
+                 (20.0, np.array([-20.0, 0.0, -42.0]), np.array([1.0, 0, 0, 0]))]
+    lst._truth_stamps = [10.0, 20.0]
+    lst.telemetry = [{"stamp": 10.0, "q_wxyz": q}, {"stamp": 20.0, "q_wxyz": [1.0, 0, 0, 0]}]
+    rep = {"measurements": [{"step": "refine", "height_m": 30.1, "depth_m": 20.2, "used": True, "sightings": [
+        {"stamp": 10.0, "alt_m": 34.0, "row_px": -64.0}, {"stamp": 20.0, "alt_m": 41.9, "row_px": -192.0 + 1.5}]}]}
+    (m,) = measurement_errors(rep, np.array([0.0, 0.0, -30.0]), lst, 320.0)
+    assert m["height_error_m"] == pytest.approx(0.1) and m["depth_error_m"] == pytest.approx(0.2)
+    a, b = m["sightings"]
+    assert a["row_error_px"] == pytest.approx(0.0, abs=1e-9) and a["alt_error_m"] == pytest.approx(0.0, abs=1e-9)
+    assert a["pitch_error_deg"] == pytest.approx(0.2) and b["pitch_error_deg"] == pytest.approx(0.0, abs=1e-9)
+    assert b["row_error_px"] == pytest.approx(1.5) and b["alt_error_m"] == pytest.approx(-0.1)
+    assert a["depth_true_m"] == pytest.approx(20.0)
