@@ -3,6 +3,8 @@ thresholds, training hyper-parameters, augmentations and dataset generation. Def
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field, model_validator
 
 from configs.loader import Strict, load_model
@@ -25,6 +27,11 @@ class InferenceCfg(Strict):
     iou_thres: float = Field(0.5, gt=0.0, lt=1.0)
     max_det: int = Field(50, ge=1, le=1000)
     min_std: float = Field(2.0, ge=0.0, le=50.0, description="frames whose grey-level std is below this are blank")
+    backend: Literal["onnxruntime", "torch"] = Field(
+        "onnxruntime",
+        description="what runs the network: onnxruntime (the ONNX export beside the weights, checked against their "
+        "sha256; falls back to torch with a warning if it cannot run) or torch (the fused torch model)",
+    )
 
 
 class AugmentCfg(Strict):

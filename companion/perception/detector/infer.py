@@ -4,25 +4,36 @@
 Weights file (torch.save of a dict): ``format`` = WEIGHTS_FORMAT, ``spec`` (ModelSpec as dict), ``classes``,
 ``input_wh``, ``state_dict``, ``meta`` (training command, seed, figures). A file that does not match raises
 :class:`WeightsError` naming the file. A blank, constant or corrupted frame yields ``[]``.
+
+Backends (``inference.backend`` in the config, or ``Detector.load(backend=...)``): ``torch`` runs the fused model,
+``onnxruntime`` its ONNX export beside the weights (:mod:`onnx_backend`). An ONNX backend that cannot run falls
+back to torch with one logged warning giving the reason; :attr:`Detector.backend` says which one runs.
 """
 
 from __future__ import annotations
 
+import logging
+import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 from torch import nn
 
-from companion.perception.detector.letterbox import letterbox
-from companion.perception.detector.model import ConvBnAct, ModelSpec, YoloDetector, decode, make_anchors
-from companion.perception.detector.nms import batched_nms
+from companion.perception.detector.model import ConvBnAct, ModelSpec, YoloDetector, make_anchors
+from companion.perception.detector.prepost import Preprocessor, postprocess
+
+if TYPE_CHECKING:
+    from companion.perception.detector.onnx_backend import OnnxNetwork
 
 WEIGHTS_FORMAT = "uav-yolo-detector/1"
 WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
 DEFAULT_WEIGHTS = WEIGHTS_DIR / "detector.pt"
+BACKENDS = ("onnxruntime", "torch")
+
+log = logging.getLogger(__name__)
 
 
 class WeightsError(ValueError):
@@ -94,7 +105,8 @@ def load_weights(path: str | Path) -> tuple[YoloDetector, list[str], tuple[int, 
 
 
 class Detector:
-    """The shipped detector. ``detect`` takes an (H, W, 3) uint8 image, RGB by default (``bgr=True`` for OpenCV)."""
+    """The shipped detector. ``detect`` takes an (H, W, 3) uint8 image, RGB by default (``bgr=True`` for OpenCV).
+    ``onnx``: an ONNX Runtime network for the same (fused) model; None runs the torch model."""
 
     def __init__(
         self,
@@ -106,6 +118,7 @@ class Detector:
         max_det: int = 50,
         min_std: float = 2.0,
         meta: dict[str, Any] | None = None,
+        onnx: "OnnxNetwork | None" = None,
     ) -> None:
         self.model = fuse_conv_bn(model.eval())
         self.spec = model.spec
@@ -116,23 +129,48 @@ class Detector:
         self.max_det = max_det
         self.min_std = min_std
         self.meta = meta or {}
+        self.onnx = onnx
         self._anchors = make_anchors(input_wh[1], input_wh[0], self.spec.strides)
+        self._pre = Preprocessor(*input_wh)
+        self._lock = threading.Lock()  # the pre-processing buffers are shared between calls
+
+    @property
+    def backend(self) -> str:
+        """The backend that runs the network: ``"onnxruntime"`` or ``"torch"``."""
+        return "torch" if self.onnx is None else "onnxruntime"
 
     @classmethod
-    def load(cls, path: str | Path | None = None, config: str = "default", **overrides: Any) -> "Detector":
+    def load(
+        cls,
+        path: str | Path | None = None,
+        config: str = "default",
+        backend: str | None = None,
+        onnx_path: str | Path | None = None,
+        threads: int | None = None,
+        **overrides: Any,
+    ) -> "Detector":
         """Load weights (default: the shipped ``companion/perception/weights/detector.pt``) and thresholds from
-        ``configs/detector/<config>.yaml``; keyword overrides (conf_thres, iou_thres, ...) win."""
+        ``configs/detector/<config>.yaml``; keyword overrides (conf_thres, iou_thres, ...) win. ``backend``
+        (default ``inference.backend``): ``"onnxruntime"`` runs ``onnx_path`` (default: beside the weights,
+        ``.onnx``) on ``threads`` intra-op threads (default ``torch.get_num_threads()`` now); if it cannot, one
+        warning is logged and torch runs. ``"torch"``: the fused torch model."""
         from configs.detector import load_detector_config
 
         cfg = load_detector_config(config)
         if path is None:
             p = Path(cfg.weights)
             path = p if p.is_absolute() else WEIGHTS_DIR / p
+        backend = backend or cfg.inference.backend
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown detector backend {backend!r}; one of {BACKENDS}")
         model, classes, input_wh, meta = load_weights(path)
         inf = cfg.inference
         kw = dict(conf_thres=inf.conf_thres, iou_thres=inf.iou_thres, max_det=inf.max_det, min_std=inf.min_std)
         kw.update(overrides)
-        return cls(model, classes, input_wh, meta=meta, **kw)
+        det = cls(model, classes, input_wh, meta=meta, **kw)
+        if backend == "onnxruntime":
+            det.onnx = _open_onnx(det, Path(path), onnx_path, torch.get_num_threads() if threads is None else threads)
+        return det
 
     def _valid(self, image: Any) -> bool:
         if not isinstance(image, np.ndarray) or image.ndim != 3 or image.shape[2] != 3:
@@ -141,23 +179,28 @@ class Detector:
             return False
         return float(image[::4, ::4].std()) >= self.min_std
 
+    def network(self, x: np.ndarray) -> np.ndarray:
+        """The network alone, by the backend in use: input (B, 3, H, W) float32 in [0, 1] -> raw head outputs
+        (B, A, 4 * reg_max + nc) float32 (:meth:`model.YoloDetector.forward`)."""
+        if self.onnx is None:
+            with torch.inference_mode():
+                return self.model(torch.from_numpy(x)).numpy()
+        if len(x) == 1:
+            return self.onnx(x)
+        return np.concatenate([self.onnx(x[i : i + 1]) for i in range(len(x))])  # the export has batch 1
+
     @torch.inference_mode()
-    def predict_raw(self, images_rgb: list[np.ndarray]) -> list[np.ndarray]:
+    def predict_raw(self, images_rgb: list[np.ndarray], bgr: bool = False) -> list[np.ndarray]:
         """Batch inference: per image an (K, 6) array (x1, y1, x2, y2, confidence, class) in image pixels."""
-        w_in, h_in = self.input_wh
-        boxed, maps = [], []
-        for im in images_rgb:
-            lb, m = letterbox(im, w_in, h_in)
-            boxed.append(lb)
-            maps.append(m)
-        x = torch.from_numpy(np.stack(boxed)).permute(0, 3, 1, 2).float().div_(255.0)
-        raw = self.model(x)
-        boxes, probs = decode(raw, self.spec, h_in, w_in, self._anchors)
+        with self._lock:
+            x, maps = self._pre(images_rgb, bgr)
+            raw = self.network(x)
         out = []
-        for b in range(len(images_rgb)):
-            det = batched_nms(boxes[b], probs[b], self.conf_thres, self.iou_thres, self.max_det).numpy().astype(np.float64)
+        for b, m in enumerate(maps):
+            det = postprocess(raw[b], self._anchors, self.spec.reg_max, self.conf_thres, self.iou_thres, self.max_det)
+            det = det.astype(np.float64)
             if len(det):
-                det[:, :4] = maps[b].to_image(det[:, :4])
+                det[:, :4] = m.to_image(det[:, :4])
                 hh, ww = images_rgb[b].shape[:2]
                 det[:, [0, 2]] = det[:, [0, 2]].clip(0, ww)
                 det[:, [1, 3]] = det[:, [1, 3]].clip(0, hh)
@@ -168,9 +211,7 @@ class Detector:
         """Detections in ``image`` (H, W, 3) uint8, highest confidence first; [] for blank/corrupt frames."""
         if not self._valid(image):
             return []
-        rgb = image[..., ::-1] if bgr else image
-        rgb = np.ascontiguousarray(rgb)
-        det = self.predict_raw([rgb])[0]
+        det = self.predict_raw([image], bgr=bgr)[0]
         res = []
         for x1, y1, x2, y2, conf, c in det:
             w, h = x2 - x1, y2 - y1
@@ -179,3 +220,19 @@ class Detector:
             ci = int(c)
             res.append(Detection((x1 + x2) / 2, (y1 + y2) / 2, w, h, float(conf), ci, self.classes[ci]))
         return res
+
+
+def _open_onnx(det: Detector, weights: Path, onnx_path: str | Path | None, threads: int) -> "OnnxNetwork | None":
+    """The ONNX Runtime network for ``det``'s weights, checked (hash, shapes, probe outputs); None, with one
+    warning giving the reason, if it cannot run."""
+    from companion.perception.detector.onnx_backend import BackendError, OnnxNetwork, onnx_path_for, sha256_file
+
+    src = onnx_path_for(weights) if onnx_path is None else Path(onnx_path)
+    try:
+        n_anchors = int(det._anchors[0].shape[0])
+        net = OnnxNetwork(src, sha256_file(weights), det.input_wh, (n_anchors, 4 * det.spec.reg_max + det.spec.nc), threads)
+        net.verify(det.model, det.input_wh)
+        return net
+    except BackendError as exc:
+        log.warning("detector: ONNX Runtime backend not used, running torch instead: %s", exc)
+        return None
