@@ -58,7 +58,7 @@ def main() -> int:
         frames = [m["rates_hz"]["frames"] for m in st if isinstance(m["rates_hz"].get("frames"), (int, float))]
         last = st[-1] if st else {}
         rows.append({
-            "run": f"{i + 1} ({threads} thread{'s' if threads > 1 else ''})", "ok": s.get("mission_success"),
+            "run": f"{i + 1} ({threads} thread{'s' if threads > 1 else ''})", "threads": threads, "ok": s.get("mission_success"),
             "lat_med": _stat(st, "frame_to_setpoint_median", np.median),
             "lat_p99": _stat(st, "frame_to_setpoint_p99", np.max),
             "perc_med": _stat(st, "perception_median", np.median),
@@ -66,14 +66,16 @@ def main() -> int:
             "jit_p99_med": _stat(st, "setpoint_interval_dev_p99", np.median),
             "perc_hz": float(np.median(rate)) if rate else float("nan"),
             "frame_hz": float(np.median(frames)) if frames else float("nan"),
-            "dropped": last.get("frames_dropped"), "received": last.get("frames_received")})
+            "dropped": last.get("frames_dropped"), "received": last.get("frames_received"),
+            "backend": (last.get("detector") or {}).get("backend", "?")})
     print(f"\ncompanion latency, {args.autopilot}, {args.world}, speed-up 1, SITL and companion on this machine "
           f"({len(rows)} run(s))")
-    print("| run | mission | frame->setpoint median (ms) | p99, worst window (ms) | perception median (ms) "
+    print("| run | detector | mission | frame->setpoint median (ms) | p99, worst window (ms) | perception median (ms) "
           "| perception (Hz) | frames (Hz) | dropped / received | stream p99 jitter, median / worst window (ms) |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['run']} | {'ok' if r['ok'] else 'failed'} | {r['lat_med']:.1f} | {r['lat_p99']:.1f} | "
+        print(f"| {r['run']} | {r['backend']}, {r['threads']} thread{'s' if r['threads'] > 1 else ''} | "
+              f"{'ok' if r['ok'] else 'failed'} | {r['lat_med']:.1f} | {r['lat_p99']:.1f} | "
               f"{r['perc_med']:.1f} | {r['perc_hz']:.1f} | {r['frame_hz']:.1f} | {r['dropped']} / {r['received']} | "
               f"{r['jit_p99_med']:.2f} / {r['jit_p99']:.2f} |")
     print("goals: median frame->setpoint <= 50 ms, stream p99 jitter <= 5 ms")

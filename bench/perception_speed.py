@@ -155,11 +155,16 @@ def bench_ekf(n_steps: int, seeds: int) -> None:
     while len(timed) < n_steps:
         _approach_ekf(1000 + len(timed), cfg, timed)
     _row("EKF step (predict+update)", timed[:n_steps], "<= 0.2 ms")
-    errs = np.array([_approach_ekf(s, cfg) for s in range(seeds)])
     print()
     print(f"EKF accuracy over {seeds} seeds, |longitudinal error| / range at t = 15 s (start 10 %):")
-    print(f"  RMS {100 * math.sqrt(np.mean(errs ** 2)):.2f} %, median {100 * np.median(np.abs(errs)):.2f} %, "
-          f"max {100 * np.abs(errs).max():.2f} %, share <= 1 %: {100 * np.mean(np.abs(errs) <= 0.01):.0f} %")
+    # tuned to this simulation's noise (0.03 m/s velocity, no attitude error), and as shipped (its velocity sigma
+    # also covers the attitude estimate's error in flight)
+    for label, c in ((f"velocity_sigma {0.05} m/s (the simulation's noise)", cfg.model_copy(
+            update={"velocity_sigma_mps": 0.05})), (f"velocity_sigma {cfg.velocity_sigma_mps} m/s (shipped)", cfg)):
+        errs = np.array([_approach_ekf(s, c) for s in range(seeds)])
+        print(f"  {label}: RMS {100 * math.sqrt(np.mean(errs ** 2)):.2f} %, median "
+              f"{100 * np.median(np.abs(errs)):.2f} %, max {100 * np.abs(errs).max():.2f} %, share <= 1 %: "
+              f"{100 * np.mean(np.abs(errs) <= 0.01):.0f} %")
 
 
 def main() -> int:

@@ -76,7 +76,7 @@ def _percentile(xs, q: float) -> float:
 
 def _measurement_json(m) -> dict:
     """A :class:`~companion.mission.types.HeightMeasurement` as the report's JSON carries it."""
-    return {"step": m.step, "height_m": m.height_m, "depth_m": m.depth_m, "used": m.used,
+    return {"step": m.step, "height_m": m.height_m, "depth_m": m.depth_m, "used": m.used, "frames": m.frames,
             "sightings": [{"stamp": x.stamp_s, "alt_m": x.alt_m, "row_px": x.row_px} for x in (m.low, m.high)]}
 
 
@@ -595,7 +595,9 @@ class Runtime:
                                                      "frame_to_setpoint_p99": _percentile(lat, 99),
                                                      "perception_median": _percentile(list(self._perception_ms), 50),
                                                      "setpoint_interval_dev_p99": self._stream_jitter_ms()},
-                         pos_ned_m=vs.pose.pos_ned_m, faults=self.active_faults())
+                         pos_ned_m=vs.pose.pos_ned_m, faults=self.active_faults(),
+                         detector={"backend": self.pipeline.detector.backend,
+                                   "threads": self.cfg.perception_threads})
 
     def _stream_jitter_ms(self) -> float:
         """p99 of how much later than one period each setpoint followed the one before (ms; NaN if idle).

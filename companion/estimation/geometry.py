@@ -189,3 +189,36 @@ def height_and_depth_from_two_rows(alt0_m: float, row0_px: float, alt1_m: float,
             or da * dr <= 0.0:
         return math.nan, math.nan
     return (alt1_m * row0_px - alt0_m * row1_px) / dr, f_px * da / dr
+
+
+def height_and_depth_from_rows(alts_m: np.ndarray, rows_px: np.ndarray, f_px: float, min_span_m: float = 1.0,
+                               reject_sigma: float = 3.0) -> tuple[float, float, int]:
+    """Height and longitudinal distance of a point from many level views along one vertical line: eq. (4) as a
+    least-squares line ``row = f (H - a) / x = alpha - beta a`` through every (altitude, row) pair, so
+    ``x = f / beta`` and ``H = alpha / beta`` (the rate ``beta`` is the paper's lambda, px per metre, eq. 9).
+
+    Rows averaged over a whole climb instead of two settled poses: the attitude estimate's error (a levelled row
+    moves ``f tan(err)``) and the top point's noise average out over the frames. Outliers (residuals beyond
+    ``reject_sigma`` robust standard deviations, at least 0.5 px) are dropped and the line is fitted again.
+    Returns ``(H, x, n_used)``; NaNs with fewer than 3 pairs, an altitude span under ``min_span_m`` or rows that
+    do not fall as the altitude rises.
+    """
+    a = np.asarray(alts_m, dtype=float).reshape(-1)
+    r = np.asarray(rows_px, dtype=float).reshape(-1)
+    ok = np.isfinite(a) & np.isfinite(r)
+    a, r = a[ok], r[ok]
+    keep = np.ones(len(a), bool)
+    for _ in range(2):
+        if keep.sum() < 3 or np.ptp(a[keep]) < min_span_m:
+            return math.nan, math.nan, 0
+        slope, alpha = np.polyfit(a[keep], r[keep], 1)
+        res = r - (alpha + slope * a)
+        mad = float(np.median(np.abs(res[keep] - np.median(res[keep]))))
+        keep = np.abs(res) <= max(0.5, reject_sigma * 1.4826 * mad)
+    if keep.sum() < 3 or np.ptp(a[keep]) < min_span_m:
+        return math.nan, math.nan, 0
+    slope, alpha = np.polyfit(a[keep], r[keep], 1)
+    beta = -float(slope)
+    if not (beta > 0.0 and math.isfinite(alpha)):
+        return math.nan, math.nan, 0
+    return float(alpha) / beta, f_px / beta, int(keep.sum())

@@ -39,8 +39,8 @@ from companion.control.follower import PathFollower
 from companion.control.types import ControlOutput, OutputMode
 from companion.estimation.camera_model import PinholeCamera
 from companion.estimation.ekf import TargetEKF
-from companion.estimation.geometry import (camera_from_world, height_and_depth_from_two_rows, level_pixel,
-                                          yaw_to_target)
+from companion.estimation.geometry import (camera_from_world, height_and_depth_from_rows,
+                                          height_and_depth_from_two_rows, level_pixel, yaw_to_target)
 from companion.frames import wrap_pi
 from companion.mission.safety import bound_setpoint, hold_output
 from companion.mission.types import (FramePerception, HeightMeasurement, MissionAction, MissionEvent, MissionOutput,
@@ -49,6 +49,10 @@ from companion.mission.types import (FramePerception, HeightMeasurement, Mission
 from companion.planning.planner import PlannerParams, plan_trajectory
 from configs.mission import MissionConfig
 from configs.perception import EkfConfig
+
+ROWS_FIT_RADIUS_M = 0.5  # frames within this horizontal distance of the goal's vertical line enter the rows fit
+ROWS_FIT_MIN_FRAMES = 20  # fewer frames with a top: the two sightings' height and depth
+ROWS_FIT_AGREE = 0.05  # the fit's height and depth within this share of the two sightings', else the sightings'
 
 STEPS = ("hover", "detect", "scan", "align", "approach", "measure", "climb", "final_approach", "standoff", "refine",
          "done", "abort")
@@ -136,6 +140,7 @@ class TowerMission:
         self._climb = _Climb(cfg.climb.first_step_m)
         self._measure0: RowSighting | None = None  # the top seen at the approach stop
         self._measurements: list[HeightMeasurement] = []
+        self._rows: list[tuple[float, float]] = []  # (altitude m, levelled top row px) of the current measurement
         self.estimate = TargetEstimate(cfg.target)
         self._estimate_changed = False
         self._report: MissionReport | None = None
@@ -159,6 +164,8 @@ class TowerMission:
         self.step_name = name
         self.t_step_s = t_s
         self._samples = []
+        if name in ("measure", "refine"):  # a height measurement starts: the rows fit starts afresh
+            self._rows = []
         self._event("step_started", Severity.INFO, name)
 
     def _goto(self, pos_ned_m: np.ndarray, yaw_rad: float, t_s: float, from_ned_m: np.ndarray,
@@ -213,11 +220,39 @@ class TowerMission:
             return None
         cam, R = self.cam, fp.pose.R
         u_l, _ = level_pixel(box[:2], R, cam.cx, cam.cy, cam.fx, cam.fy)
-        row = math.nan
-        if fp.top_uv is not None:
-            row = cam.cy - level_pixel(fp.top_uv, R, cam.cx, cam.cy, cam.fx, cam.fy)[1]
-        return _Sample(fp.stamp_s, *(float(b) for b in box), fp.top_uv, row, u_l, fp.pose.altitude_m,
+        return _Sample(fp.stamp_s, *(float(b) for b in box), fp.top_uv, self._top_row(fp), u_l, fp.pose.altitude_m,
                        fp.pose.pos_ned_m.copy(), fp.pose.yaw_rad)
+
+    def _top_row(self, fp: FramePerception) -> float:
+        """The top's row above the centre row in the levelled image (px); NaN without a top or a pose."""
+        if fp.top_uv is None or fp.pose is None:
+            return math.nan
+        cam = self.cam
+        return cam.cy - level_pixel(fp.top_uv, fp.pose.R, cam.cx, cam.cy, cam.fx, cam.fy)[1]
+
+    def _track_rows(self, fp: FramePerception | None) -> None:
+        """Every frame's (altitude, top row) on the vertical line of the current goal, for the rows fit."""
+        if fp is None or fp.pose is None or self._goal is None:
+            return
+        if float(np.linalg.norm(fp.pose.pos_ned_m[:2] - self._goal.pos_ned_m[:2])) > ROWS_FIT_RADIUS_M:
+            return
+        row = self._top_row(fp)
+        if math.isfinite(row):
+            self._rows.append((fp.pose.altitude_m, row))
+
+    def _fit_height(self, step: str, H2: float, x2: float) -> tuple[float, float, int]:
+        """Height and depth from the rows fit over the frames since the measurement started, when it agrees with
+        the two sightings' (H2, x2) within ROWS_FIT_AGREE; else (H2, x2) and a fallback event. Returns
+        (H, x, frames used; 2 for the two sightings)."""
+        if len(self._rows) < ROWS_FIT_MIN_FRAMES:
+            return H2, x2, 2
+        a, r = np.array(self._rows).T
+        H, x, n = height_and_depth_from_rows(a, r, self.cam.fy)
+        if n >= ROWS_FIT_MIN_FRAMES and abs(H - H2) <= ROWS_FIT_AGREE * H2 and abs(x - x2) <= ROWS_FIT_AGREE * x2:
+            return H, x, n
+        self._event("fallback", Severity.NOTICE, f"{step}: the rows fit over {len(self._rows)} frames gives "
+                    f"{H:.2f} m at {x:.2f} m ({n} used), the two sightings {H2:.2f} m at {x2:.2f} m: keeping these")
+        return H2, x2, 2
 
     def _collect(self, vs: VehicleSnapshot, fp: FramePerception | None, n: int) -> list[_Sample] | None:
         """Samples of ``n`` frames after settling (None until there are ``n`` frames; frames without the target
@@ -329,6 +364,8 @@ class TowerMission:
                 self._event("fault_cleared", Severity.NOTICE, "camera frames are back", "camera")
         elif self._needs_frames() and not math.isfinite(self._last_frame_s):
             self._last_frame_s = t  # the watchdog starts with the first step that needs frames
+        if self.step_name in ("measure", "climb", "refine"):
+            self._track_rows(fp)
         handler = getattr(self, f"_on_{self.step_name}")
         out = handler(vs, fp, t)
         if out is not None:
@@ -573,13 +610,14 @@ class TowerMission:
         if not (math.isfinite(H) and math.isfinite(x) and 0.5 < x < self.ekf.cfg.max_depth_m and H > 0.0):
             self._abort(t, f"height from rows {row0:.1f}/{row1:.1f} px at {alt0:.2f}/{alt1:.2f} m is degenerate")
             return
+        H, x, n_fit = self._fit_height("climb", H, x)
         hd = np.array([math.cos(self._heading_rad), math.sin(self._heading_rad)])
         top = np.array([*(np.asarray(self._goal.pos_ned_m[:2]) + hd * x), -H])
         self.estimate = TargetEstimate(self.cfg.target, height_m=H, depth_m=x, top_ned_m=top)
-        self._measurements.append(HeightMeasurement("climb", H, x, low, high))
+        self._measurements.append(HeightMeasurement("climb", H, x, low, high, frames=n_fit))
         self._estimate_changed = True
         self._event("measurement", Severity.NOTICE, f"height {H:.2f} m (altitude {alt1:.2f} m, residual "
-                    f"{row1:+.2f} px), depth {x:.2f} m")
+                    f"{row1:+.2f} px; rows fit over {n_fit} frames), depth {x:.2f} m")
         self._enter("final_approach", t, f"height {H:.2f} m")
         # from here on the camera rises above the top and looks down on it, where the horizon lies just above it
         self._req = dataclasses.replace(self._req, mode=PerceptionMode.TRACK, epoch=self._req.epoch + 1,
@@ -707,12 +745,16 @@ class TowerMission:
                     low, high = self._refine  # at the stand-off, and above it
                     (a0, r0), (a1, r1) = (low.alt_m, low.row_px), (high.alt_m, high.row_px)
                     H, x = height_and_depth_from_two_rows(a0, r0, a1, r1, self.cam.fx)
+                    n_fit = 2
+                    if math.isfinite(H) and math.isfinite(x):
+                        H, x, n_fit = self._fit_height("refine", H, x)
                     use = math.isfinite(H) and abs(H - self.estimate.height_m) < 0.1 * self.estimate.height_m
-                    self._measurements.append(HeightMeasurement("refine", H, x, low, high, used=use))
+                    self._measurements.append(HeightMeasurement("refine", H, x, low, high, used=use, frames=n_fit))
                     if use:
                         self._measurements[0] = dataclasses.replace(self._measurements[0], used=False)
                         self._event("measurement", Severity.NOTICE, f"height at the stand-off {H:.2f} m (from "
-                                    f"{r0:+.2f} px at {a0:.2f} m and {r1:+.2f} px at {a1:.2f} m), depth {x:.2f} m; "
+                                    f"{r0:+.2f} px at {a0:.2f} m and {r1:+.2f} px at {a1:.2f} m; rows fit over "
+                                    f"{n_fit} frames), depth {x:.2f} m; "
                                     f"at the approach stop it was {self.estimate.height_m:.2f} m")
                         self.estimate = dataclasses.replace(self.estimate, height_m=H)
                         self._estimate_changed = True

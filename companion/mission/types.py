@@ -136,9 +136,10 @@ class RowSighting:
 
 @dataclass(frozen=True)
 class HeightMeasurement:
-    """Height and depth from two sightings at different altitudes (eq. 4, the residual row at the measured depth):
-    ``climb`` from the approach stop to the climb's end, ``refine`` at the stand-off. ``used``: the report's
-    height is this one."""
+    """Height and depth of the top from its rows at different altitudes on one vertical line (eq. 4): a line fit
+    of row against altitude over every frame from the low sighting to the high one (``frames`` of them), or the
+    two sightings alone when the fit has too few frames or disagrees. ``climb``: from the approach stop to the
+    climb's end; ``refine``: at the stand-off. ``used``: the report's height is this one."""
 
     step: str
     height_m: float
@@ -146,6 +147,7 @@ class HeightMeasurement:
     low: RowSighting
     high: RowSighting
     used: bool = True
+    frames: int = 2  # frames the height came from: the rows fit over the whole climb, or the two sightings
 
 
 @dataclass(frozen=True)

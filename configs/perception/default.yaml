@@ -55,7 +55,8 @@ tracker:                     # pyramidal LK + 8-state constant-velocity Kalman (
 
 ekf:                         # eq. (12) process, eq. (4) measurement
   pixel_sigma_px: 2.0        # measurement noise std of (u, v)
-  velocity_sigma_mps: 0.05   # process noise: error of the GPS velocity v_c (Q += (sigma*dt)^2 I per step)
+  velocity_sigma_mps: 0.2    # process noise: error of the GPS velocity v_c and the attitude (Q += (sigma*dt)^2 I per
+                             #   step); 0.05 held a 1 m depth error through the stand-off in flight, 0.2 halved it
   gyro_sigma_radps: 0.001    # process noise: gyro error (Q += (sigma*dt)^2 [x]x [x]x^T, across the ray)
   depth_sigma_rel: 0.2       # initial std of x_c along the ray, relative to the initial depth
   gate_chi2: 13.8            # Mahalanobis^2 gate (chi2, 2 dof, p = 0.001)

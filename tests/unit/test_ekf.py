@@ -87,7 +87,10 @@ def _approach(seed: int, cfg=CFG, duration_s: float = 15.0):
 
 @pytest.mark.parametrize("seed", range(5))
 def test_longitudinal_error_falls_from_10_to_1_percent_in_15_s(seed):
-    ekf, errs, pos, R, target = _approach(seed, CFG.model_copy(update={"pixel_sigma_px": 1.0}))
+    # the filter tuned to this simulation's noise (1 px, 0.03 m/s); the shipped velocity_sigma 0.2 m/s also covers the
+    # attitude estimate's error in flight, which this simulation does not have
+    cfg = CFG.model_copy(update={"pixel_sigma_px": 1.0, "velocity_sigma_mps": 0.05})
+    ekf, errs, pos, R, target = _approach(seed, cfg)
     assert errs[0] == pytest.approx(0.10, abs=1e-9)
     assert abs(errs[-1]) <= 0.01
     assert np.all(np.isfinite(errs))

@@ -126,3 +126,29 @@ def test_refine_top_row_on_rgb_and_a_slightly_sloped_edge():
 
 def test_refine_top_row_on_a_blank_image_is_nan():
     assert math.isnan(refine_top_row(np.full((120, 200), 90, np.uint8), np.array([100.0, 50.0])))
+
+
+def test_height_and_depth_from_rows_fits_a_climb_and_drops_outliers() -> None:
+    from companion.estimation.geometry import height_and_depth_from_rows
+
+    rng = np.random.default_rng(3)
+    a = np.linspace(36.0, 44.0, 120)
+    r = 320.0 * (31.88 - a) / 21.3 + rng.normal(0.0, 1.0, a.size)  # 1 px of noise on every frame
+    r[[7, 50, 90]] += [25.0, -40.0, 12.0]  # the horizon or a cross-arm taken for the top
+    H, x, n = height_and_depth_from_rows(a, r, 320.0)
+    assert n == pytest.approx(117, abs=3)
+    assert H == pytest.approx(31.88, abs=0.05) and x == pytest.approx(21.3, rel=0.01)
+    # two frames of the same data give what the two-row formula gives
+    H2, x2 = height_and_depth_from_two_rows(a[0], 320.0 * (31.88 - a[0]) / 21.3, a[-1], 320.0 * (31.88 - a[-1]) / 21.3,
+                                            320.0)
+    assert (H2, x2) == pytest.approx((31.88, 21.3))
+
+
+def test_height_and_depth_from_rows_refuses_what_cannot_be_fitted() -> None:
+    from companion.estimation.geometry import height_and_depth_from_rows
+
+    assert math.isnan(height_and_depth_from_rows([10.0, 10.2, 10.4, 10.6], [5, 4, 3, 2], 320.0)[0])  # 0.6 m span
+    assert math.isnan(height_and_depth_from_rows([10.0, 12.0], [5.0, 1.0], 320.0)[0])  # two pairs
+    rising = height_and_depth_from_rows(np.linspace(10, 14, 20), np.linspace(0, 20, 20), 320.0)
+    assert math.isnan(rising[0]) and rising[2] == 0  # rows rising with the altitude: not a point ahead
+    assert math.isnan(height_and_depth_from_rows([np.nan] * 30, [1.0] * 30, 320.0)[0])

@@ -245,6 +245,7 @@ def _check_measured(fl: Flight, tower: Tower) -> None:
     climb, refine = rep.measurements
     assert (climb.step, climb.used, refine.step, refine.used) == ("climb", False, "refine", True)
     assert refine.height_m == est.height_m and climb.height_m == pytest.approx(tower.height, abs=0.05)
+    assert climb.frames >= 20 and refine.frames >= 20  # the rows fits over the climbs, not two sightings alone
     for m in (climb, refine):
         assert m.high.alt_m - m.low.alt_m > 1.0 and m.low.stamp_s < m.high.stamp_s
         for sg in (m.low, m.high):
