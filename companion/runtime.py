@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 
 from companion.estimation.pose import Pose, PoseBuffer
-from companion.io.setpoints import bridge_target
+from companion.io.setpoints import bridge_target, same_output
 from companion.io.zenoh_output import Output
 from companion.mission.types import (FAULTS, FramePerception, MissionAction, MissionOutput, PerceptionRequest,
                                      VehicleSnapshot)
@@ -477,6 +477,7 @@ class Runtime:
         t_last_sample = time.monotonic()
         silent = False
         vs: VehicleSnapshot | None = None
+        sent = None  # the last setpoint handed to the bridge
         while not self._stop.is_set():
             s = v.state
             fresh = s.pos_stamp_s != last_stamp and bool(np.isfinite(s.pos_stamp_s))
@@ -515,14 +516,18 @@ class Runtime:
             self._step_name = out.step
             self._request = out.perception
             if out.setpoint is not None and vs.offboard:
-                try:
-                    v.set_setpoint(bridge_target(out.setpoint))
-                except Exception as exc:  # a setpoint the bridge refuses: hold where we are
-                    self._event("fault", "error", f"setpoint refused by the bridge: {exc}", "setpoint_refused")
-                if fp is not None and fp.seq != consumed_seq:
+                # a step on a frame alone that left the setpoint as it was sends nothing (the stream goes on):
+                # an extra send per frame cost the stream's thread the GIL for nothing
+                if fresh or not same_output(out.setpoint, sent):
+                    try:
+                        v.set_setpoint(bridge_target(out.setpoint))
+                        sent = out.setpoint
+                    except Exception as exc:  # a setpoint the bridge refuses: hold where we are
+                        self._event("fault", "error", f"setpoint refused by the bridge: {exc}", "setpoint_refused")
+                    self._publish_setpoint(vs, out)
+                if fp is not None and fp.seq != consumed_seq:  # computed with this frame's perception
                     consumed_seq = fp.seq
                     self._latency_ms.append((self._now() - fp.stamp_s) * 1000.0)
-                self._publish_setpoint(vs, out)
             for ev in out.events:
                 if ev.fault:
                     self._note_fault(ev.fault, ev.kind == "fault", FAULTS.get(ev.fault, False))

@@ -29,3 +29,18 @@ def bridge_target(out: ControlOutput) -> AttitudeTarget | PositionTarget | Veloc
     acc = out.acc_ned_mps2 if np.all(np.isfinite(out.acc_ned_mps2)) else None
     return PositionTarget(out.pos_ned_m, vel, acc, yaw_rad=yaw,
                           yaw_rate_radps=out.yawspeed_radps if math.isfinite(out.yawspeed_radps) else None)
+
+
+_SENT_FIELDS = ("q_wxyz", "thrust_norm", "rates_ff_frd_radps", "pos_ned_m", "vel_ned_mps", "acc_ned_mps2", "yaw_rad",
+                "yawspeed_radps")
+
+
+def same_output(a: ControlOutput | None, b: ControlOutput | None) -> bool:
+    """Whether ``a`` and ``b`` give the same bridge setpoint: same mode and every sent field equal (NaN equals
+    NaN: an unset feed-forward)."""
+    if a is None or b is None:
+        return a is b
+    if a.mode is not b.mode:
+        return False
+    return all(np.array_equal(np.asarray(getattr(a, f)), np.asarray(getattr(b, f)), equal_nan=True)
+               for f in _SENT_FIELDS)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import json
+import logging
 import math
 import random
 import sys
@@ -21,6 +22,20 @@ from companion.perception.detector.infer import Detector, save_weights
 from companion.perception.detector.loss import DetectionLoss, LossGains
 from companion.perception.detector.model import ModelSpec, YoloDetector, count_params
 from companion.training.detector_data import augment, collate, load_split, random_crop
+
+
+log = logging.getLogger("companion.training")
+
+
+def _export_onnx(weights: Path) -> None:
+    """The ONNX Runtime backend's file beside the new weights (it needs the ``onnx`` package; without it the
+    detector runs on torch and says so when loaded)."""
+    from companion.perception.detector.export import export_onnx
+
+    try:
+        export_onnx(weights)
+    except RuntimeError as exc:
+        log.warning("no detector.onnx beside %s: %s", weights, exc)
 
 
 def spec_from_config(cfg, nc: int) -> ModelSpec:
@@ -211,5 +226,6 @@ def train_detector(
         "params": count_params(final),
     }
     save_weights(out / "detector.pt", final, classes, (in_w, in_h), meta)
+    _export_onnx(out / "detector.pt")
     (out / "history.json").write_text(json.dumps(history, indent=1))
     return {"history": history, "meta": meta, "weights": str(out / "detector.pt")}

@@ -92,3 +92,17 @@ def test_hold_output_is_a_zero_velocity_copy():
     assert h.mode is OutputMode.POSITION and h.yaw_rad == 0.7
     np.testing.assert_array_equal(h.pos_ned_m, [1.0, 2.0, -3.0])
     np.testing.assert_array_equal(h.vel_ned_mps, 0.0)
+
+
+def test_same_output_compares_what_the_bridge_is_sent() -> None:
+    import numpy as np
+
+    from companion.control.types import ControlOutput, OutputMode
+    from companion.io.setpoints import same_output
+
+    a = ControlOutput(OutputMode.POSITION, pos_ned_m=np.array([1.0, 2.0, -5.0]), yaw_rad=0.5)
+    b = ControlOutput(OutputMode.POSITION, pos_ned_m=np.array([1.0, 2.0, -5.0]), yaw_rad=0.5)
+    assert same_output(a, b) and same_output(None, None) and not same_output(a, None)
+    assert not same_output(a, ControlOutput(OutputMode.POSITION, pos_ned_m=np.array([1.0, 2.0, -5.01]), yaw_rad=0.5))
+    assert not same_output(a, ControlOutput(OutputMode.POSITION, pos_ned_m=np.array([1.0, 2.0, -5.0]), yaw_rad=0.6))
+    assert not same_output(a, ControlOutput(OutputMode.ATTITUDE, pos_ned_m=np.array([1.0, 2.0, -5.0]), yaw_rad=0.5))
