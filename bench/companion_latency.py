@@ -7,7 +7,8 @@ Figures come from the companion's own ``status`` messages on Zenoh (2 Hz, each o
 perception runs / the bridge's recent setpoint sends), collected by the demo harness:
 - frame -> setpoint: from a frame's stamp (the autopilot's clock of the exposure) to the first setpoint the mission
   computed with that frame's perception (the companion maps its clock onto the autopilot's; valid at speed-up 1);
-- perception per frame: the detector, target choice, top point and tracker on one frame (ms);
+- perception per frame: the detector, target choice, top point and tracker on one frame (ms), and as a share of
+  one core (median ms x frames per second processed);
 - the setpoint stream's p99 lateness, max(0, interval - 20 ms), while perception runs (a new setpoint goes out at
   once, between the ticks, so shorter intervals are normal).
 ``--threads``: the detector's torch threads (the mission config's ``perception_threads``), one row per value.
@@ -71,12 +72,12 @@ def main() -> int:
     print(f"\ncompanion latency, {args.autopilot}, {args.world}, speed-up 1, SITL and companion on this machine "
           f"({len(rows)} run(s))")
     print("| run | detector | mission | frame->setpoint median (ms) | p99, worst window (ms) | perception median (ms) "
-          "| perception (Hz) | frames (Hz) | dropped / received | stream p99 jitter, median / worst window (ms) |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "| perception (Hz) | perception, share of one core | frames (Hz) | dropped / received | stream p99 jitter, median / worst window (ms) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['run']} | {r['backend']}, {r['threads']} thread{'s' if r['threads'] > 1 else ''} | "
               f"{'ok' if r['ok'] else 'failed'} | {r['lat_med']:.1f} | {r['lat_p99']:.1f} | "
-              f"{r['perc_med']:.1f} | {r['perc_hz']:.1f} | {r['frame_hz']:.1f} | {r['dropped']} / {r['received']} | "
+              f"{r['perc_med']:.1f} | {r['perc_hz']:.1f} | {r['perc_med'] * r['perc_hz'] / 10.0:.0f} % | {r['frame_hz']:.1f} | {r['dropped']} / {r['received']} | "
               f"{r['jit_p99_med']:.2f} / {r['jit_p99']:.2f} |")
     print("goals: median frame->setpoint <= 50 ms, stream p99 jitter <= 5 ms")
     return 0

@@ -12,6 +12,8 @@ same as tests/unit/test_tracking_rendered.py); only the perception is timed. Row
   frame (the worst case: a re-seed every frame);
 - ``motion (eq. 7)`` per box, ``blade fit (eq. 8)`` once over one revolution of masks (paper.yaml wt1 hover);
 - ``EKF step`` on the synthetic approach of tests/unit/test_ekf.py.
+``budget %``: the mean per frame as a share of one core's 80 ms frame period at 12.5 Hz (the whole per-frame path,
+detector included, is in bench/companion_latency.py, measured in flight).
 EKF accuracy: the synthetic approach (50 m ahead, 10 m right, 7.5 m up, 2.5 m/s, pixels +-1 px, gyro
 +-0.5 mrad/s, GPS velocity +-0.03 m/s, start 10 % long) over many seeds: |longitudinal error| / range at 15 s.
 """
@@ -54,8 +56,10 @@ def _stats(ms: list[float]) -> tuple[float, float, float]:
 
 
 def _row(name: str, ms: list[float], goal: str = "") -> None:
+    """One table row; ``budget %``: the mean's share of one frame period at 12.5 Hz (80 ms) of one core."""
     med, p90, mean = _stats(ms)
-    print(f"| {name:<28} | {med:8.3f} | {p90:8.3f} | {mean:8.3f} | {len(ms):6d} | {goal:<8} |")
+    print(f"| {name:<28} | {med:8.3f} | {p90:8.3f} | {mean:8.3f} | {100.0 * mean / (1e3 * DT):8.2f} | {len(ms):6d} "
+          f"| {goal:<8} |")
 
 
 def render_sequences(n_frames: int):
@@ -178,8 +182,9 @@ def main() -> int:
     print(f"cv2 {cv2.__version__}, threads {cv2.getNumThreads()}, {os.cpu_count()} CPUs")
     tower, rotor = render_sequences(a.frames)
     print()
-    print(f"| {'stage':<28} | {'med ms':>8} | {'p90 ms':>8} | {'mean ms':>8} | {'n':>6} | {'goal':<8} |")
-    print(f"|{'-' * 30}|{'-' * 10}|{'-' * 10}|{'-' * 10}|{'-' * 8}|{'-' * 10}|")
+    print(f"| {'stage':<28} | {'med ms':>8} | {'p90 ms':>8} | {'mean ms':>8} | {'budget %':>8} | {'n':>6} "
+          f"| {'goal':<8} |")
+    print(f"|{'-' * 30}|{'-' * 10}|{'-' * 10}|{'-' * 10}|{'-' * 10}|{'-' * 8}|{'-' * 10}|")
     bench_perception(tower, rotor)
     bench_ekf(a.ekf_steps, a.seeds)
     return 0

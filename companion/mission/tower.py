@@ -164,7 +164,7 @@ class TowerMission:
         self.step_name = name
         self.t_step_s = t_s
         self._samples = []
-        if name in ("measure", "refine"):  # a height measurement starts: the rows fit starts afresh
+        if name == "measure":  # the climb's height measurement starts: the rows fit starts afresh
             self._rows = []
         self._event("step_started", Severity.INFO, name)
 
@@ -364,7 +364,7 @@ class TowerMission:
                 self._event("fault_cleared", Severity.NOTICE, "camera frames are back", "camera")
         elif self._needs_frames() and not math.isfinite(self._last_frame_s):
             self._last_frame_s = t  # the watchdog starts with the first step that needs frames
-        if self.step_name in ("measure", "climb", "refine"):
+        if self.step_name in ("measure", "climb"):
             self._track_rows(fp)
         handler = getattr(self, f"_on_{self.step_name}")
         out = handler(vs, fp, t)
@@ -728,10 +728,11 @@ class TowerMission:
         c = self.cfg.climb
         self._ekf_step(fp)
         if len(self._refine) < 2:
-            got = self._collect(vs, fp, c.measure_frames)
+            n = self.cfg.final.refine_frames
+            got = self._collect(vs, fp, n)
             if got is not None:
                 rows = [s.top_row_level_px for s in got if math.isfinite(s.top_row_level_px)]
-                if len(rows) < max(1, c.measure_frames // 2 + 1):
+                if len(rows) < max(1, n // 2 + 1):
                     if self._redetect_failed(t, "refine"):
                         return None
                     return None
@@ -745,18 +746,19 @@ class TowerMission:
                     low, high = self._refine  # at the stand-off, and above it
                     (a0, r0), (a1, r1) = (low.alt_m, low.row_px), (high.alt_m, high.row_px)
                     H, x = height_and_depth_from_two_rows(a0, r0, a1, r1, self.cam.fx)
-                    n_fit = 2
-                    if math.isfinite(H) and math.isfinite(x):
-                        H, x, n_fit = self._fit_height("refine", H, x)
+                    # two sightings, no rows fit: the tracker's top moving with the ascent biased the fit (up to
+                    # 0.4 m in 10 flights where the two sightings alone were within 0.05 m)
                     use = math.isfinite(H) and abs(H - self.estimate.height_m) < 0.1 * self.estimate.height_m
-                    self._measurements.append(HeightMeasurement("refine", H, x, low, high, used=use, frames=n_fit))
+                    self._measurements.append(HeightMeasurement("refine", H, x, low, high, used=use))
                     if use:
-                        self._measurements[0] = dataclasses.replace(self._measurements[0], used=False)
+                        # the two measurements' errors were alike (RMSE 0.13 and 0.14 m over 10 flights) and mostly
+                        # independent (other ranges, other views): the report's height is their mean
+                        H_climb = self.estimate.height_m
+                        H_mean = 0.5 * (H_climb + H)
                         self._event("measurement", Severity.NOTICE, f"height at the stand-off {H:.2f} m (from "
-                                    f"{r0:+.2f} px at {a0:.2f} m and {r1:+.2f} px at {a1:.2f} m; rows fit over "
-                                    f"{n_fit} frames), depth {x:.2f} m; "
-                                    f"at the approach stop it was {self.estimate.height_m:.2f} m")
-                        self.estimate = dataclasses.replace(self.estimate, height_m=H)
+                                    f"{r0:+.2f} px at {a0:.2f} m and {r1:+.2f} px at {a1:.2f} m), depth {x:.2f} m; "
+                                    f"at the approach stop {H_climb:.2f} m; reported: their mean {H_mean:.2f} m")
+                        self.estimate = dataclasses.replace(self.estimate, height_m=H_mean)
                         self._estimate_changed = True
                     else:
                         self._event("fallback", Severity.NOTICE, f"the stand-off rows give {H:.2f} m: keeping "

@@ -136,10 +136,11 @@ class RowSighting:
 
 @dataclass(frozen=True)
 class HeightMeasurement:
-    """Height and depth of the top from its rows at different altitudes on one vertical line (eq. 4): a line fit
-    of row against altitude over every frame from the low sighting to the high one (``frames`` of them), or the
-    two sightings alone when the fit has too few frames or disagrees. ``climb``: from the approach stop to the
-    climb's end; ``refine``: at the stand-off. ``used``: the report's height is this one."""
+    """Height and depth of the top from its rows at different altitudes on one vertical line (eq. 4). ``climb``:
+    from the approach stop to the climb's end, a line fit of row against altitude over every frame of the climb
+    (``frames`` of them; the two sightings alone when the fit has too few frames or disagrees); ``refine``: the
+    two sightings at the stand-off and above it. ``used``: the report's height comes from it (the mean of both
+    when the stand-off's agrees with the climb's within 10 %)."""
 
     step: str
     height_m: float

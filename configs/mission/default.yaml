@@ -62,5 +62,6 @@ final:                     # trajectory QP + path following to the stand-off whi
   refine_dz_m: 8.0           # at the stand-off: the top's row, 8 m higher the row again: height and depth at close
                              #   range; the climb is parallax for the EKF
   refine_speed_mps: 1.0      # slowly: each frame of that climb is parallax for the EKF (8 s, 100 frames)
+  refine_frames: 10          # frames (medians) at each of the refinement's two sightings
   track_redetect_frames: 6
   timeout_margin_s: 30.0

@@ -243,9 +243,10 @@ def _check_measured(fl: Flight, tower: Tower) -> None:
     assert tower.horizontal_distance(est.top_ned_m) < 0.5
     # both measurements in the report, the stand-off's the one reported; each sighting's row is the true one
     climb, refine = rep.measurements
-    assert (climb.step, climb.used, refine.step, refine.used) == ("climb", False, "refine", True)
-    assert refine.height_m == est.height_m and climb.height_m == pytest.approx(tower.height, abs=0.05)
-    assert climb.frames >= 20 and refine.frames >= 20  # the rows fits over the climbs, not two sightings alone
+    assert (climb.step, climb.used, refine.step, refine.used) == ("climb", True, "refine", True)
+    assert est.height_m == pytest.approx(0.5 * (climb.height_m + refine.height_m), abs=1e-9)  # their mean
+    assert climb.height_m == pytest.approx(tower.height, abs=0.05)
+    assert climb.frames >= 20 and refine.frames == 2  # the rows fit over the climb; the stand-off's two sightings
     for m in (climb, refine):
         assert m.high.alt_m - m.low.alt_m > 1.0 and m.low.stamp_s < m.high.stamp_s
         for sg in (m.low, m.high):
