@@ -248,6 +248,24 @@ class TargetEKF:
         Pr[1:, 0] *= w
         kf.P = T @ Pr @ T.T
 
+    def update_longitudinal(self, x_c_m: float, sigma_m: float) -> EkfStatus:
+        """A depth-from-height measurement (eq. 4) of the same point: ``x_c`` (m, the camera frame's longitudinal
+        coordinate) with standard deviation ``sigma_m``; a linear Kalman update ``H = [1, 0, 0]`` (no gate: the
+        caller checks it against its own). Ignored (status ``bad_input``) when not finite or not positive."""
+        if not self.initialised:
+            return EkfStatus(False, False, False, math.nan, "not_initialised")
+        if not (math.isfinite(x_c_m) and math.isfinite(sigma_m) and x_c_m > 0.0 and sigma_m > 0.0):
+            return EkfStatus(False, False, False, math.nan, "bad_input")
+        kf = self.kf
+        H = np.array([[1.0, 0.0, 0.0]])
+        S = float((H @ kf.P @ H.T)[0, 0]) + sigma_m * sigma_m
+        K = (kf.P @ H.T) / S
+        kf.x = kf.x + K * (x_c_m - float(kf.x[0, 0]))
+        I_KH = np.eye(3) - K @ H
+        kf.P = I_KH @ kf.P @ I_KH.T + (K * sigma_m * sigma_m) @ K.T  # Joseph form
+        st = self._check("depth_update")
+        return EkfStatus(not st.reset, False, st.reset, math.nan, st.reason)
+
     def step(self, dt_s: float, omega_frd_radps: np.ndarray, v_ned_mps: np.ndarray, R_body_to_ned: np.ndarray,
              uv_px: np.ndarray | None) -> EkfStatus:
         """Predict then (if a pixel is given) update: one filter cycle per camera frame."""

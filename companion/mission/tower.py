@@ -675,6 +675,10 @@ class TowerMission:
         if st.reset:
             self._event("fault", Severity.WARNING, f"EKF reset ({st.reason}); re-initialised from the measured depth",
                         "ekf_reset")
+        self._ekf_to_estimate(pose)
+
+    def _ekf_to_estimate(self, pose) -> None:
+        """The EKF's top point (world, at ``pose``) into the estimate."""
         pw, Pw = self.ekf.world(pose.pos_ned_m, pose.R) if self.ekf.initialised else (None, None)
         self.estimate = dataclasses.replace(self.estimate, ekf_initialised=self.ekf.initialised, ekf_pos_ned_m=pw,
                                             ekf_cov_ned_m2=Pw, ekf_x_c_m=self.ekf.x_c_m if self.ekf.initialised
@@ -725,7 +729,6 @@ class TowerMission:
         """At the stand-off: the top's row here and ``refine_dz_m`` higher (two rows, eq. 4, at close range, where a
         pixel is a third of what it was at the approach stop); the mission ends there. The EKF keeps updating: the
         vertical motion is parallax for its depth."""
-        c = self.cfg.climb
         self._ekf_step(fp)
         if len(self._refine) < 2:
             n = self.cfg.final.refine_frames
@@ -746,6 +749,7 @@ class TowerMission:
                     low, high = self._refine  # at the stand-off, and above it
                     (a0, r0), (a1, r1) = (low.alt_m, low.row_px), (high.alt_m, high.row_px)
                     H, x = height_and_depth_from_two_rows(a0, r0, a1, r1, self.cam.fx)
+                    self._fuse_standoff_depth(vs, H, x, a1 - a0)
                     # two sightings, no rows fit: the tracker's top moving with the ascent biased the fit (up to
                     # 0.4 m in 10 flights where the two sightings alone were within 0.05 m)
                     use = math.isfinite(H) and abs(H - self.estimate.height_m) < 0.1 * self.estimate.height_m
@@ -770,6 +774,24 @@ class TowerMission:
         if self._step_timed_out(t, self.cfg.settle.step_timeout_s * 3) and self.step_name == "refine":
             self._finish(t, True, "measured (the stand-off refinement timed out)", self.cfg.end)
         return None
+
+    def _fuse_standoff_depth(self, vs: VehicleSnapshot, H: float, x: float, dz_m: float) -> None:
+        """The stand-off's depth (eq. 4, two sightings on one vertical line) is a measurement of the point the EKF
+        tracks: fused into it as the top's longitudinal coordinate from the camera now, with the depth's
+        standard deviation for 1 px of row noise per sighting, ``x^2 / (f dz) sqrt(2)`` (0.24 m at 21 m, 8 m).
+        Measured: without it the EKF ended 0.3-0.5 m long in some flights (up to 2.5 % of the range)."""
+        if not (self.ekf.initialised and math.isfinite(H) and math.isfinite(x) and x > 0.0 and dz_m > 0.0):
+            return
+        hd = np.array([math.cos(self._heading_rad), math.sin(self._heading_rad)])
+        top = np.array([*(vs.pose.pos_ned_m[:2] + hd * x), -H])  # x: from the vertical line the camera is on
+        z = float(camera_from_world(top, vs.pose.pos_ned_m, vs.pose.R)[0])
+        sigma = x * x / (self.cam.fy * dz_m) * math.sqrt(2.0)
+        before = float(self.ekf.x_c_m[0])
+        st = self.ekf.update_longitudinal(z, sigma)
+        if st.updated:
+            self._event("measurement", Severity.INFO, f"EKF: the stand-off depth {z:.2f} +- {sigma:.2f} m fused, "
+                        f"longitudinal {before:.2f} -> {float(self.ekf.x_c_m[0]):.2f} m")
+            self._ekf_to_estimate(vs.pose)
 
     def _on_done(self, vs, fp, t):
         return None

@@ -200,3 +200,22 @@ def test_parallax_gate_weight_and_psd():
         assert ekf.parallax_weight == pytest.approx(w)
         assert np.all(np.linalg.eigvalsh(ekf.kf.P) > 0)
         assert r @ ekf.kf.P @ r == pytest.approx(r @ P0 @ r)  # the depth variance itself is kept
+
+
+def test_a_depth_measurement_pulls_the_along_ray_state_by_the_kalman_gain():
+    """update_longitudinal: a linear update of x_c; with equal variances the state moves half way, the variance
+    halves, and bad input changes nothing."""
+    ekf = TargetEKF(CAM, CFG)
+    assert ekf.initialise(np.array([320.0, 240.0]), 20.0)  # on the optical axis: x_c along the ray
+    var0 = float(ekf.P_c[0, 0])
+    sigma = math.sqrt(var0)
+    st = ekf.update_longitudinal(21.0, sigma)
+    assert st.updated and not st.reset
+    assert ekf.x_c_m[0] == pytest.approx(20.5, abs=1e-9)
+    assert ekf.P_c[0, 0] == pytest.approx(var0 / 2.0, rel=1e-9)
+    x, P = ekf.x_c_m, ekf.P_c
+    for bad in ((math.nan, 1.0), (21.0, 0.0), (-3.0, 1.0)):
+        assert not ekf.update_longitudinal(*bad).updated
+    np.testing.assert_array_equal(ekf.x_c_m, x)
+    np.testing.assert_array_equal(ekf.P_c, P)
+    assert not TargetEKF(CAM, CFG).update_longitudinal(20.0, 1.0).updated  # not initialised

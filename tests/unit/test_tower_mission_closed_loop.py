@@ -247,6 +247,10 @@ def _check_measured(fl: Flight, tower: Tower) -> None:
     assert est.height_m == pytest.approx(0.5 * (climb.height_m + refine.height_m), abs=1e-9)  # their mean
     assert climb.height_m == pytest.approx(tower.height, abs=0.05)
     assert climb.frames >= 20 and refine.frames == 2  # the rows fit over the climb; the stand-off's two sightings
+    # the stand-off's depth fused into the EKF: its longitudinal distance now agrees with the truth
+    (fused,) = [e for _, e in fl.events("measurement") if e.detail.startswith("EKF: the stand-off depth")]
+    x_c = rep.estimate.ekf_x_c_m
+    assert x_c is not None and x_c[0] == pytest.approx(tower.horizontal_distance(fl.pos), rel=0.01)
     for m in (climb, refine):
         assert m.high.alt_m - m.low.alt_m > 1.0 and m.low.stamp_s < m.high.stamp_s
         for sg in (m.low, m.high):
