@@ -240,8 +240,8 @@ class TowerMission:
         if math.isfinite(row):
             self._rows.append((fp.pose.altitude_m, row))
 
-    def _fit_height(self, step: str, H2: float, x2: float) -> tuple[float, float, int]:
-        """Height and depth from the rows fit over the frames since the measurement started, when it agrees with
+    def _fit_height(self, H2: float, x2: float) -> tuple[float, float, int]:
+        """The climb's height and depth from the rows fit over its frames, when it agrees with
         the two sightings' (H2, x2) within ROWS_FIT_AGREE; else (H2, x2) and a fallback event. Returns
         (H, x, frames used; 2 for the two sightings)."""
         if len(self._rows) < ROWS_FIT_MIN_FRAMES:
@@ -250,7 +250,7 @@ class TowerMission:
         H, x, n = height_and_depth_from_rows(a, r, self.cam.fy)
         if n >= ROWS_FIT_MIN_FRAMES and abs(H - H2) <= ROWS_FIT_AGREE * H2 and abs(x - x2) <= ROWS_FIT_AGREE * x2:
             return H, x, n
-        self._event("fallback", Severity.NOTICE, f"{step}: the rows fit over {len(self._rows)} frames gives "
+        self._event("fallback", Severity.NOTICE, f"climb: the rows fit over {len(self._rows)} frames gives "
                     f"{H:.2f} m at {x:.2f} m ({n} used), the two sightings {H2:.2f} m at {x2:.2f} m: keeping these")
         return H2, x2, 2
 
@@ -610,7 +610,7 @@ class TowerMission:
         if not (math.isfinite(H) and math.isfinite(x) and 0.5 < x < self.ekf.cfg.max_depth_m and H > 0.0):
             self._abort(t, f"height from rows {row0:.1f}/{row1:.1f} px at {alt0:.2f}/{alt1:.2f} m is degenerate")
             return
-        H, x, n_fit = self._fit_height("climb", H, x)
+        H, x, n_fit = self._fit_height(H, x)
         hd = np.array([math.cos(self._heading_rad), math.sin(self._heading_rad)])
         top = np.array([*(np.asarray(self._goal.pos_ned_m[:2]) + hd * x), -H])
         self.estimate = TargetEstimate(self.cfg.target, height_m=H, depth_m=x, top_ned_m=top)

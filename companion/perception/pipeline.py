@@ -92,15 +92,12 @@ def top_point(gray: np.ndarray, box_uvwh, cam: PinholeCamera, pcfg: PerceptionCo
     x0, _, x1, _ = res.window
     col = min(max(cam.cx, x0), x1 - 1)
     contours = res.contours
-    if R_body_to_ned is not None:  # looking down on the top: the horizon's edge is not the top's
+    if R_body_to_ned is not None and contours:  # looking down on the top: the horizon's edge is not the top's
         lo, hi = horizon_band(cam, pcfg)
-        kept = []
-        for c in contours:
-            v_l = level_pixels(c, R_body_to_ned, cam.cx, cam.cy, cam.fx, cam.fy)[:, 1]
-            c = c[~((v_l >= lo) & (v_l <= hi))]
-            if len(c):
-                kept.append(c)
-        contours = kept
+        pts = np.concatenate([np.asarray(c).reshape(-1, 2) for c in contours])  # one levelling for all points
+        v_l = level_pixels(pts, R_body_to_ned, cam.cx, cam.cy, cam.fx, cam.fy)[:, 1]
+        pts = pts[~((v_l >= lo) & (v_l <= hi))]
+        contours = [pts] if len(pts) else []
     p = upper_contour_point(contours, col, pcfg.edges.top_tolerance_px)
     if p is None:
         return None
