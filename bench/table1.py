@@ -1,6 +1,6 @@
 """The paper's Table I, tower row, from flights through the SITL: randomised start, heading and sensor seed.
 
-    .venv/bin/python bench/table1.py --target electric_tower --runs 10 [--autopilot px4] [--seed 0]
+    .venv/bin/python bench/table1.py --target electric_tower --runs 10 [--autopilot px4] [--seed 0] [--record DIR]
 
 Each run is ``python -m companion demo`` (two processes, real time) on ``configs/worlds/paper.yaml`` with, drawn
 from ``--seed``: the tower moved by up to 15 m north and east (the start relative to the target, the world's truth
@@ -53,14 +53,16 @@ def main() -> int:
     ap.add_argument("--autopilot", default="px4", choices=["px4", "ardupilot"])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", help="also write each run's demo summary (JSON lines) to this file")
+    ap.add_argument("--record", help="write each run's flight record (MCAP and truth.json) to DIR/run-N")
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
     rows = []
     with tempfile.TemporaryDirectory() as td:
         for i in range(args.runs):
             wp, mp, what = variant(rng, Path(td), i)
+            rec = str(Path(args.record) / f"run-{i + 1}") if args.record else None
             s = run_demo(DemoOptions(world=wp, target=args.target, autopilot=args.autopilot, config=mp,
-                                     seed=int(rng.integers(1, 1_000_000))))
+                                     seed=int(rng.integers(1, 1_000_000)), record=rec))
             rows.append((what, s))
             if args.out:
                 with open(args.out, "a") as f:
@@ -68,16 +70,18 @@ def main() -> int:
             print(f"run {i + 1}: {what}\n" + readable(s), flush=True)
     print(f"\nTable I, {args.target}, {args.autopilot}, {args.runs} runs (seed {args.seed})")
     print("| run | tower (n, e) m | heading deg | mission | height (m) | error (m) | depth error (%) | EKF error (m) "
-          "| time (s) |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "| EKF longitudinal error (%) | time (s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for i, (what, s) in enumerate(rows):
         h, e, de = s.get("height_est_m"), s.get("height_error_m"), s.get("depth_error_m")
         dt = s.get("depth_true_m")
         pct = f"{100 * de / dt:+.2f}" if de is not None and dt else "-"
+        le, lt = s.get("ekf_longitudinal_error_m"), s.get("ekf_longitudinal_true_m")
+        lpct = f"{100 * le / lt:+.2f}" if le is not None and lt else "-"
         fmt = (lambda x, f="{:.3f}": f.format(x) if isinstance(x, (int, float)) else "-")
         print(f"| {i + 1} | {what['tower_ned_m']} | {what['heading_deg']} | "
               f"{'ok' if s.get('mission_success') else 'failed'} | {fmt(h, '{:.2f}')} | {fmt(e, '{:+.3f}')} | {pct} | "
-              f"{fmt(s.get('ekf_error_m'), '{:.2f}')} | {fmt((s.get('times_s') or {}).get('total'), '{:.1f}')} |")
+              f"{fmt(s.get('ekf_error_m'), '{:.2f}')} | {lpct} | {fmt((s.get('times_s') or {}).get('total'), '{:.1f}')} |")
     hs = np.array([s["height_est_m"] for _, s in rows if s.get("height_error_m") is not None])
     es = np.array([s["height_error_m"] for _, s in rows if s.get("height_error_m") is not None])
     ts = np.array([(s.get("times_s") or {}).get("total", np.nan) for _, s in rows if s.get("mission_success")])

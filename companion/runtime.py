@@ -80,6 +80,12 @@ def _measurement_json(m) -> dict:
             "sightings": [{"stamp": x.stamp_s, "alt_m": x.alt_m, "row_px": x.row_px} for x in (m.low, m.high)]}
 
 
+def _pose_fields(p: Pose) -> dict:
+    """A :class:`~companion.estimation.pose.Pose` as the telemetry and track messages carry it."""
+    return {"pos_ned_m": p.pos_ned_m, "vel_ned_mps": p.vel_ned_mps, "q_wxyz": p.q_wxyz,
+            "rates_frd_radps": p.rates_frd_radps}
+
+
 class ClockMap:
     """Autopilot time from the companion's monotonic clock: ``offset = max(stamp - t_mono)`` over recent samples
     (transport delay only ever makes the difference smaller). Valid while the autopilot runs in real time."""
@@ -285,7 +291,8 @@ class Runtime:
                     box=list(box) if box is not None else None, uv=list(box[:2]) if box is not None else None,
                     n_points=tr.n_points if tr is not None else 0,
                     top_uv=list(fp.top_uv) if fp.top_uv is not None else None,
-                    top_row_error_px=(fp.top_uv[1] - cy) if fp.top_uv is not None else None)
+                    top_row_error_px=(fp.top_uv[1] - cy) if fp.top_uv is not None else None,
+                    pose=_pose_fields(fp.pose) if fp.pose is not None else None)
 
     # ------------------------------------------------------------------ launch
     def _wait_camera(self, timeout_s: float) -> None:
@@ -539,9 +546,7 @@ class Runtime:
             now = time.monotonic()
             if fresh and now - last_telemetry >= 0.1:
                 last_telemetry = now
-                self.out.publish("telemetry", vs.pose.stamp_s, pos_ned_m=vs.pose.pos_ned_m,
-                                 vel_ned_mps=vs.pose.vel_ned_mps, q_wxyz=vs.pose.q_wxyz,
-                                 rates_frd_radps=vs.pose.rates_frd_radps, armed=vs.armed, mode=vs.mode)
+                self.out.publish("telemetry", vs.pose.stamp_s, **_pose_fields(vs.pose), armed=vs.armed, mode=vs.mode)
             if now - last_status >= 0.5:
                 dt = now - t_prev_wall if last_status else math.nan
                 rec, dropped, bad = self.camera.counters

@@ -100,6 +100,7 @@ class EkfConfig(Strict):
     velocity_sigma_mps: float = Field(ge=0.0, le=10.0)
     gyro_sigma_radps: float = Field(ge=0.0, le=1.0)
     depth_sigma_rel: float = Field(gt=0.0, le=10.0)
+    depth_row_sigma_px: float = Field(gt=0.0, le=100.0)
     gate_chi2: float = Field(gt=0.0, le=1e4)
     min_depth_m: float = Field(gt=0.0, le=100.0)
     max_depth_m: float = Field(gt=1.0, le=1e6)

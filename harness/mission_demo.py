@@ -202,7 +202,8 @@ def measurement_errors(rep: dict, top_ned_m: np.ndarray, lst: _Listener, fx_px: 
 
 def _write_truth(path: Path, world: World, opts: DemoOptions, rep: dict, lst: _Listener) -> None:
     """The truth beside the record, for ``python -m companion report DIR --truth DIR/truth.json``: the target's
-    base and height, and the true longitudinal distance ``x_c`` of its top from the true camera pose per frame."""
+    base and height, the true longitudinal distance ``x_c`` of its top from the true camera pose per frame, and
+    that pose (position NED, m; attitude quaternion w, x, y, z)."""
     from companion.estimation.geometry import camera_from_world
     from companion.frames import matrix_from_quaternion
 
@@ -217,7 +218,8 @@ def _write_truth(path: Path, world: World, opts: DemoOptions, rep: dict, lst: _L
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps({"target_base_ned_m": base.tolist(), "target_height_m": true_height_m(t),
                                 "longitudinal_m": lon,
-                                "vehicle_ned_m": [[s, *p.tolist()] for s, p, _ in samples]}))
+                                "vehicle_ned_m": [[s, *p.tolist()] for s, p, _ in samples],
+                                "vehicle_q_wxyz": [[s, *np.asarray(q, dtype=float).tolist()] for s, _, q in samples]}))
 
 
 def score(world: World, opts: DemoOptions, rep: dict, lst: _Listener) -> dict[str, Any]:

@@ -138,10 +138,11 @@ class TargetEKF:
         self.kf.x = np.zeros((3, 1))
         self.kf.P = np.eye(3)
 
-    def initialise(self, uv_px: np.ndarray, depth_m: float) -> bool:
+    def initialise(self, uv_px: np.ndarray, depth_m: float, depth_sigma_m: float | None = None) -> bool:
         """Start on the pixel ray at longitudinal depth ``x_c = depth_m`` (depth-from-height, eq. 4).
 
-        ``P0`` = ``(depth_sigma_rel*depth)^2`` along the ray + ``(pixel_sigma*depth/f)^2`` across it.
+        ``P0`` = ``depth_sigma_m^2`` along the ray (the depth measurement's own std, m; where it is not given or not
+        finite, ``(depth_sigma_rel*depth)^2``) + ``(pixel_sigma*depth/f)^2`` across it.
         Returns False (and stays uninitialised) for a NaN pixel or a depth outside [min_depth_m, max_depth_m].
         """
         uv = np.asarray(uv_px, dtype=float).reshape(-1)
@@ -152,7 +153,8 @@ class TargetEKF:
             return False
         ray = self.cam.ray(uv)
         self.kf.x = (ray * depth_m).reshape(3, 1)
-        sd = c.depth_sigma_rel * depth_m
+        known = depth_sigma_m is not None and math.isfinite(depth_sigma_m) and depth_sigma_m > 0.0
+        sd = float(depth_sigma_m) if known else c.depth_sigma_rel * depth_m
         sl_y = c.pixel_sigma_px * depth_m / self.cam.fx
         sl_z = c.pixel_sigma_px * depth_m / self.cam.fy
         self.kf.P = sd * sd * np.outer(ray, ray) + np.diag([0.0, sl_y * sl_y, sl_z * sl_z])

@@ -191,6 +191,14 @@ def height_and_depth_from_two_rows(alt0_m: float, row0_px: float, alt1_m: float,
     return (alt1_m * row0_px - alt0_m * row1_px) / dr, f_px * da / dr
 
 
+def depth_sigma_from_two_rows(depth_m: float, dz_m: float, f_px: float, row_sigma_px: float) -> float:
+    """Standard deviation of eq. (4)'s two-sighting depth ``x = f dz / (row0 - row1)`` (m) when each row has an
+    independent error of ``row_sigma_px``: ``x^2 / (f |dz|) sqrt(2) row_sigma`` (first order). Inf for ``dz = 0``."""
+    if not (math.isfinite(depth_m) and math.isfinite(dz_m) and dz_m != 0.0):
+        return math.inf
+    return depth_m * depth_m / (f_px * abs(dz_m)) * math.sqrt(2.0) * row_sigma_px
+
+
 def height_and_depth_from_rows(alts_m: np.ndarray, rows_px: np.ndarray, f_px: float, min_span_m: float = 1.0,
                                reject_sigma: float = 3.0) -> tuple[float, float, int]:
     """Height and longitudinal distance of a point from many level views along one vertical line: eq. (4) as a

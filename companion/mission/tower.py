@@ -39,7 +39,7 @@ from companion.control.follower import PathFollower
 from companion.control.types import ControlOutput, OutputMode
 from companion.estimation.camera_model import PinholeCamera
 from companion.estimation.ekf import TargetEKF
-from companion.estimation.geometry import (camera_from_world, height_and_depth_from_rows,
+from companion.estimation.geometry import (camera_from_world, depth_sigma_from_two_rows, height_and_depth_from_rows,
                                           height_and_depth_from_two_rows, level_pixel, yaw_to_target)
 from companion.frames import wrap_pi
 from companion.mission.safety import bound_setpoint, hold_output
@@ -139,6 +139,7 @@ class TowerMission:
         self._approach = _Approach(cfg.approach.first_step_m)
         self._climb = _Climb(cfg.climb.first_step_m)
         self._measure0: RowSighting | None = None  # the top seen at the approach stop
+        self._depth_sigma_m = math.nan  # std of the climb's depth (m): the EKF's initial std along the ray
         self._measurements: list[HeightMeasurement] = []
         self._rows: list[tuple[float, float]] = []  # (altitude m, levelled top row px) of the current measurement
         self.estimate = TargetEstimate(cfg.target)
@@ -611,6 +612,7 @@ class TowerMission:
             self._abort(t, f"height from rows {row0:.1f}/{row1:.1f} px at {alt0:.2f}/{alt1:.2f} m is degenerate")
             return
         H, x, n_fit = self._fit_height(H, x)
+        self._depth_sigma_m = depth_sigma_from_two_rows(x, alt1 - alt0, self.cam.fy, self.ekf.cfg.depth_row_sigma_px)
         hd = np.array([math.cos(self._heading_rad), math.sin(self._heading_rad)])
         top = np.array([*(np.asarray(self._goal.pos_ned_m[:2]) + hd * x), -H])
         self.estimate = TargetEstimate(self.cfg.target, height_m=H, depth_m=x, top_ned_m=top)
@@ -666,7 +668,7 @@ class TowerMission:
             if uv is None or self.estimate.top_ned_m is None:
                 return
             x_c = camera_from_world(self.estimate.top_ned_m, pose.pos_ned_m, pose.R)
-            if self.ekf.initialise(np.asarray(uv), float(x_c[0])):
+            if self.ekf.initialise(np.asarray(uv), float(x_c[0]), self._depth_sigma_m):
                 self._ekf_last_s = fp.stamp_s
             return
         st = self.ekf.step(fp.stamp_s - self._ekf_last_s, pose.rates_frd_radps, pose.vel_ned_mps, pose.R,
@@ -778,14 +780,15 @@ class TowerMission:
     def _fuse_standoff_depth(self, vs: VehicleSnapshot, H: float, x: float, dz_m: float) -> None:
         """The stand-off's depth (eq. 4, two sightings on one vertical line) is a measurement of the point the EKF
         tracks: fused into it as the top's longitudinal coordinate from the camera now, with the depth's
-        standard deviation for 1 px of row noise per sighting, ``x^2 / (f dz) sqrt(2)`` (0.24 m at 21 m, 8 m).
-        Measured: without it the EKF ended 0.3-0.5 m long in some flights (up to 2.5 % of the range)."""
+        standard deviation for ``depth_row_sigma_px`` of row error per sighting (0.36 m at 21 m, 8 m, 1.5 px).
+        The EKF has seen the same climb frame by frame; the sightings add the settled, averaged rows at its ends.
+        Measured (5 flights replayed, ``bench/ekf_replay.py``): the EKF's final error 0.6 % rms, at most 1.0 %."""
         if not (self.ekf.initialised and math.isfinite(H) and math.isfinite(x) and x > 0.0 and dz_m > 0.0):
             return
         hd = np.array([math.cos(self._heading_rad), math.sin(self._heading_rad)])
         top = np.array([*(vs.pose.pos_ned_m[:2] + hd * x), -H])  # x: from the vertical line the camera is on
         z = float(camera_from_world(top, vs.pose.pos_ned_m, vs.pose.R)[0])
-        sigma = x * x / (self.cam.fy * dz_m) * math.sqrt(2.0)
+        sigma = depth_sigma_from_two_rows(x, dz_m, self.cam.fy, self.ekf.cfg.depth_row_sigma_px)
         before = float(self.ekf.x_c_m[0])
         st = self.ekf.update_longitudinal(z, sigma)
         if st.updated:

@@ -58,7 +58,11 @@ ekf:                         # eq. (12) process, eq. (4) measurement
   velocity_sigma_mps: 0.2    # process noise: error of the GPS velocity v_c and the attitude (Q += (sigma*dt)^2 I per
                              #   step); 0.05 held a 1 m depth error through the stand-off in flight, 0.2 halved it
   gyro_sigma_radps: 0.001    # process noise: gyro error (Q += (sigma*dt)^2 [x]x [x]x^T, across the ray)
-  depth_sigma_rel: 0.2       # initial std of x_c along the ray, relative to the initial depth
+  depth_sigma_rel: 0.2       # initial std of x_c along the ray, relative to the initial depth, where the depth's own
+                             #   std is not known
+  depth_row_sigma_px: 1.5    # error of a top's row at one sighting (px; measured rms 1.5 px over 10 flights: tracker
+                             #   and attitude estimate): the std of a depth from two sightings (eq. 4), with which the
+                             #   EKF starts from the climb's depth and takes in the stand-off's
   gate_chi2: 13.8            # Mahalanobis^2 gate (chi2, 2 dof, p = 0.001)
   min_depth_m: 0.5           # state with x_c below this (behind or at the camera) resets the filter
   max_depth_m: 5000.0

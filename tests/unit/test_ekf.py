@@ -163,6 +163,17 @@ def test_initialisation_covariance_along_ray():
     assert math.sqrt(w[-1]) == pytest.approx(CFG.depth_sigma_rel * 80.0 * np.linalg.norm(ray), rel=0.01)
 
 
+def test_initialisation_with_the_depth_measurements_own_std():
+    """Given the depth's std (m, of x_c), P0 carries it along the ray instead of depth_sigma_rel * depth; a std that
+    is not finite or not positive falls back to the relative one."""
+    ekf = TargetEKF(CAM, CFG)
+    assert ekf.initialise([400.0, 200.0], 80.0, 0.3)
+    assert math.sqrt(ekf.P_c[0, 0]) == pytest.approx(0.3, rel=1e-6)  # x_c's std: the ray's x component is 1
+    for bad in (math.nan, math.inf, 0.0, -1.0, None):
+        assert ekf.initialise([400.0, 200.0], 80.0, bad)
+        assert math.sqrt(ekf.P_c[0, 0]) == pytest.approx(CFG.depth_sigma_rel * 80.0, rel=1e-6)
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_head_on_approach_does_not_drift_in_depth(seed):
     """Flying straight at the point (no parallax) the depth is unobservable: the estimate keeps the initial depth

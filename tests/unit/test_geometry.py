@@ -52,6 +52,20 @@ def test_depth_from_height():
     assert g.depth_along_ray_to_altitude(CAM.ray(uv), pos, R, target[2]) == pytest.approx(40.0)
 
 
+def test_depth_sigma_from_two_rows_matches_monte_carlo():
+    """x^2/(f dz) sqrt 2 sigma: 0.365 m for a top 21 m away seen from 8 m apart with 1.5 px per row; the spread of
+    eq. (4)'s depth over noisy rows agrees within 5 %."""
+    assert g.depth_sigma_from_two_rows(21.0, 8.0, 320.0, 1.5) == pytest.approx(441 / 2560 * math.sqrt(2) * 1.5)
+    assert g.depth_sigma_from_two_rows(21.0, -8.0, 320.0, 1.5) == g.depth_sigma_from_two_rows(21.0, 8.0, 320.0, 1.5)
+    assert math.isinf(g.depth_sigma_from_two_rows(21.0, 0.0, 320.0, 1.5))
+    rng = np.random.default_rng(0)
+    H, x, a0, a1, f = 24.0, 21.0, 28.0, 36.0, 320.0
+    r0 = f * (H - a0) / x + rng.normal(0.0, 1.5, 20000)
+    r1 = f * (H - a1) / x + rng.normal(0.0, 1.5, 20000)
+    xs = np.array([g.height_and_depth_from_two_rows(a0, p, a1, q, f)[1] for p, q in zip(r0, r1)])
+    assert float(np.std(xs)) == pytest.approx(g.depth_sigma_from_two_rows(x, a1 - a0, f, 1.5), rel=0.05)
+
+
 def test_lambda_servo_eqs_9_to_11():
     """A level camera x_c = 80 m from the blade tip: lambda = f/x_c = 4 px/m; eq. (11) lands on the tip."""
     x_c, f, cy = 80.0, 320.0, 240.0
