@@ -5,8 +5,9 @@
 A RECORD is a flight record directory of ``python -m companion demo --record DIR`` (or ``bench/table1.py
 --record DIR``): its MCAP file and the demo's ``truth.json``. Each track message carries the tracked top pixel and
 the pose its frame was matched to, so the EKF sees here exactly what it saw in flight: from the first final-approach
-frame with a top (initialised where the mission initialised it, with the climb's depth std), through the stand-off
-and the refinement, to the stand-off depth fused at the end (from the report's two refinement sightings).
+frame with a top (initialised where the mission initialised it, with the climb's depth std; tops farther than
+``final.top_gate_px`` from the measured top's projection left out, as the mission does), through the stand-off and
+the refinement, to the stand-off depth fused at the end (from the report's two refinement sightings).
 
 Prints per record the recorded EKF's final longitudinal error (% of the true distance), the replay with the shipped
 configuration (``configs/perception/default.yaml``: it should match the recorded one where the configuration is
@@ -33,6 +34,7 @@ from companion.estimation.geometry import (camera_from_world, depth_sigma_from_t
                                            height_and_depth_from_two_rows)
 from companion.frames import euler_zyx_from_matrix, matrix_from_quaternion  # noqa: E402
 from companion.io.record import read_record  # noqa: E402
+from configs.mission import load_mission  # noqa: E402
 from configs.perception import EkfConfig, load_perception  # noqa: E402
 
 STEPS = ("final_approach", "standoff", "refine")
@@ -73,6 +75,9 @@ def replay(d: dict, cfg: EkfConfig) -> tuple[float, float]:
     climb = _measurement(d["report"], "climb")
     s0, s1 = climb["sightings"]
     sigma0 = depth_sigma_from_two_rows(climb["depth_m"], s1["alt_m"] - s0["alt_m"], cam.fy, cfg.depth_row_sigma_px)
+    # the measured top (the climb's), against which the mission gates the tracked top (final.top_gate_px)
+    top_measured = np.array([*d["report"]["target_ned_m"][:2], -climb["height_m"]])
+    gate_px = load_mission().final.top_gate_px
     ekf = TargetEKF(cam, cfg)
     last_s, pose, standoff = math.nan, None, math.nan
 
@@ -88,6 +93,10 @@ def replay(d: dict, cfg: EkfConfig) -> tuple[float, float]:
         R = matrix_from_quaternion(q)
         pose = (pos, R)
         uv = np.asarray(m["top_uv"]) if m["top_uv"] is not None and m["status"] == "tracking" else None
+        if uv is not None:
+            (pu, pv), in_front = cam.project(camera_from_world(top_measured, pos, R))
+            if not in_front or math.hypot(uv[0] - pu, uv[1] - pv) > gate_px:
+                uv = None
         if not ekf.initialised:
             if uv is not None and ekf.initialise(uv, float(camera_from_world(np.asarray(init["ekf"]["pos_ned_m"]),
                                                                              pos, R)[0]), sigma0):

@@ -221,15 +221,28 @@ class TowerMission:
             return None
         cam, R = self.cam, fp.pose.R
         u_l, _ = level_pixel(box[:2], R, cam.cx, cam.cy, cam.fx, cam.fy)
-        return _Sample(fp.stamp_s, *(float(b) for b in box), fp.top_uv, self._top_row(fp), u_l, fp.pose.altitude_m,
-                       fp.pose.pos_ned_m.copy(), fp.pose.yaw_rad)
+        return _Sample(fp.stamp_s, *(float(b) for b in box), self._top_uv(fp), self._top_row(fp), u_l,
+                       fp.pose.altitude_m, fp.pose.pos_ned_m.copy(), fp.pose.yaw_rad)
+
+    def _top_uv(self, fp: FramePerception) -> tuple[float, float] | None:
+        """The frame's top point (px), or None where there is none or, once the top is measured, where it lies
+        farther than ``final.top_gate_px`` from the measured top's projection at the frame's pose: the upper
+        contour point then belongs to another contour (another part of the structure, something behind it)."""
+        top, uv = self.estimate.top_ned_m, fp.top_uv
+        if uv is None or top is None or fp.pose is None:
+            return uv
+        p, in_front = self.cam.project(camera_from_world(top, fp.pose.pos_ned_m, fp.pose.R))
+        if not bool(in_front) or float(np.hypot(uv[0] - p[0], uv[1] - p[1])) > self.cfg.final.top_gate_px:
+            return None
+        return uv
 
     def _top_row(self, fp: FramePerception) -> float:
         """The top's row above the centre row in the levelled image (px); NaN without a top or a pose."""
-        if fp.top_uv is None or fp.pose is None:
+        uv = self._top_uv(fp)
+        if uv is None or fp.pose is None:
             return math.nan
         cam = self.cam
-        return cam.cy - level_pixel(fp.top_uv, fp.pose.R, cam.cx, cam.cy, cam.fx, cam.fy)[1]
+        return cam.cy - level_pixel(uv, fp.pose.R, cam.cx, cam.cy, cam.fx, cam.fy)[1]
 
     def _track_rows(self, fp: FramePerception | None) -> None:
         """Every frame's (altitude, top row) on the vertical line of the current goal, for the rows fit."""
@@ -661,9 +674,9 @@ class TowerMission:
             return
         pose = fp.pose
         if fp.track is not None:
-            uv = fp.top_uv if fp.track.status == "tracking" else None
+            uv = self._top_uv(fp) if fp.track.status == "tracking" else None
         else:  # DETECT mode: the top point in the detection's box
-            uv = fp.top_uv if fp.target is not None else None
+            uv = self._top_uv(fp) if fp.target is not None else None
         if not self.ekf.initialised:
             if uv is None or self.estimate.top_ned_m is None:
                 return

@@ -11,6 +11,7 @@ Independent answers: the world's tower height and position, the vehicle's true p
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from dataclasses import dataclass, field
@@ -433,3 +434,30 @@ def test_a_second_tower_in_view_after_detection_does_not_steal_the_target():
     _check_measured(fl, TOWER)
     assert tower_b.horizontal_distance(fl.pos) > 30.0
     _check_envelope(fl)
+
+
+def test_a_top_point_that_jumps_to_another_contour_is_left_out():
+    """During the refinement's climb the top point jumps 48 px aside and 10 px up, onto another contour, for 45
+    frames (3.6 s; seen in a flight, where the EKF gated ten in a row, reset, and started again on the wrong
+    contour 3 % long). Farther than ``final.top_gate_px`` from the measured top's projection, those frames reach
+    neither the EKF nor a sighting: no reset, and the mission measures as in the nominal flight."""
+    low = TOWER.height + load_mission().final.altitude_offset_m + 1.0
+    jumped: list[int] = []
+
+    class Jumpy(Flight):
+        def frame(self, pose: Pose, k: int) -> FramePerception:
+            fp = super().frame(pose, k)
+            if self.mission.step_name == "refine" and fp.top_uv is not None and pose.altitude_m > low \
+                    and len(jumped) < 45:
+                jumped.append(k)
+                fp = dataclasses.replace(fp, top_uv=(fp.top_uv[0] + 48.0, fp.top_uv[1] - 10.0))
+            return fp
+
+    fl = Jumpy([TOWER]).run()
+    assert len(jumped) == 45
+    assert fl.steps()[-3:] == ["standoff", "refine", "done"]
+    _check_silent_after_done(fl)
+    _check_measured(fl, TOWER)
+    assert not fl.events("fault"), fl.events("fault")  # no EKF reset
+    i = fl.outputs.index(next(o for o in fl.outputs if o.step == "done"))
+    assert all(o.estimate is None or o.estimate.ekf_initialised for o in fl.outputs[fl.first_step_in("refine"):i])
