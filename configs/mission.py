@@ -127,7 +127,7 @@ class FinalApproachConfig(Strict):
     refine_speed_mps: float = Field(1.0, gt=0.05, le=10.0, description="the refinement's climb speed")
     refine_frames: int = Field(10, ge=1, le=100, description="frames averaged at each of the refinement's two "
                                                              "sightings (one outlier of 5 frames cost 3.8 px)")
-    top_gate_px: float = Field(15.0, gt=0.0, le=1000.0,
+    top_gate_px: float = Field(20.0, gt=0.0, le=1000.0,
                                description="after the climb, a tracked top farther than this from where the measured "
                                            "top projects is another contour, not the top: the EKF and the "
                                            "refinement's sightings leave it out")

@@ -63,7 +63,8 @@ final:                     # trajectory QP + path following to the stand-off whi
                              #   range; the climb is parallax for the EKF
   refine_speed_mps: 1.0      # slowly: each frame of that climb is parallax for the EKF (8 s, 100 frames)
   refine_frames: 10          # frames (medians) at each of the refinement's two sightings
-  top_gate_px: 15.0          # a tracked top this far from the measured top's projection is not the top (measured: it
-                             #   jumped 48 px to another contour for 3.7 s of a refinement climb; the EKF reset twice)
+  top_gate_px: 20.0          # a tracked top this far from the measured top's projection is not the top. Measured over
+                             #   13 flights: the top within 11 px of it (p99 4-10 px); in 4 flights it jumped 44-78 px
+                             #   to another contour for 3.7 s of the refinement climb, where the EKF reset twice
   track_redetect_frames: 6
   timeout_margin_s: 30.0
