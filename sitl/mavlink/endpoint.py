@@ -9,10 +9,13 @@ arming or failsafe state changes.
 
 Handled on every link: HEARTBEAT (ground stations' feed the data-link-loss failsafe), COMMAND_LONG / COMMAND_INT
 (flight commands via the personality; SET_MESSAGE_INTERVAL 511, REQUEST_MESSAGE 512 (AUTOPILOT_VERSION 148,
-HOME_POSITION 242, HEARTBEAT 0, any streamable message), REQUEST_AUTOPILOT_CAPABILITIES 520, GET_HOME_POSITION 410
-here; anything else UNSUPPORTED), SET_MODE, SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT, SET_ATTITUDE_TARGET, PARAM_REQUEST_LIST /
+HOME_POSITION 242, HEARTBEAT 0, MISSION_CURRENT 42, any streamable message), REQUEST_AUTOPILOT_CAPABILITIES 520,
+GET_HOME_POSITION 410 here; anything else UNSUPPORTED), SET_MODE, SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT, SET_ATTITUDE_TARGET, PARAM_REQUEST_LIST /
 PARAM_REQUEST_READ / PARAM_SET, PING (echoed to the sender), TIMESYNC (answered with the simulator clock),
-MISSION_REQUEST_LIST (an empty list: no mission storage), REQUEST_DATA_STREAM (personalities that have groups).
+REQUEST_DATA_STREAM (personalities that have groups), and the mission protocol (:mod:`sitl.mavlink.mission`:
+MISSION_COUNT / _ITEM_INT / _ITEM / _REQUEST_LIST / _REQUEST_INT / _REQUEST / _ACK / _CLEAR_ALL / _SET_CURRENT and
+MAV_CMD_DO_SET_MISSION_CURRENT 224; MISSION_CURRENT 42 is streamable and requestable; its retries run on the wall
+clock, the partner's own timeouts' clock).
 Everything else, and frames addressed to another system or component, is ignored.
 
 Commands are acknowledged to the sender (target ids = sender ids). A retransmission of an accepted command (same
@@ -31,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sitl.autopilot.commander import Commander, MavResult, Outcome, SEV_CRITICAL, SEV_INFO, SEV_WARNING
+from sitl.autopilot.commander import Commander, FlightMode, MavResult, Outcome, SEV_CRITICAL, SEV_INFO, SEV_WARNING
 from sitl.autopilot.params import ParamError, ParamStore
 from sitl.autopilot.personality import (
     MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
@@ -40,11 +43,17 @@ from sitl.autopilot.personality import (
     CommandRequest,
     Personality,
 )
+from sitl.mavlink import mission as ms
 from sitl.mavlink.link import LinkSpec, UdpLink, mavlink
-from sitl.mavlink.telemetry import BUILDER_IDS, BUILDERS, VehicleSnapshot
+from sitl.mavlink.mission import MissionProtocol
+from sitl.mavlink.telemetry import BUILDER_IDS, BUILDERS, Builder, VehicleSnapshot
 
 DUPLICATE_WINDOW_S = 1.5
 MAV_CMD_GET_HOME_POSITION = 410
+MAV_CMD_DO_SET_MISSION_CURRENT = 224
+MISSION_CURRENT_ID = 42
+MISSION_STATE_NO_MISSION, MISSION_STATE_NOT_STARTED = 1, 2  # MISSION_STATE
+MISSION_MODE_IN_MISSION, MISSION_MODE_SUSPENDED = 1, 2  # MISSION_CURRENT.mission_mode
 # Requests whose only effect is an answer (or a stream rate): run every time, retransmission or not, as PX4 does.
 # MAVSDK asks for AUTOPILOT_VERSION twice within a second from two plugins; answering the second with an ACK only
 # left the plugin that waited for the message without it.
@@ -118,6 +127,10 @@ class MavlinkEndpoint:
         self._socks = [ls.link.sock for ls in self.links]
         self._next_due_t = -math.inf  # simulator time at which the next stream or heartbeat is due
         self._next_wall_hb = -math.inf  # wall time at which a heartbeat is due on some link
+        self.missions = MissionProtocol()
+        # telemetry's builders plus those of state kept here (the mission store)
+        self._builders: dict[str, Builder] = {**BUILDERS, "MISSION_CURRENT": self._mission_current}
+        self._builder_ids: dict[int, str] = {**BUILDER_IDS, MISSION_CURRENT_ID: "MISSION_CURRENT"}
         self.rx_count = 0
         self.setpoints_rejected = 0
         self.build_errors = 0
@@ -145,7 +158,7 @@ class MavlinkEndpoint:
         state = (c.mode, c.armed, c.failsafe is not None)
         readable = self._readable()
         if (not readable and t + 1e-9 < self._next_due_t and state == self._hb_state and not c._texts
-                and time.monotonic() < self._next_wall_hb):
+                and time.monotonic() < min(self._next_wall_hb, self.missions.deadline_s())):
             return  # nothing arrived, nothing due
         if callable(snap):
             snap = snap()
@@ -158,6 +171,8 @@ class MavlinkEndpoint:
                         self._handle(ls, msg, snap)
                     except Exception as exc:  # a message we fail to handle is dropped, never fatal
                         self._log(f"mavlink: dropped {msg.get_type()}: {type(exc).__name__}: {exc}")
+        if self.missions.uploading:
+            self._mission_send(self.missions.tick(time.monotonic()))
         for sev, text in self.commander.pop_status_texts():
             self.statustext(sev, text)
         wall = time.monotonic()
@@ -196,7 +211,7 @@ class MavlinkEndpoint:
     # --- outgoing helpers ---------------------------------------------------------------------------------
     def _send_built(self, ls: _LinkState, name: str, snap: VehicleSnapshot) -> None:
         try:
-            msg = BUILDERS[name](snap, ls.link.mav)
+            msg = self._builders[name](snap, ls.link.mav)
         except (ValueError, OverflowError, TypeError) as exc:  # e.g. a non-finite estimate: skip, say so once
             self.build_errors += 1
             if self.build_errors == 1 or self.build_errors % 1000 == 0:
@@ -270,10 +285,9 @@ class MavlinkEndpoint:
                 on = bool(msg.start_stop) and msg.req_message_rate > 0
                 for name in self.personality.data_stream_messages(int(msg.req_stream_id)):
                     ls.set_interval(name, 1e6 / msg.req_message_rate if on else -1.0)
-        elif t == "MISSION_REQUEST_LIST":
-            if self._for_us(msg):  # no mission storage: an empty list, so ground stations stop asking
-                ls.link.send(ls.link.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0,
-                                                              getattr(msg, "mission_type", 0)))
+        elif t.startswith("MISSION_"):
+            if self._for_us(msg):
+                self._mission(ls, msg)
 
     # --- commands -----------------------------------------------------------------------------------------
     def _command(self, ls: _LinkState, msg: mavlink.MAVLink_message, snap: VehicleSnapshot) -> None:
@@ -319,9 +333,9 @@ class MavlinkEndpoint:
             if math.isfinite(p[0]) and int(p[0]) == 0 and math.isfinite(p[1]):  # HEARTBEAT (at least 1 Hz wall)
                 ls.hb_interval_s = 1.0 if p[1] <= 0 else min(max(p[1] * 1e-6, 0.02), 1.0)
                 return Outcome(MavResult.ACCEPTED), None
-            if not math.isfinite(p[0]) or int(p[0]) not in BUILDER_IDS or not math.isfinite(p[1]):
+            if not math.isfinite(p[0]) or int(p[0]) not in self._builder_ids or not math.isfinite(p[1]):
                 return Outcome(MavResult.UNSUPPORTED, f"Message {p[0]!r} cannot be streamed"), None
-            ls.set_interval(BUILDER_IDS[int(p[0])], p[1])
+            ls.set_interval(self._builder_ids[int(p[0])], p[1])
             return Outcome(MavResult.ACCEPTED), None
         if c in (MAV_CMD_REQUEST_MESSAGE, MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, MAV_CMD_GET_HOME_POSITION):
             msg_id = 148 if c == MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES else (
@@ -330,6 +344,10 @@ class MavlinkEndpoint:
             if factory is None:
                 return Outcome(MavResult.UNSUPPORTED, f"Message {msg_id} not available"), None
             return Outcome(MavResult.ACCEPTED), lambda: ls.link.send(factory(ls.link.mav))
+        if c == MAV_CMD_DO_SET_MISSION_CURRENT:
+            ok, out = self.missions.set_current(int(p[0]) if math.isfinite(p[0]) else -1)
+            outcome = Outcome(MavResult.ACCEPTED) if ok else Outcome(MavResult.DENIED, "")
+            return outcome, lambda: self._mission_send(out)
         outcome = self.personality.handle_command(req, self.commander, snap.t_s)
         if outcome is None:
             return Outcome(MavResult.UNSUPPORTED, ""), None
@@ -342,12 +360,85 @@ class MavlinkEndpoint:
                                                             [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid)
         if msg_id == 0:
             return lambda mav: self._heartbeat(snap)
-        name = BUILDER_IDS.get(msg_id)
+        name = self._builder_ids.get(msg_id)
         if name is None:
             return None
-        if BUILDERS[name](snap, self.links[0].link.mav) is None:
+        build = self._builders[name]
+        if build(snap, self.links[0].link.mav) is None:
             return None
-        return lambda mav: BUILDERS[name](snap, mav)
+        return lambda mav: build(snap, mav)
+
+    # --- missions -----------------------------------------------------------------------------------------
+    def _mission(self, ls: _LinkState, msg: mavlink.MAVLink_message) -> None:
+        """A MISSION_* message -> the mission protocol; what it answers goes out at once."""
+        t = msg.get_type()
+        partner = (self.links.index(ls), msg.get_srcSystem(), msg.get_srcComponent())
+        mtype = int(getattr(msg, "mission_type", 0))
+        now = time.monotonic()
+        mp = self.missions
+        if t == "MISSION_COUNT":
+            out = mp.on_count(partner, int(msg.count), mtype, now)
+        elif t == "MISSION_ITEM_INT":
+            out = mp.on_item(partner, ms.MissionItem(
+                msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue, msg.param1, msg.param2, msg.param3,
+                msg.param4, msg.x, msg.y, msg.z, mtype), True, now)
+        elif t == "MISSION_ITEM":
+            out = mp.on_item(partner, ms.item_from_float(
+                msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue, msg.param1, msg.param2, msg.param3,
+                msg.param4, msg.x, msg.y, msg.z, mtype), False, now)
+        elif t == "MISSION_REQUEST_LIST":
+            out = mp.on_request_list(partner, mtype)
+        elif t in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            out = mp.on_request(partner, int(msg.seq), mtype, t == "MISSION_REQUEST_INT")
+        elif t == "MISSION_ACK":
+            out = mp.on_ack(partner, int(msg.type), mtype)
+        elif t == "MISSION_CLEAR_ALL":
+            out = mp.on_clear_all(partner, mtype)
+        elif t == "MISSION_SET_CURRENT":
+            out = mp.set_current(int(msg.seq))[1]
+        else:
+            return
+        self._mission_send(out)
+
+    def _mission_send(self, out: list[ms.Out]) -> None:
+        """Encode and send what the mission protocol returned: replies to their partner's link, MISSION_CURRENT
+        and texts to every link."""
+        for o in out:
+            if isinstance(o, ms.SayText):
+                self.statustext(o.severity, o.text)
+                continue
+            if isinstance(o, ms.SendCurrent):
+                self._broadcast(lambda mav: self._mission_current(self._snap, mav))
+                continue
+            link_index, sysid, compid = o.partner
+            link = self.links[link_index].link
+            mav = link.mav
+            if isinstance(o, ms.SendCount):
+                link.send(mav.mission_count_encode(sysid, compid, o.count, o.mission_type))
+            elif isinstance(o, ms.SendRequest):
+                enc = mav.mission_request_int_encode if o.as_int else mav.mission_request_encode
+                link.send(enc(sysid, compid, o.seq, o.mission_type))
+            elif isinstance(o, ms.SendAck):
+                link.send(mav.mission_ack_encode(sysid, compid, o.result, o.mission_type))
+            elif isinstance(o, ms.SendItem):
+                i = o.item
+                if o.as_int:
+                    link.send(mav.mission_item_int_encode(sysid, compid, i.seq, i.frame, i.command, i.current,
+                                                          i.autocontinue, i.param1, i.param2, i.param3, i.param4,
+                                                          i.x, i.y, i.z, i.mission_type))
+                else:
+                    x, y = ms.float_xy(i)
+                    link.send(mav.mission_item_encode(sysid, compid, i.seq, i.frame, i.command, i.current,
+                                                      i.autocontinue, i.param1, i.param2, i.param3, i.param4,
+                                                      x, y, i.z, i.mission_type))
+
+    def _mission_current(self, snap: VehicleSnapshot | None, mav: mavlink.MAVLink) -> mavlink.MAVLink_message:
+        """MISSION_CURRENT: the current item, the mission's item count, its state and whether AUTO.MISSION flies."""
+        cur = self.missions.current()
+        state = MISSION_STATE_NOT_STARTED if cur.total else MISSION_STATE_NO_MISSION
+        in_mission = snap is not None and snap.mode == FlightMode.AUTO_MISSION
+        return mav.mission_current_encode(cur.seq, cur.total, state,
+                                          MISSION_MODE_IN_MISSION if in_mission else MISSION_MODE_SUSPENDED)
 
     # --- setpoints ----------------------------------------------------------------------------------------
     def _setpoint(self, msg: mavlink.MAVLink_message, snap: VehicleSnapshot) -> None:

@@ -1,6 +1,6 @@
 """A pymavlink ground station against the SITL: parameter protocol, mode changes in the heartbeat, command
-ACKs (addressed, idempotent, refusals), REQUEST_MESSAGE, SET_MESSAGE_INTERVAL, PING, bad input, signing,
-shutdown on SIGTERM."""
+ACKs (addressed, idempotent, refusals), REQUEST_MESSAGE, SET_MESSAGE_INTERVAL, PING, the mission protocol
+(upload, download, clear, set current, refusals), bad input, signing, shutdown on SIGTERM."""
 
 from __future__ import annotations
 
@@ -355,6 +355,188 @@ def test_timesync_answers_with_simulator_time(gcs):
     ts = recv(gcs, "TIMESYNC", lambda x: x.ts1 == 987654321)
     assert ts is not None and ts.tc1 > 0
     assert ts.tc1 * 1e-9 == pytest.approx(hb_t, abs=2.0)  # simulator clock, not the wall clock
+
+
+# --- mission protocol -------------------------------------------------------------------------------------
+LAT0, LON0 = 47.3977419, 8.5455939
+
+
+def mission_items(mtype: int = 0) -> list:
+    """A takeoff, two waypoints (hold 2 s, acceptance 0.8 m), a speed change, a land: as a ground station builds
+    them (MISSION_ITEM_INT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT; the speed in MAV_FRAME_MISSION)."""
+    mav = mavutil.mavlink
+    lat, lon = round(LAT0 * 1e7), round(LON0 * 1e7)
+    rows = [(6, 22, 0, 0, 0, NAN, lat, lon, 10.0), (6, 16, 2.0, 0.8, 0, NAN, lat + 900, lon, 10.0),
+            (2, 178, 1, 3.0, -1, 0, 0, 0, 0.0), (6, 16, 0, 0.8, 0, 90.0, lat + 900, lon + 1300, 12.5),
+            (6, 21, 0, 0, 0, NAN, lat, lon, 0.0)]
+    return [mav.MAVLink_mission_item_int_message(1, 1, seq, fr, cmd, int(seq == 0), 1, p1, p2, p3, p4, x, y, z,
+                                                 mtype)
+            for seq, (fr, cmd, p1, p2, p3, p4, x, y, z) in enumerate(rows)]
+
+
+def fence_items() -> list:
+    """A 4-vertex inclusion polygon (MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, param1 = vertex count)."""
+    mav = mavutil.mavlink
+    lat, lon = round(LAT0 * 1e7), round(LON0 * 1e7)
+    corners = [(-2000, -3000), (2000, -3000), (2000, 3000), (-2000, 3000)]
+    return [mav.MAVLink_mission_item_int_message(1, 1, i, 5, 5001, 0, 1, 4, 0, 0, 0, lat + dn, lon + de, 0.0, 1)
+            for i, (dn, de) in enumerate(corners)]
+
+
+def upload(m, items: list, mtype: int = 0, skip_first_request: bool = False, timeout_s: float = 10.0):
+    """Upload ``items`` as a ground station does: MISSION_COUNT, then each MISSION_REQUEST(_INT) answered.
+    Returns (the MISSION_ACK or None, the seqs requested in order)."""
+    drain(m)
+    m.mav.mission_count_send(1, 1, len(items), mtype)
+    asked: list[int] = []
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        msg = m.recv_match(type=["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], blocking=True,
+                           timeout=0.2)
+        if msg is None or msg.mission_type != mtype:
+            continue
+        if msg.get_type() == "MISSION_ACK":
+            return msg, asked
+        asked.append(msg.seq)
+        if skip_first_request and len(asked) == 1:
+            continue  # "lost": the autopilot must ask again
+        m.mav.send(items[msg.seq])
+    return None, asked
+
+
+def download(m, mtype: int = 0, timeout_s: float = 10.0) -> list:
+    """MISSION_REQUEST_LIST, MISSION_COUNT, one MISSION_REQUEST_INT per item, then our MISSION_ACK."""
+    drain(m)
+    m.mav.mission_request_list_send(1, 1, mtype)
+    count = recv(m, "MISSION_COUNT", lambda c: c.mission_type == mtype)
+    assert count is not None, "no MISSION_COUNT"
+    got = []
+    for seq in range(count.count):
+        m.mav.mission_request_int_send(1, 1, seq, mtype)
+        item = recv(m, "MISSION_ITEM_INT", lambda i, s=seq: i.seq == s and i.mission_type == mtype,
+                    timeout_s=timeout_s)
+        assert item is not None, f"item {seq} not sent"
+        got.append(item)
+    m.mav.mission_ack_send(1, 1, 0, mtype)
+    return got
+
+
+FIELDS = ("seq", "frame", "command", "current", "autocontinue", "param1", "param2", "param3", "param4", "x", "y",
+          "z", "mission_type")
+
+
+def f32(v: float) -> float:
+    return struct.unpack("<f", struct.pack("<f", v))[0]
+
+
+def item_diff(a, b) -> str | None:
+    """The first field in which two MISSION_ITEM_INTs differ (floats as the wire's float32; NaN == NaN)."""
+    for f in FIELDS:
+        va, vb = getattr(a, f), getattr(b, f)
+        if isinstance(va, float) or isinstance(vb, float):
+            if not (math.isnan(va) and math.isnan(vb)) and f32(va) != f32(vb):
+                return f"{f}: {va!r} != {vb!r}"
+        elif va != vb:
+            return f"{f}: {va!r} != {vb!r}"
+    return None
+
+
+def clear(m, mtype: int) -> None:
+    drain(m)
+    m.mav.mission_clear_all_send(1, 1, mtype)
+    ack = recv(m, "MISSION_ACK", lambda a: a.mission_type == mtype)
+    assert ack is not None and ack.type == 0
+
+
+def test_mission_upload_download_field_by_field_and_clear(gcs):
+    clear(gcs, 255)
+    items = mission_items()
+    ack, asked = upload(gcs, items)
+    assert ack is not None and ack.type == 0 and (ack.target_system, ack.target_component) == (GCS_SYS, GCS_COMP)
+    assert asked == [0, 1, 2, 3, 4]
+    cur = recv(gcs, "MISSION_CURRENT", lambda c: c.total == 5)  # streamed (1 Hz) with the new count
+    assert cur is not None and cur.seq == 0 and cur.mission_state == 2  # NOT_STARTED
+    got = download(gcs)
+    assert len(got) == 5
+    for sent, back in zip(items, got):
+        assert item_diff(sent, back) is None, (sent.seq, item_diff(sent, back))
+    # legacy MISSION_REQUEST: MISSION_ITEM with lat/lon in degrees
+    gcs.mav.mission_request_send(1, 1, 3, 0)
+    legacy = recv(gcs, "MISSION_ITEM", lambda i: i.seq == 3)
+    assert legacy is not None and legacy.command == 16
+    assert legacy.x == pytest.approx((round(LAT0 * 1e7) + 900) * 1e-7, abs=5e-6)  # float32: 4e-6 deg steps
+    assert legacy.y == pytest.approx((round(LON0 * 1e7) + 1300) * 1e-7, abs=1e-6)
+    assert legacy.z == pytest.approx(12.5)
+    # set current: MISSION_SET_CURRENT and MAV_CMD_DO_SET_MISSION_CURRENT, then REQUEST_MESSAGE(MISSION_CURRENT)
+    gcs.mav.mission_set_current_send(1, 1, 3)
+    assert recv(gcs, "MISSION_CURRENT", lambda c: c.seq == 3 and c.total == 5) is not None
+    assert command(gcs, 224, 1).result == 0
+    assert recv(gcs, "MISSION_CURRENT", lambda c: c.seq == 1) is not None
+    assert command(gcs, 224, 9).result == 2  # no item 9: DENIED
+    assert command(gcs, 512, 42).result == 0
+    assert recv(gcs, "MISSION_CURRENT", lambda c: c.seq == 1 and c.total == 5) is not None
+    # the fence is a list of its own
+    ack, _ = upload(gcs, fence_items(), mtype=1)
+    assert ack is not None and ack.type == 0 and ack.mission_type == 1
+    assert [(i.command, i.param1) for i in download(gcs, 1)] == [(5001, 4.0)] * 4
+    assert len(download(gcs, 0)) == 5
+    clear(gcs, 0)
+    assert download(gcs, 0) == [] and len(download(gcs, 1)) == 4
+    assert recv(gcs, "MISSION_CURRENT", lambda c: c.total == 0) is not None
+    clear(gcs, 1)
+    assert download(gcs, 1) == []
+
+
+def test_mission_upload_lost_request_is_repeated(gcs):
+    clear(gcs, 0)
+    ack, asked = upload(gcs, mission_items()[:2], skip_first_request=True)
+    assert ack is not None and ack.type == 0
+    assert asked == [0, 0, 1]  # seq 0 asked again after the retry time (0.5 s)
+    assert len(download(gcs)) == 2
+
+
+def test_mission_upload_refusals_keep_the_previous_list(gcs):
+    clear(gcs, 0)
+    good = mission_items()
+    assert upload(gcs, good)[0].type == 0
+    mav = mavutil.mavlink
+    lat, lon = round(LAT0 * 1e7), round(LON0 * 1e7)
+    bad = [
+        (mav.MAVLink_mission_item_int_message(1, 1, 0, 10, 16, 1, 1, 0, 1, 0, NAN, lat, lon, 10.0, 0), 2, "frame"),
+        (mav.MAVLink_mission_item_int_message(1, 1, 0, 6, 31, 1, 1, 0, 1, 0, NAN, lat, lon, 10.0, 0), 3, "command"),
+        (mav.MAVLink_mission_item_int_message(1, 1, 0, 6, 16, 1, 1, 0, 1, 0, NAN, 950_000_000, lon, 10.0, 0), 10,
+         "latitude"),
+        (mav.MAVLink_mission_item_int_message(1, 1, 0, 6, 16, 1, 1, -3, 1, 0, NAN, lat, lon, 10.0, 0), 6, "hold"),
+    ]
+    for item, result, word in bad:
+        drain(gcs)
+        ack, _ = upload(gcs, [item])
+        assert ack is not None and ack.type == result, word
+        assert recv(gcs, "STATUSTEXT", lambda s, w=word: w in s.text) is not None, word
+    # too many items: MAV_MISSION_NO_SPACE at once
+    gcs.mav.mission_count_send(1, 1, 1000, 0)  # the SITL holds 500
+    ack = recv(gcs, "MISSION_ACK", lambda a: a.mission_type == 0)
+    assert ack is not None and ack.type == 4
+    # a polygon announcing 5 vertices with 4 sent: MAV_MISSION_INVALID, no fence stored
+    clear(gcs, 1)
+    wrong = [mav.MAVLink_mission_item_int_message(1, 1, i.seq, i.frame, i.command, 0, 1, 5, 0, 0, 0, i.x, i.y, 0.0,
+                                                  1) for i in fence_items()]
+    assert upload(gcs, wrong, mtype=1)[0].type == 5
+    assert download(gcs, 1) == []
+    # an upload from a second ground station while one is running: DENIED; the first completes
+    drain(gcs)
+    gcs.mav.mission_count_send(1, 1, 2, 0)
+    assert recv(gcs, "MISSION_REQUEST_INT", lambda r: r.seq == 0) is not None
+    gcs.mav.srcSystem = 254
+    try:
+        gcs.mav.mission_count_send(1, 1, 1, 0)
+        ack = recv(gcs, "MISSION_ACK", lambda a: a.target_system == 254)
+    finally:
+        gcs.mav.srcSystem = GCS_SYS
+    assert ack is not None and ack.type == 14
+    gcs.mav.mission_ack_send(1, 1, 15, 0)  # the first one cancels its own
+    got = download(gcs)
+    assert len(got) == len(good) and all(item_diff(a, b) is None for a, b in zip(good, got))
 
 
 def test_bad_input_never_crashes(sitl, gcs):

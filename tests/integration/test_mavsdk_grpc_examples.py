@@ -1,7 +1,7 @@
 """MAVSDK-Python's own example flows, through the ``mavsdk-grpc`` client and the ``mavsdk_server`` it ships,
 against ``python -m sitl run`` (PX4 personality): firmware version, parameters (an unknown one answered at once),
 takeoff and land, ``goto_location`` with a yaw, and the sequences of ``offboard_position_ned.py`` and
-``offboard_velocity_body.py``. The vehicle's pose is scored on the SITL's telemetry as MAVSDK reports it.
+``offboard_velocity_body.py``, the mission and geofence upload / download / clear. The vehicle's pose is scored on the SITL's telemetry as MAVSDK reports it.
 
 Everything is bounded: each await has a wall-clock timeout (MAVSDK's API gives no autopilot clock), at least
 twice what the step takes with the SITL at ``--speedup 2`` and so enough for a SITL a busy machine slows to real
@@ -21,6 +21,8 @@ import pytest
 
 from mavsdk_grpc import System
 from mavsdk_grpc.action import ActionError
+from mavsdk_grpc.geofence import FenceType, GeofenceData, Point, Polygon
+from mavsdk_grpc.mission import MissionItem, MissionPlan
 from mavsdk_grpc.offboard import PositionNedYaw, VelocityBodyYawspeed
 from mavsdk_grpc.param import ParamError
 
@@ -200,3 +202,43 @@ def test_actions_refused_with_a_reason_not_a_hang(sitl):
         with pytest.raises(ActionError):
             await drone.action.takeoff()  # disarmed: refused at once
     run(flown(sitl.port, flow), 60.0)
+
+
+def mission_item(lat: float, lon: float, alt_m: float, speed_m_s: float = float("nan")) -> MissionItem:
+    """A plain waypoint as MAVSDK's ``mission.py`` example builds it (no gimbal, camera or vehicle action)."""
+    nan = float("nan")
+    return MissionItem(lat, lon, alt_m, speed_m_s, False, nan, nan, MissionItem.CameraAction.NONE, nan, nan, 1.0,
+                       nan, nan, MissionItem.VehicleAction.NONE)
+
+
+def test_mission_and_geofence_upload_download_clear(sitl):
+    """``upload_mission`` / ``download_mission`` / ``clear_mission`` and ``upload_geofence`` answered (they timed
+    out while the SITL had no mission storage); what comes back is what went up."""
+    async def flow(drone: System):
+        here = await first(drone.telemetry.position(), lambda _: True, 5.0, "position")
+        lat0, lon0 = here.latitude_deg, here.longitude_deg
+        items = [mission_item(lat0 + 1e-4, lon0, 10.0), mission_item(lat0 + 1e-4, lon0 + 1.5e-4, 12.0, 3.0),
+                 mission_item(lat0, lon0 + 1.5e-4, 8.0)]
+        t0 = time.monotonic()
+        await asyncio.wait_for(drone.mission.upload_mission(MissionPlan(items)), 15.0)
+        up_s = time.monotonic() - t0
+        plan = await asyncio.wait_for(drone.mission.download_mission(), 15.0)
+        assert len(plan.mission_items) == 3
+        for sent, back in zip(items, plan.mission_items):
+            assert back.latitude_deg == pytest.approx(sent.latitude_deg, abs=1e-7)
+            assert back.longitude_deg == pytest.approx(sent.longitude_deg, abs=1e-7)
+            assert back.relative_altitude_m == pytest.approx(sent.relative_altitude_m, abs=1e-3)
+            assert back.acceptance_radius_m == pytest.approx(1.0)
+        assert plan.mission_items[1].speed_m_s == pytest.approx(3.0)
+        await asyncio.wait_for(drone.mission.clear_mission(), 10.0)
+        assert (await asyncio.wait_for(drone.mission.download_mission(), 15.0)).mission_items == []
+        square = [Point(lat0 + dn, lon0 + de) for dn, de in ((-3e-4, -4e-4), (3e-4, -4e-4), (3e-4, 4e-4),
+                                                             (-3e-4, 4e-4))]
+        t0 = time.monotonic()
+        await asyncio.wait_for(drone.geofence.upload_geofence(GeofenceData([Polygon(square, FenceType.INCLUSION)],
+                                                                           [])), 15.0)
+        fence_s = time.monotonic() - t0
+        # one round trip per item, no retries: well under MAVSDK's own per-item timeout
+        assert up_s < 3.0 and fence_s < 3.0, (up_s, fence_s)
+    run(flown(sitl.port, flow), 120.0)
+
