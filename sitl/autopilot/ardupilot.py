@@ -473,6 +473,7 @@ class ArduPilotPersonality(Personality):
             hover_thrust=g("MOT_THST_HOVER"),
             manual_control=True,  # ArduPilot's SITL simulates RC: sticks centred, throttle low
             restore_mode_on_disarm=False,  # ArduPilot stays in the mode it disarmed in (LAND is not armable)
+            unsupported_modes=frozenset({FlightMode.AUTO_MISSION}),  # AUTO: home is item 0 there; not flown yet
             boot_mode=FlightMode.STABILIZED,
             arm_without_position_in=frozenset({FlightMode.STABILIZED, FlightMode.ALTCTL, FlightMode.ACRO,
                                                FlightMode.MANUAL}))

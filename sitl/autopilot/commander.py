@@ -19,6 +19,7 @@ from enum import Enum, IntEnum
 
 import numpy as np
 
+from sitl.autopilot.mission_flight import MissionFlight, MissionItemLike
 from sitl.autopilot.navigator import Navigator, NavPhase, NavSettings, yaw_from_q
 from sitl.autopilot.offboard import OffboardStream
 from sitl.autopilot.types import AttitudeSetpoint, EstimatedState, Setpoint, TrajectorySetpoint
@@ -138,11 +139,12 @@ class CommanderSettings:
     boot_mode: FlightMode = FlightMode.AUTO_LOITER  # the mode after power-on (ArduCopter: STABILIZE)
     # modes that arm without a position estimate or GPS (ArduCopter's manual modes; PX4 needs a position always)
     arm_without_position_in: frozenset = frozenset()
+    # modes this personality does not fly (ArduPilot's AUTO: its missions number home as item 0)
+    unsupported_modes: frozenset = frozenset()
 
 
 _NEEDS_STICKS = {FlightMode.MANUAL, FlightMode.STABILIZED, FlightMode.ACRO}
 _PREVENTS_ARMING = {FlightMode.AUTO_RTL, FlightMode.AUTO_LAND, FlightMode.AUTO_MISSION}
-_UNSUPPORTED = {FlightMode.AUTO_MISSION}
 
 
 class LandDetector:
@@ -215,6 +217,12 @@ class Commander:
         self._datalink_lost = False
         #: home (lat deg, lon deg, alt AMSL m): the local NED origin, for commands given in geodetic coordinates
         self.home_lla: tuple[float, float, float] | None = None
+        #: the stored mission (AUTO.MISSION flies it from ``mission_seq``) and the run in progress
+        self.mission: list[MissionItemLike] = []
+        self.mission_seq = 0
+        self._flight: MissionFlight | None = None
+        self._mission_reached: list[int] = []
+        self._mission_seq_changed = False
 
     # --- configuration ------------------------------------------------------------------------------------
     def apply_settings(self, settings: CommanderSettings) -> None:
@@ -225,6 +233,22 @@ class Commander:
     def pop_status_texts(self) -> list[tuple[int, str]]:
         out, self._texts = self._texts, []
         return out
+
+    def pop_mission_progress(self) -> tuple[list[int], int | None]:
+        """(items completed since the last call, for MISSION_ITEM_REACHED; the new current item or None)."""
+        reached, self._mission_reached = self._mission_reached, []
+        seq = self.mission_seq if self._mission_seq_changed else None
+        self._mission_seq_changed = False
+        return reached, seq
+
+    @property
+    def mission_complete(self) -> bool:
+        """AUTO.MISSION has flown its last item (and holds, or has landed)."""
+        return self._flight is not None and self._flight.finished
+
+    @property
+    def has_mission_progress(self) -> bool:
+        return bool(self._mission_reached) or self._mission_seq_changed
 
     def _text(self, severity: int, text: str) -> None:
         self._texts.append((severity, text))
@@ -298,14 +322,21 @@ class Commander:
         self.land_detector.landed = True
         why = reason or ("forced" if force else "")
         self._event("disarmed" + (f" ({why})" if why else ""))
+        if self._flight is not None and self._flight.finished:  # a mission flown to its end starts again at 0
+            self._flight = None
+            self.mission_seq = 0
+            self._mission_seq_changed = True
         if self.settings.restore_mode_on_disarm and self.mode != self._mode_after_disarm:
             self._set_mode_value(self._mode_after_disarm, "disarmed")  # on the ground: the hold is re-anchored there
         return ACCEPTED
 
     def set_mode(self, t_s: float, mode: FlightMode, reason: str = "") -> Outcome:
         """Switch flight mode (user request or failsafe)."""
-        if mode in _UNSUPPORTED:
+        if mode in self.settings.unsupported_modes:
             return self._refuse(MavResult.UNSUPPORTED, f"Mode {mode.value} not supported")
+        if mode == FlightMode.AUTO_MISSION and not self.mission:
+            return self._refuse(MavResult.TEMPORARILY_REJECTED,
+                                "Switching to Mission is currently not available: no valid mission")
         if mode in _NEEDS_STICKS and not self.settings.manual_control and not reason:
             return self._refuse(MavResult.TEMPORARILY_REJECTED, f"Switching to {mode.value} is currently not "
                                 "available: no manual control input")
@@ -365,6 +396,19 @@ class Commander:
         self._set_mode_value(FlightMode.AUTO_LOITER, "reposition")
         return ACCEPTED
 
+    def set_mission(self, items: list[MissionItemLike]) -> None:
+        """A new mission list (accepted upload or clear): current item 0; a mission being flown stops (hold)."""
+        self.mission = list(items)
+        self.mission_seq = 0
+        if self.mode == FlightMode.AUTO_MISSION and self._est is not None:
+            self._enter(self._t_s, FlightMode.AUTO_LOITER, "mission changed")
+
+    def set_mission_seq(self, seq: int) -> None:
+        """MISSION_SET_CURRENT: fly on from item ``seq`` (at once if AUTO.MISSION is flying)."""
+        self.mission_seq = int(seq)
+        if self.mode == FlightMode.AUTO_MISSION and self.home_lla is not None:
+            self._flight = MissionFlight(self.nav, self.mission, self.home_lla, self.mission_seq)
+
     def terminate(self, t_s: float, reason: str = "flight termination") -> Outcome:
         """Motors off now, in air or not."""
         self._text(SEV_CRITICAL, f"Flight termination: {reason}")
@@ -400,6 +444,10 @@ class Commander:
         elif mode == FlightMode.AUTO_RTL:
             if self.mode != FlightMode.AUTO_RTL:
                 self.nav.start_rtl(est)
+        elif mode == FlightMode.AUTO_MISSION:
+            if self.mode != FlightMode.AUTO_MISSION or self._flight is None:
+                home = self.home_lla if self.home_lla is not None else (est.lat_deg, est.lon_deg, est.alt_amsl_m)
+                self._flight = MissionFlight(self.nav, self.mission, home, self.mission_seq)
         self._set_mode_value(mode, reason)
 
     def _failsafe(self, t_s: float, what: str, action: FailsafeAction) -> None:
@@ -452,7 +500,7 @@ class Commander:
         """Does the current demand push down (or is it idle)? Used by the land detector."""
         if sp is None:
             return True
-        if self.mode == FlightMode.AUTO_LAND or (self.mode == FlightMode.AUTO_RTL and self.nav.phase == NavPhase.LAND):
+        if self._landing():
             return True
         if isinstance(sp, TrajectorySetpoint):
             z = float(est.pos_ned_m[2])
@@ -494,7 +542,7 @@ class Commander:
             new = LandedState.ON_GROUND
         elif self.mode == FlightMode.AUTO_TAKEOFF:
             new = LandedState.TAKEOFF
-        elif self.mode == FlightMode.AUTO_LAND or (self.mode == FlightMode.AUTO_RTL and self.nav.phase == NavPhase.LAND):
+        elif self._landing():
             new = LandedState.LANDING
         else:
             new = LandedState.IN_AIR
@@ -519,9 +567,30 @@ class Commander:
         self._last_sp = sp
         return sp
 
+    def _landing(self) -> bool:
+        """Is the vehicle coming down to land (AUTO.LAND, or the land phase of a return or a mission)?"""
+        return self.mode == FlightMode.AUTO_LAND or (
+            self.mode in (FlightMode.AUTO_RTL, FlightMode.AUTO_MISSION) and self.nav.phase == NavPhase.LAND)
+
+    def _mission_setpoint(self, est: EstimatedState, dt_s: float, on_ground: bool) -> Setpoint | None:
+        f = self._flight
+        assert f is not None
+        sp = f.update(est, dt_s, on_ground, self.settings.nav.takeoff_alt_m)
+        if f.reached:
+            for seq in f.reached:
+                self._event(f"mission item {seq} reached")
+            self._mission_reached += f.reached
+            f.reached = []
+        if f.current_seq != self.mission_seq:
+            self.mission_seq = f.current_seq
+            self._mission_seq_changed = True
+        return sp
+
     def _setpoint(self, t_s: float, est: EstimatedState, dt_s: float) -> Setpoint | None:
         on_ground = self.landed_state == LandedState.ON_GROUND
         m = self.mode
+        if m == FlightMode.AUTO_MISSION:
+            return self._mission_setpoint(est, dt_s, on_ground)
         if m == FlightMode.OFFBOARD:
             sp = self.stream.setpoint
             if on_ground and isinstance(sp, TrajectorySetpoint) and not self._wants_takeoff(sp, est):

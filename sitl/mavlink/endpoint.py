@@ -15,7 +15,8 @@ PARAM_REQUEST_READ / PARAM_SET, PING (echoed to the sender), TIMESYNC (answered 
 REQUEST_DATA_STREAM (personalities that have groups), and the mission protocol (:mod:`sitl.mavlink.mission`:
 MISSION_COUNT / _ITEM_INT / _ITEM / _REQUEST_LIST / _REQUEST_INT / _REQUEST / _ACK / _CLEAR_ALL / _SET_CURRENT and
 MAV_CMD_DO_SET_MISSION_CURRENT 224; MISSION_CURRENT 42 is streamable and requestable; its retries run on the wall
-clock, the partner's own timeouts' clock).
+clock, the partner's own timeouts' clock; an accepted mission goes to the commander, whose AUTO.MISSION progress
+goes out as MISSION_ITEM_REACHED and MISSION_CURRENT).
 Everything else, and frames addressed to another system or component, is ignored.
 
 Commands are acknowledged to the sender (target ids = sender ids). A retransmission of an accepted command (same
@@ -52,7 +53,7 @@ DUPLICATE_WINDOW_S = 1.5
 MAV_CMD_GET_HOME_POSITION = 410
 MAV_CMD_DO_SET_MISSION_CURRENT = 224
 MISSION_CURRENT_ID = 42
-MISSION_STATE_NO_MISSION, MISSION_STATE_NOT_STARTED = 1, 2  # MISSION_STATE
+MISSION_STATE_NO_MISSION, MISSION_STATE_NOT_STARTED, MISSION_STATE_ACTIVE, MISSION_STATE_COMPLETE = 1, 2, 3, 5
 MISSION_MODE_IN_MISSION, MISSION_MODE_SUSPENDED = 1, 2  # MISSION_CURRENT.mission_mode
 # Requests whose only effect is an answer (or a stream rate): run every time, retransmission or not, as PX4 does.
 # MAVSDK asks for AUTOPILOT_VERSION twice within a second from two plugins; answering the second with an ACK only
@@ -128,6 +129,7 @@ class MavlinkEndpoint:
         self._next_due_t = -math.inf  # simulator time at which the next stream or heartbeat is due
         self._next_wall_hb = -math.inf  # wall time at which a heartbeat is due on some link
         self.missions = MissionProtocol()
+        self._mission_given: list[ms.MissionItem] = self.missions.store.items(ms.MISSION)  # what the commander has
         # telemetry's builders plus those of state kept here (the mission store)
         self._builders: dict[str, Builder] = {**BUILDERS, "MISSION_CURRENT": self._mission_current}
         self._builder_ids: dict[int, str] = {**BUILDER_IDS, MISSION_CURRENT_ID: "MISSION_CURRENT"}
@@ -158,6 +160,7 @@ class MavlinkEndpoint:
         state = (c.mode, c.armed, c.failsafe is not None)
         readable = self._readable()
         if (not readable and t + 1e-9 < self._next_due_t and state == self._hb_state and not c._texts
+                and not c.has_mission_progress
                 and time.monotonic() < min(self._next_wall_hb, self.missions.deadline_s())):
             return  # nothing arrived, nothing due
         if callable(snap):
@@ -173,6 +176,8 @@ class MavlinkEndpoint:
                         self._log(f"mavlink: dropped {msg.get_type()}: {type(exc).__name__}: {exc}")
         if self.missions.uploading:
             self._mission_send(self.missions.tick(time.monotonic()))
+        if c.has_mission_progress:
+            self._mission_progress()
         for sev, text in self.commander.pop_status_texts():
             self.statustext(sev, text)
         wall = time.monotonic()
@@ -345,7 +350,7 @@ class MavlinkEndpoint:
                 return Outcome(MavResult.UNSUPPORTED, f"Message {msg_id} not available"), None
             return Outcome(MavResult.ACCEPTED), lambda: ls.link.send(factory(ls.link.mav))
         if c == MAV_CMD_DO_SET_MISSION_CURRENT:
-            ok, out = self.missions.set_current(int(p[0]) if math.isfinite(p[0]) else -1)
+            ok, out = self._set_mission_current(int(p[0]) if math.isfinite(p[0]) else -1)
             outcome = Outcome(MavResult.ACCEPTED) if ok else Outcome(MavResult.DENIED, "")
             return outcome, lambda: self._mission_send(out)
         outcome = self.personality.handle_command(req, self.commander, snap.t_s)
@@ -395,14 +400,34 @@ class MavlinkEndpoint:
         elif t == "MISSION_CLEAR_ALL":
             out = mp.on_clear_all(partner, mtype)
         elif t == "MISSION_SET_CURRENT":
-            out = mp.set_current(int(msg.seq))[1]
+            out = self._set_mission_current(int(msg.seq))[1]
         else:
             return
         self._mission_send(out)
 
+    def _set_mission_current(self, seq: int) -> tuple[bool, list[ms.Out]]:
+        """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: the store's current item and the flight's."""
+        ok, out = self.missions.set_current(seq)
+        if ok:
+            self.commander.set_mission_seq(seq)
+        return ok, out
+
+    def _mission_progress(self) -> None:
+        """AUTO.MISSION's progress: MISSION_ITEM_REACHED per completed item, MISSION_CURRENT when it moves on."""
+        reached, seq = self.commander.pop_mission_progress()
+        for r in reached:
+            self._broadcast(lambda mav, r=r: mav.mission_item_reached_encode(r))
+        if seq is not None:
+            self.missions.store.current_seq = seq
+            self._broadcast(lambda mav: self._mission_current(self._snap, mav))
+
     def _mission_send(self, out: list[ms.Out]) -> None:
         """Encode and send what the mission protocol returned: replies to their partner's link, MISSION_CURRENT
-        and texts to every link."""
+        and texts to every link. A mission list that changed goes to the commander."""
+        items = self.missions.store.items(ms.MISSION)
+        if items is not self._mission_given:
+            self._mission_given = items
+            self.commander.set_mission(items)
         for o in out:
             if isinstance(o, ms.SayText):
                 self.statustext(o.severity, o.text)
@@ -433,10 +458,16 @@ class MavlinkEndpoint:
                                                       x, y, i.z, i.mission_type))
 
     def _mission_current(self, snap: VehicleSnapshot | None, mav: mavlink.MAVLink) -> mavlink.MAVLink_message:
-        """MISSION_CURRENT: the current item, the mission's item count, its state and whether AUTO.MISSION flies."""
+        """MISSION_CURRENT: the current item, the mission's item count, its state (MISSION_STATE) and whether
+        AUTO.MISSION flies."""
         cur = self.missions.current()
-        state = MISSION_STATE_NOT_STARTED if cur.total else MISSION_STATE_NO_MISSION
         in_mission = snap is not None and snap.mode == FlightMode.AUTO_MISSION
+        if not cur.total:
+            state = MISSION_STATE_NO_MISSION
+        elif self.commander.mission_complete:
+            state = MISSION_STATE_COMPLETE
+        else:
+            state = MISSION_STATE_ACTIVE if in_mission else MISSION_STATE_NOT_STARTED
         return mav.mission_current_encode(cur.seq, cur.total, state,
                                           MISSION_MODE_IN_MISSION if in_mission else MISSION_MODE_SUSPENDED)
 

@@ -27,6 +27,15 @@ from collections.abc import Hashable
 from dataclasses import dataclass, field
 
 from sitl.autopilot.commander import SEV_CRITICAL, SEV_INFO
+from sitl.autopilot.mission_flight import (
+    DO_CHANGE_SPEED,
+    INT32_MAX,
+    NAV_LAND,
+    NAV_LOITER_TIME,
+    NAV_RETURN_TO_LAUNCH,
+    NAV_TAKEOFF,
+    NAV_WAYPOINT,
+)
 
 # MAV_MISSION_TYPE
 MISSION, FENCE, RALLY, ALL_TYPES = 0, 1, 2, 255
@@ -40,11 +49,8 @@ INVALID_SEQUENCE, DENIED, OPERATION_CANCELLED = 13, 14, 15
 # MAV_FRAME
 FRAME_GLOBAL, FRAME_MISSION, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT = 0, 2, 3, 5, 6
 GLOBAL_FRAMES = frozenset({FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT})
-RELATIVE_ALT_FRAMES = frozenset({FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT})
 
-# MAV_CMD of the items stored
-NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF = 16, 19, 20, 21, 22
-DO_CHANGE_SPEED = 178
+# MAV_CMD of the items stored (the mission's flown ones: sitl.autopilot.mission_flight)
 FENCE_RETURN_POINT, FENCE_POLYGON_INCLUSION, FENCE_POLYGON_EXCLUSION = 5000, 5001, 5002
 FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION = 5003, 5004
 RALLY_POINT = 5100
@@ -59,7 +65,6 @@ POSITIONED = {
 UNPOSITIONED = {MISSION: frozenset({NAV_RETURN_TO_LAUNCH, DO_CHANGE_SPEED}), FENCE: frozenset(), RALLY: frozenset()}
 #: takeoff and land may leave the position unset (0/0 or INT32_MAX): "where the vehicle is"
 POSITION_OPTIONAL = frozenset({NAV_TAKEOFF, NAV_LAND})
-INT32_MAX = 2**31 - 1
 DEFAULT_MAX_ITEMS = {MISSION: 500, FENCE: 64, RALLY: 16}
 
 Partner = Hashable  # who a message came from / goes to (the endpoint uses (link index, sysid, compid))

@@ -242,3 +242,42 @@ def test_mission_and_geofence_upload_download_clear(sitl):
         assert up_s < 3.0 and fence_s < 3.0, (up_s, fence_s)
     run(flown(sitl.port, flow), 120.0)
 
+
+def test_mission_flies_three_waypoints_within_their_acceptance_radius(sitl):
+    """``mission.py``'s flow: upload three waypoints, arm, ``start_mission``; PX4 inserts the takeoff, each
+    waypoint is reached within its acceptance radius (1 m) on the SITL's reported position, in order, and
+    ``mission_progress`` ends at 3 of 3; then land."""
+    async def flow(drone: System):
+        here = await first(drone.telemetry.position(), lambda _: True, 5.0, "position")
+        lat0, lon0 = here.latitude_deg, here.longitude_deg
+        m_lat, m_lon = 1.0 / 111_200.0, 1.0 / (111_200.0 * math.cos(math.radians(lat0)))
+        wps = [(lat0 + 12 * m_lat, lon0, 6.0), (lat0 + 12 * m_lat, lon0 + 12 * m_lon, 8.0),
+               (lat0, lon0 + 12 * m_lon, 6.0)]
+        await asyncio.wait_for(drone.mission.upload_mission(MissionPlan([mission_item(*w) for w in wps])), 15.0)
+        closest = [math.inf] * 3  # horizontal distance (m) at which each was passed, within 0.8 m vertically
+
+        async def watch() -> None:
+            async for p in drone.telemetry.position():
+                for i, (lat, lon, alt) in enumerate(wps):
+                    d = math.hypot((p.latitude_deg - lat) / m_lat, (p.longitude_deg - lon) / m_lon)
+                    if abs(p.relative_altitude_m - alt) <= 0.8:
+                        closest[i] = min(closest[i], d)
+        watcher = asyncio.ensure_future(watch())
+        try:
+            await drone.action.arm()
+            await drone.mission.start_mission()
+            seen: list[int] = []
+
+            def done(pr) -> bool:
+                if not seen or seen[-1] != pr.current:
+                    seen.append(pr.current)
+                return pr.total == 3 and pr.current == 3
+            await first(drone.mission.mission_progress(), done, 120.0, "mission progress 3 of 3")
+            assert await drone.mission.is_mission_finished()
+        finally:
+            watcher.cancel()
+        print(f"mission progress {seen}; closest approach per waypoint (m): {[round(d, 3) for d in closest]}")
+        assert seen == sorted(seen), seen  # items completed in order
+        assert all(d <= 1.0 for d in closest), closest
+        await land_and_disarm(drone)
+    run(flown(sitl.port, flow), 240.0)

@@ -142,7 +142,8 @@ def test_unknown_or_unsupported_modes():
     c.update(0.0, est(0.0), DT)
     assert cmd(c, 0.0, 176, 129, 9, 0) == MavResult.DENIED  # no main mode 9
     assert cmd(c, 0.0, 176, 0, 6, 0) == MavResult.DENIED  # custom-mode flag missing
-    assert cmd(c, 0.0, 176, 1, 4, 4) == MavResult.UNSUPPORTED  # AUTO.MISSION
+    assert cmd(c, 0.0, 176, 1, 4, 4) == MavResult.TEMPORARILY_REJECTED  # AUTO.MISSION without a mission
+    assert any("no valid mission" in t for _, t in c.pop_status_texts())
     assert cmd(c, 0.0, 176, 1, 1, 0) == MavResult.TEMPORARILY_REJECTED  # MANUAL needs sticks
     assert cmd(c, 0.0, 176, 1, 4, 6) == MavResult.ACCEPTED and c.mode == FlightMode.AUTO_LAND
 
