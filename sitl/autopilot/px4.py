@@ -24,6 +24,7 @@ from sitl.autopilot.commander import (
     MavResult,
     Outcome,
 )
+from sitl.autopilot.mission_flight import RELATIVE_ALT_FRAMES
 from sitl.autopilot.navigator import NavSettings
 from sitl.autopilot.offboard import (
     Decoded,
@@ -51,7 +52,6 @@ from sitl.geo import NedFrame
 MAV_AUTOPILOT_PX4 = 12
 MAV_CMD_NAV_LOITER_UNLIM = 17
 MAV_CMD_DO_FLIGHTTERMINATION = 185
-GLOBAL_RELATIVE_FRAMES = (3, 6)  # MAV_FRAME_GLOBAL_RELATIVE_ALT(_INT): altitude above home
 FORCE_MAGIC = 21196
 
 # base_mode flags (MAV_MODE_FLAG)
@@ -202,7 +202,7 @@ class Px4Personality(Personality):
         if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
             return Outcome(MavResult.DENIED, "Reposition denied: invalid coordinates")
         if math.isfinite(p[6]):
-            alt_amsl = p[6] + home[2] if cmd.frame in GLOBAL_RELATIVE_FRAMES else p[6]
+            alt_amsl = p[6] + home[2] if cmd.frame in RELATIVE_ALT_FRAMES else p[6]
         else:
             alt_amsl = est.alt_amsl_m
         target = NedFrame(*home).geodetic_to_ned(lat, lon, alt_amsl)
