@@ -24,6 +24,7 @@ from sitl.autopilot.commander import (
     MavResult,
     Outcome,
 )
+from sitl.autopilot.mission_flight import RELATIVE_ALT_FRAMES
 from sitl.autopilot.navigator import NavSettings
 from sitl.autopilot.offboard import (
     Decoded,
@@ -51,7 +52,6 @@ from sitl.geo import NedFrame
 MAV_AUTOPILOT_PX4 = 12
 MAV_CMD_NAV_LOITER_UNLIM = 17
 MAV_CMD_DO_FLIGHTTERMINATION = 185
-GLOBAL_RELATIVE_FRAMES = (3, 6)  # MAV_FRAME_GLOBAL_RELATIVE_ALT(_INT): altitude above home
 FORCE_MAGIC = 21196
 
 # base_mode flags (MAV_MODE_FLAG)
@@ -86,13 +86,13 @@ ONBOARD_STREAMS = {  # PX4 MAVLINK_MODE_ONBOARD, trimmed to what the SITL has (H
     "SYS_STATUS": 5.0, "EXTENDED_SYS_STATE": 5.0, "HIGHRES_IMU": 50.0, "ATTITUDE": 50.0,
     "ATTITUDE_QUATERNION": 50.0, "LOCAL_POSITION_NED": 30.0, "GLOBAL_POSITION_INT": 50.0, "GPS_RAW_INT": 10.0,
     "ALTITUDE": 10.0, "BATTERY_STATUS": 0.5, "HOME_POSITION": 0.5, "ATTITUDE_TARGET": 10.0,
-    "POSITION_TARGET_LOCAL_NED": 10.0, "VFR_HUD": 10.0, "SYSTEM_TIME": 1.0,
+    "POSITION_TARGET_LOCAL_NED": 10.0, "VFR_HUD": 10.0, "SYSTEM_TIME": 1.0, "MISSION_CURRENT": 1.0,
 }
 NORMAL_STREAMS = {  # PX4 MAVLINK_MODE_NORMAL (ground station link)
     "SYS_STATUS": 1.0, "EXTENDED_SYS_STATE": 1.0, "ATTITUDE": 20.0, "ATTITUDE_QUATERNION": 10.0,
     "LOCAL_POSITION_NED": 5.0, "GLOBAL_POSITION_INT": 5.0, "GPS_RAW_INT": 1.0, "ALTITUDE": 1.0,
     "BATTERY_STATUS": 0.5, "HOME_POSITION": 0.5, "VFR_HUD": 4.0, "SYSTEM_TIME": 1.0,
-    "POSITION_TARGET_LOCAL_NED": 1.5, "ATTITUDE_TARGET": 2.0,
+    "POSITION_TARGET_LOCAL_NED": 1.5, "ATTITUDE_TARGET": 2.0, "MISSION_CURRENT": 1.0,
 }
 
 
@@ -102,8 +102,8 @@ class Px4Personality(Personality):
     vehicle_type = 2
     param_file = "px4"
     # MISSION_FLOAT | MISSION_INT | COMMAND_INT | PARAM_ENCODE_BYTEWISE | SET_ATTITUDE_TARGET |
-    # SET_POSITION_TARGET_LOCAL_NED | FLIGHT_TERMINATION | MAVLINK2
-    capabilities = 1 | 4 | 8 | 16 | 64 | 128 | 2048 | 8192
+    # SET_POSITION_TARGET_LOCAL_NED | FLIGHT_TERMINATION | MAVLINK2 | MISSION_FENCE | MISSION_RALLY
+    capabilities = 1 | 4 | 8 | 16 | 64 | 128 | 2048 | 8192 | 16384 | 32768
     sends_param_error = True
     flight_sw_version = (1 << 24) | (15 << 16) | (0 << 8) | 255  # v1.15.0 official
 
@@ -202,7 +202,7 @@ class Px4Personality(Personality):
         if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
             return Outcome(MavResult.DENIED, "Reposition denied: invalid coordinates")
         if math.isfinite(p[6]):
-            alt_amsl = p[6] + home[2] if cmd.frame in GLOBAL_RELATIVE_FRAMES else p[6]
+            alt_amsl = p[6] + home[2] if cmd.frame in RELATIVE_ALT_FRAMES else p[6]
         else:
             alt_amsl = est.alt_amsl_m
         target = NedFrame(*home).geodetic_to_ned(lat, lon, alt_amsl)
