@@ -468,6 +468,7 @@ class ArduPilotPersonality(Personality):
             geofence_action=fence_action.get(params.get_int("FENCE_ACTION"), FailsafeAction.RETURN),
             geofence_max_hor_m=g("FENCE_RADIUS") if fence else 0.0,
             geofence_max_ver_m=g("FENCE_ALT_MAX") if fence else 0.0,
+            geofence_uploaded=False,  # ArduPilot's polygon fence (FENCE_TYPE) is not simulated: stored only
             disarm_land_s=min(delay, 2.0) if delay > 0 else -1.0, disarm_preflight_s=delay,
             arm_without_gps=params.get_int("ARMING_CHECK") == 0,
             hover_thrust=g("MOT_THST_HOVER"),

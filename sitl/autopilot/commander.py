@@ -19,10 +19,12 @@ from enum import Enum, IntEnum
 
 import numpy as np
 
+from sitl.autopilot.geofence import Fence, FenceItemLike, fence_from_items
 from sitl.autopilot.mission_flight import MissionFlight, MissionItemLike
 from sitl.autopilot.navigator import Navigator, NavPhase, NavSettings, yaw_from_q
 from sitl.autopilot.offboard import OffboardStream
 from sitl.autopilot.types import AttitudeSetpoint, EstimatedState, Setpoint, TrajectorySetpoint
+from sitl.geo import NedFrame
 
 
 class FlightMode(Enum):
@@ -125,6 +127,7 @@ class CommanderSettings:
     geofence_action: FailsafeAction = FailsafeAction.HOLD  # GF_ACTION
     geofence_max_hor_m: float = 0.0  # GF_MAX_HOR_DIST, 0 = off
     geofence_max_ver_m: float = 0.0  # GF_MAX_VER_DIST, 0 = off
+    geofence_uploaded: bool = True  # the uploaded fence (polygons, circles) is enforced too
     disarm_land_s: float = 2.0  # COM_DISARM_LAND, < 0 off
     disarm_preflight_s: float = 10.0  # COM_DISARM_PRFLT, < 0 off
     land_z_vel_max_mps: float = 0.25  # LNDMC_Z_VEL_MAX
@@ -223,6 +226,9 @@ class Commander:
         self._flight: MissionFlight | None = None
         self._mission_reached: list[int] = []
         self._mission_seq_changed = False
+        #: the stored fence list and its areas on home's tangent plane (built when home is known)
+        self.fence_items: list[FenceItemLike] = []
+        self._fence: Fence | None = None
 
     # --- configuration ------------------------------------------------------------------------------------
     def apply_settings(self, settings: CommanderSettings) -> None:
@@ -386,10 +392,9 @@ class Commander:
             return self._refuse(MavResult.DENIED, "Reposition denied: invalid target")
         if not self.armed or not self.in_air or self._est is None:
             return self._refuse(MavResult.TEMPORARILY_REJECTED, "Reposition denied: not flying")
-        s = self.settings
-        hor, ver = float(np.hypot(t[0], t[1])), -float(t[2])
-        if (s.geofence_max_hor_m > 0 and hor > s.geofence_max_hor_m) or \
-                (s.geofence_max_ver_m > 0 and ver > s.geofence_max_ver_m):
+        # PX4's navigator ignores a reposition outside the fence unless the fence only warns (GF_ACTION 0 / 1)
+        if self.settings.geofence_action not in (FailsafeAction.NONE, FailsafeAction.WARN) \
+                and self.outside_geofence(t):
             return self._refuse(MavResult.DENIED, "Reposition denied: target outside the geofence")
         self.failsafe = None
         self.nav.start_goto(self._est, t, yaw_rad, speed_mps)
@@ -402,6 +407,32 @@ class Commander:
         self.mission_seq = 0
         if self.mode == FlightMode.AUTO_MISSION and self._est is not None:
             self._enter(self._t_s, FlightMode.AUTO_LOITER, "mission changed")
+
+    def set_fence(self, items: list[FenceItemLike]) -> None:
+        """A new fence list (accepted upload or clear). Taken as it is even if the vehicle is outside it (PX4):
+        a vehicle in the air then breaches it at once."""
+        self.fence_items = list(items)
+        self._fence = None
+
+    def _uploaded_fence(self) -> Fence | None:
+        """The uploaded fence's areas on home's tangent plane (None: no areas, or home not known yet)."""
+        if not self.fence_items or self.home_lla is None or not self.settings.geofence_uploaded:
+            return None
+        if self._fence is None:
+            self._fence = fence_from_items(self.fence_items, NedFrame(*self.home_lla))
+        return None if self._fence.empty else self._fence
+
+    def outside_geofence(self, pos_ned_m: np.ndarray, margin: float = 1.0) -> bool:
+        """Is a point (local NED about home, m) outside the geofence: farther than ``margin`` times
+        GF_MAX_HOR_DIST from home or higher than ``margin`` times GF_MAX_VER_DIST above it, or outside the
+        uploaded fence (PX4's rule, :meth:`~sitl.autopilot.geofence.Fence.contains`)?"""
+        s = self.settings
+        px, py, pz = np.asarray(pos_ned_m, float).tolist()
+        if (s.geofence_max_hor_m > 0 and math.hypot(px, py) > margin * s.geofence_max_hor_m) or \
+                (s.geofence_max_ver_m > 0 and -pz > margin * s.geofence_max_ver_m):
+            return True
+        fence = self._uploaded_fence()
+        return fence is not None and not fence.contains(px, py)
 
     def set_mission_seq(self, seq: int) -> None:
         """MISSION_SET_CURRENT: fly on from item ``seq`` (at once if AUTO.MISSION is flying)."""
@@ -481,20 +512,16 @@ class Commander:
         if not (self.armed and self.in_air):
             self._fence_breached = False
             return
-        if s.geofence_max_hor_m <= 0 and s.geofence_max_ver_m <= 0 and not self._fence_breached:
+        if s.geofence_max_hor_m <= 0 and s.geofence_max_ver_m <= 0 and not self.fence_items \
+                and not self._fence_breached:
             return
-        px, py, pz = np.asarray(est.pos_ned_m, float).tolist()
-        hor, ver = math.hypot(px, py), -pz
-        out = (s.geofence_max_hor_m > 0 and hor > s.geofence_max_hor_m) or \
-              (s.geofence_max_ver_m > 0 and ver > s.geofence_max_ver_m)
-        if out and not self._fence_breached:
+        # once per breach (PX4): latched until back inside (the distance limits 5 % inside), so a vehicle flying
+        # back in is never turned round again
+        if not self._fence_breached and self.outside_geofence(est.pos_ned_m):
             self._fence_breached = True
-            self._failsafe(t_s, "geofence breached", s.geofence_action)
-        elif not out and self._fence_breached:
-            inside_h = s.geofence_max_hor_m <= 0 or hor < 0.95 * s.geofence_max_hor_m
-            inside_v = s.geofence_max_ver_m <= 0 or ver < 0.95 * s.geofence_max_ver_m
-            if inside_h and inside_v:
-                self._fence_breached = False
+            self._failsafe(t_s, "geofence violated", s.geofence_action)
+        elif self._fence_breached and not self.outside_geofence(est.pos_ned_m, margin=0.95):
+            self._fence_breached = False
 
     def _descending(self, sp: Setpoint | None, est: EstimatedState) -> bool:
         """Does the current demand push down (or is it idle)? Used by the land detector."""

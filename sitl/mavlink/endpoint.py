@@ -16,7 +16,7 @@ REQUEST_DATA_STREAM (personalities that have groups), and the mission protocol (
 MISSION_COUNT / _ITEM_INT / _ITEM / _REQUEST_LIST / _REQUEST_INT / _REQUEST / _ACK / _CLEAR_ALL / _SET_CURRENT and
 MAV_CMD_DO_SET_MISSION_CURRENT 224; MISSION_CURRENT 42 is streamable and requestable; its retries run on the wall
 clock, the partner's own timeouts' clock; an accepted mission goes to the commander, whose AUTO.MISSION progress
-goes out as MISSION_ITEM_REACHED and MISSION_CURRENT).
+goes out as MISSION_ITEM_REACHED and MISSION_CURRENT; an accepted fence goes to the commander's geofence).
 Everything else, and frames addressed to another system or component, is ignored.
 
 Commands are acknowledged to the sender (target ids = sender ids). A retransmission of an accepted command (same
@@ -129,7 +129,8 @@ class MavlinkEndpoint:
         self._next_due_t = -math.inf  # simulator time at which the next stream or heartbeat is due
         self._next_wall_hb = -math.inf  # wall time at which a heartbeat is due on some link
         self.missions = MissionProtocol()
-        self._mission_given: list[ms.MissionItem] = self.missions.store.items(ms.MISSION)  # what the commander has
+        # the lists the commander has (its mission and its fence)
+        self._given: dict[int, list[ms.MissionItem]] = {t: self.missions.store.items(t) for t in (ms.MISSION, ms.FENCE)}
         # telemetry's builders plus those of state kept here (the mission store)
         self._builders: dict[str, Builder] = {**BUILDERS, "MISSION_CURRENT": self._mission_current}
         self._builder_ids: dict[int, str] = {**BUILDER_IDS, MISSION_CURRENT_ID: "MISSION_CURRENT"}
@@ -423,11 +424,12 @@ class MavlinkEndpoint:
 
     def _mission_send(self, out: list[ms.Out]) -> None:
         """Encode and send what the mission protocol returned: replies to their partner's link, MISSION_CURRENT
-        and texts to every link. A mission list that changed goes to the commander."""
-        items = self.missions.store.items(ms.MISSION)
-        if items is not self._mission_given:
-            self._mission_given = items
-            self.commander.set_mission(items)
+        and texts to every link. A mission or fence list that changed goes to the commander."""
+        for mtype, give in ((ms.MISSION, self.commander.set_mission), (ms.FENCE, self.commander.set_fence)):
+            items = self.missions.store.items(mtype)
+            if items is not self._given[mtype]:
+                self._given[mtype] = items
+                give(items)
         for o in out:
             if isinstance(o, ms.SayText):
                 self.statustext(o.severity, o.text)

@@ -27,6 +27,13 @@ from collections.abc import Hashable
 from dataclasses import dataclass, field
 
 from sitl.autopilot.commander import SEV_CRITICAL, SEV_INFO
+from sitl.autopilot.geofence import (
+    FENCE_CIRCLE_EXCLUSION,
+    FENCE_CIRCLE_INCLUSION,
+    FENCE_POLYGON_EXCLUSION,
+    FENCE_POLYGON_INCLUSION,
+    FENCE_RETURN_POINT,
+)
 from sitl.autopilot.mission_flight import (
     DO_CHANGE_SPEED,
     INT32_MAX,
@@ -50,9 +57,7 @@ INVALID_SEQUENCE, DENIED, OPERATION_CANCELLED = 13, 14, 15
 FRAME_GLOBAL, FRAME_MISSION, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT = 0, 2, 3, 5, 6
 GLOBAL_FRAMES = frozenset({FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_INT, FRAME_GLOBAL_RELATIVE_ALT_INT})
 
-# MAV_CMD of the items stored (the mission's flown ones: sitl.autopilot.mission_flight)
-FENCE_RETURN_POINT, FENCE_POLYGON_INCLUSION, FENCE_POLYGON_EXCLUSION = 5000, 5001, 5002
-FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION = 5003, 5004
+# MAV_CMD of the items stored (the mission's: sitl.autopilot.mission_flight; the fence's: sitl.autopilot.geofence)
 RALLY_POINT = 5100
 #: commands with a position (x/y/z), per mission type
 POSITIONED = {

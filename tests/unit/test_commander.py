@@ -13,6 +13,8 @@ from sitl.autopilot.commander import Commander, FlightMode, Health, LandedState,
 from sitl.autopilot.params import ParamStore
 from sitl.autopilot.personality import CommandRequest, get_personality
 from sitl.autopilot.types import EstimatedState, TrajectorySetpoint
+from sitl.geo import radii_of_curvature_m
+from sitl.mavlink.mission import MissionItem
 
 PX4 = get_personality("px4")
 DT = 0.0025
@@ -227,7 +229,7 @@ def test_geofence_horizontal_breach(action, mode):
     assert c.mode == FlightMode.OFFBOARD and c.failsafe is None
     c.external_setpoint(t, offboard_sp())
     t = fly_to(c, t, (15.0, 15.0, -5.0), steps=2)  # 21.2 m from home
-    assert c.mode == mode and c.failsafe == "geofence breached"
+    assert c.mode == mode and c.failsafe == "geofence violated"
 
 
 def test_geofence_altitude_terminate():
@@ -246,6 +248,79 @@ def test_geofence_warning_only_keeps_mode():
     fly_to(c, t, (0.0, 0.0, -12.0), steps=3)
     assert c.mode == mode and c.armed
     assert any("geofence" in txt for _, txt in c.pop_status_texts())
+
+
+def u_fence(c) -> None:
+    """Home 47 N 8 E; an inclusion U opening north (n -10..30, e -15..15), its notch n 0..30, e -5..5 outside."""
+    c.home_lla = (47.0, 8.0, 488.0)
+    m_r, n_r = radii_of_curvature_m(47.0)
+    ne = [(-10, -15), (30, -15), (30, -5), (0, -5), (0, 5), (30, 5), (30, 15), (-10, 15)]
+    c.set_fence([MissionItem(i, 6, 5001, 0, 1, len(ne), 0.0, 0.0, 0.0,
+                             round((47.0 + math.degrees(n / m_r)) * 1e7),
+                             round((8.0 + math.degrees(e / (n_r * math.cos(math.radians(47.0))))) * 1e7), 0.0, 1)
+                 for i, (n, e) in enumerate(ne)])
+
+
+@pytest.mark.parametrize("action,mode", [(2, FlightMode.AUTO_LOITER), (3, FlightMode.AUTO_RTL)])
+def test_uploaded_fence_breach_runs_gf_action_once(action, mode):
+    c, _, events = make(GF_ACTION=action)
+    u_fence(c)
+    t = airborne(c)
+    c.external_setpoint(t, offboard_sp())
+    c.set_mode(t, FlightMode.OFFBOARD)
+    t = fly_to(c, t, (20.0, -10.0, -5.0), steps=3)  # in the left arm
+    assert c.mode == FlightMode.OFFBOARD and c.failsafe is None
+    c.external_setpoint(t, offboard_sp())
+    t = fly_to(c, t, (20.0, -4.0, -5.0), steps=2)  # in the notch
+    assert c.mode == mode and c.failsafe == "geofence violated"
+    assert any("geofence violated" in txt for _, txt in c.pop_status_texts())
+    c.external_setpoint(t, offboard_sp())
+    assert c.set_mode(t, FlightMode.OFFBOARD).ok  # the pilot takes over and flies on outside, then back in
+    t = fly_to(c, t, (20.0, 0.0, -5.0), steps=3)
+    t = fly_to(c, t, (20.0, 10.0, -5.0), steps=3)
+    assert c.mode == FlightMode.OFFBOARD  # not turned round again while outside or on the way back
+    assert sum("failsafe geofence" in e for e in events) == 1
+    c.external_setpoint(t, offboard_sp())
+    fly_to(c, t, (20.0, 4.0, -5.0), steps=2)  # a new breach: the action again
+    assert c.mode == mode and sum("failsafe geofence" in e for e in events) == 2
+
+
+def test_uploaded_fence_warning_only_keeps_mode_and_allows_reposition():
+    c, _, events = make(GF_ACTION=1)
+    u_fence(c)
+    t = airborne(c)
+    assert c.reposition(t, np.array([20.0, 0.0, -5.0])).ok  # outside, but the fence only warns (PX4)
+    mode = c.mode
+    t = fly_to(c, t, (20.0, 0.0, -5.0), steps=3)
+    assert c.mode == mode and c.armed and c.failsafe == "geofence violated"
+    assert [txt for _, txt in c.pop_status_texts()] == ["Failsafe: geofence violated, action warn"]
+    fly_to(c, t, (20.0, 0.0, -5.0), steps=20)
+    assert not c.pop_status_texts()  # once per breach
+
+
+def test_uploaded_fence_refuses_reposition_outside_and_ignores_the_ground():
+    c, _, events = make(GF_ACTION=2)
+    u_fence(c)
+    c.update(0.0, est(0.0, (20.0, 0.0, -0.1)), DT)
+    assert cmd(c, 0.0, 400, 1.0) == MavResult.ACCEPTED
+    fly_to(c, DT, (20.0, 0.0, -0.1))
+    assert c.failsafe is None  # on the ground (in the notch): no breach
+    c2, _, _ = make(GF_ACTION=2)
+    u_fence(c2)
+    t = airborne(c2)
+    assert c2.reposition(t, np.array([20.0, 0.0, -5.0])).result == MavResult.DENIED
+    assert c2.reposition(t, np.array([20.0, 10.0, -5.0])).ok
+
+
+def test_fence_uploaded_while_outside_is_taken_and_breached_at_once():
+    c, _, _ = make(GF_ACTION=3)
+    t = airborne(c)
+    t = fly_to(c, t, (20.0, 0.0, -5.0), steps=2)
+    u_fence(c)
+    fly_to(c, t, (20.0, 0.0, -5.0), steps=2)
+    assert c.mode == FlightMode.AUTO_RTL
+    c.set_fence([])  # cleared: no constraint
+    assert not c.outside_geofence(np.array([1e4, 1e4, -5.0]))
 
 
 # --- land detector and auto-disarm ---------------------------------------------------------------------------
