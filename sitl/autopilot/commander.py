@@ -228,7 +228,7 @@ class Commander:
         self._mission_seq_changed = False
         #: the stored fence list and its areas on home's tangent plane (built when home is known)
         self.fence_items: list[FenceItemLike] = []
-        self._fence: Fence | None = None
+        self._fence: tuple[tuple[float, float, float], Fence] | None = None  # (the home it was projected about, areas)
 
     # --- configuration ------------------------------------------------------------------------------------
     def apply_settings(self, settings: CommanderSettings) -> None:
@@ -418,9 +418,10 @@ class Commander:
         """The uploaded fence's areas on home's tangent plane (None: no areas, or home not known yet)."""
         if not self.fence_items or self.home_lla is None or not self.settings.geofence_uploaded:
             return None
-        if self._fence is None:
-            self._fence = fence_from_items(self.fence_items, NedFrame(*self.home_lla))
-        return None if self._fence.empty else self._fence
+        if self._fence is None or self._fence[0] != self.home_lla:
+            self._fence = (self.home_lla, fence_from_items(self.fence_items, NedFrame(*self.home_lla)))
+        fence = self._fence[1]
+        return None if fence.empty else fence
 
     def outside_geofence(self, pos_ned_m: np.ndarray, margin: float = 1.0) -> bool:
         """Is a point (local NED about home, m) outside the geofence: farther than ``margin`` times

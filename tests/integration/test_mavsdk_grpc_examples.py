@@ -25,6 +25,7 @@ from mavsdk_grpc.geofence import FenceType, GeofenceData, Point, Polygon
 from mavsdk_grpc.mission import MissionItem, MissionPlan
 from mavsdk_grpc.offboard import PositionNedYaw, VelocityBodyYawspeed
 from mavsdk_grpc.param import ParamError
+from mavsdk_grpc.telemetry import FlightMode
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(420)]
 SPEEDUP = 2.0
@@ -280,4 +281,71 @@ def test_mission_flies_three_waypoints_within_their_acceptance_radius(sitl):
         assert seen == sorted(seen), seen  # items completed in order
         assert all(d <= 1.0 for d in closest), closest
         await land_and_disarm(drone)
+    run(flown(sitl.port, flow), 240.0)
+
+
+def test_geofence_polygon_breach_holds_then_returns(sitl):
+    """An inclusion polygon shaped as a U opening north (its notch, north 8..40 m and east -10..10 m of home, is
+    outside) uploaded with ``upload_geofence``; ``goto_location`` into the notch is refused (GF_ACTION 2, PX4's
+    navigator ignores it), one into the right arm is taken and its straight path crosses the notch: with
+    GF_ACTION 2 the vehicle stops there in HOLD a bounded distance past the fence, flies back in by a goto of its
+    own without being turned round, and with GF_ACTION 3 the same crossing switches to RETURN_TO_LAUNCH. Each
+    breach is said in a STATUSTEXT."""
+    async def flow(drone: System):
+        here = await first(drone.telemetry.position(), lambda _: True, 5.0, "position")
+        lat0, lon0, alt = here.latitude_deg, here.longitude_deg, here.absolute_altitude_m + 5.0
+        m_lat, m_lon = 1.0 / 111_200.0, 1.0 / (111_200.0 * math.cos(math.radians(lat0)))
+        u_ne = [(-10, -25), (40, -25), (40, -10), (8, -10), (8, 10), (40, 10), (40, 25), (-10, 25)]
+        fence = GeofenceData([Polygon([Point(lat0 + n * m_lat, lon0 + e * m_lon) for n, e in u_ne],
+                                      FenceType.INCLUSION)], [])
+        texts: list[str] = []
+
+        async def listen() -> None:
+            async for st in drone.telemetry.status_text():
+                texts.append(st.text)
+        listener = asyncio.ensure_future(listen())
+        try:
+            await drone.param.set_param_int("GF_ACTION", 2)
+            await asyncio.wait_for(drone.geofence.upload_geofence(fence), 15.0)
+            await takeoff(drone)
+            with pytest.raises(ActionError):
+                await drone.action.goto_location(lat0 + 20 * m_lat, lon0, alt, float("nan"))  # in the notch
+
+            async def said(n: int, timeout_s: float) -> None:
+                """Wait for the n-th "geofence violated" STATUSTEXT (wall-clock bound)."""
+                t0 = time.monotonic()
+                while sum("geofence violated" in t.lower() for t in texts) < n:
+                    assert time.monotonic() - t0 < timeout_s, f"no geofence STATUSTEXT #{n}: {texts}"
+                    await asyncio.sleep(0.05)
+            # already in HOLD (AUTO.LOITER, where a reposition flies): the breach shows as the text and the stop
+            await drone.action.goto_location(lat0 + 35 * m_lat, lon0 + 17 * m_lon, alt, float("nan"))
+            await said(1, 20.0)
+            past = 0.0  # how far north of the notch's southern edge (north 8 m) the vehicle came
+
+            def stopped(pv) -> bool:
+                nonlocal past
+                past = max(past, pv.position.north_m - 8.0)
+                return math.hypot(pv.velocity.north_m_s, pv.velocity.east_m_s) < 0.2
+            await first(drone.telemetry.position_velocity_ned(), stopped, 20.0, "stopped after the breach")
+            n, e, _ = await ned(drone)
+            print(f"GF_ACTION 2: stopped {past:.2f} m past the fence at north {n:.2f} m, east {e:.2f} m")
+            assert 0.0 < past < 8.0 and abs(e) < 10.0, (past, n, e)  # in the notch, within 8 m of the fence
+            await first(drone.telemetry.flight_mode(), lambda m: m == FlightMode.HOLD, 5.0, "still HOLD")
+            await drone.action.goto_location(lat0, lon0, alt, float("nan"))  # back in: not turned round
+            await first(drone.telemetry.position_velocity_ned(), lambda pv: pv.position.north_m < 5.0, 30.0,
+                        "back inside")
+            assert (await first(drone.telemetry.flight_mode(), lambda _: True, 5.0, "mode")) == FlightMode.HOLD
+            await drone.param.set_param_int("GF_ACTION", 3)
+            await drone.action.goto_location(lat0 + 35 * m_lat, lon0 + 17 * m_lon, alt, float("nan"))
+            await first(drone.telemetry.flight_mode(), lambda m: m == FlightMode.RETURN_TO_LAUNCH, 20.0,
+                        "RETURN_TO_LAUNCH at the breach")
+            await said(2, 5.0)
+            violations = [t for t in texts if "geofence violated" in t.lower()]
+            print(f"status texts: {texts}")
+            assert len(violations) == 2 and "hold" in violations[0] and "return" in violations[1], texts
+            await land_and_disarm(drone)
+        finally:
+            listener.cancel()
+            await asyncio.wait_for(drone.geofence.clear_geofence(), 10.0)
+            await drone.param.set_param_int("GF_ACTION", 2)
     run(flown(sitl.port, flow), 240.0)
