@@ -308,6 +308,7 @@ def test_geofence_polygon_breach_holds_then_returns(sitl):
             await drone.param.set_param_int("GF_ACTION", 2)
             await asyncio.wait_for(drone.geofence.upload_geofence(fence), 15.0)
             await takeoff(drone)
+            n0, e0, _ = await ned(drone)  # the local origin is the boot home, not where this flight starts
             with pytest.raises(ActionError):
                 await drone.action.goto_location(lat0 + 20 * m_lat, lon0, alt, float("nan"))  # in the notch
 
@@ -324,15 +325,16 @@ def test_geofence_polygon_breach_holds_then_returns(sitl):
 
             def stopped(pv) -> bool:
                 nonlocal past
-                past = max(past, pv.position.north_m - 8.0)
+                past = max(past, pv.position.north_m - n0 - 8.0)
                 return math.hypot(pv.velocity.north_m_s, pv.velocity.east_m_s) < 0.2
             await first(drone.telemetry.position_velocity_ned(), stopped, 20.0, "stopped after the breach")
             n, e, _ = await ned(drone)
+            n, e = n - n0, e - e0
             print(f"GF_ACTION 2: stopped {past:.2f} m past the fence at north {n:.2f} m, east {e:.2f} m")
             assert 0.0 < past < 8.0 and abs(e) < 10.0, (past, n, e)  # in the notch, within 8 m of the fence
             await first(drone.telemetry.flight_mode(), lambda m: m == FlightMode.HOLD, 5.0, "still HOLD")
             await drone.action.goto_location(lat0, lon0, alt, float("nan"))  # back in: not turned round
-            await first(drone.telemetry.position_velocity_ned(), lambda pv: pv.position.north_m < 5.0, 30.0,
+            await first(drone.telemetry.position_velocity_ned(), lambda pv: pv.position.north_m - n0 < 5.0, 30.0,
                         "back inside")
             assert (await first(drone.telemetry.flight_mode(), lambda _: True, 5.0, "mode")) == FlightMode.HOLD
             await drone.param.set_param_int("GF_ACTION", 3)
