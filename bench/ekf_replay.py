@@ -31,8 +31,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from companion.estimation.camera_model import PinholeCamera  # noqa: E402
 from companion.estimation.ekf import TargetEKF  # noqa: E402
 from companion.estimation.geometry import (camera_from_world, depth_sigma_from_two_rows,  # noqa: E402
-                                           height_and_depth_from_two_rows)
-from companion.frames import euler_zyx_from_matrix, matrix_from_quaternion  # noqa: E402
+                                           height_and_depth_from_two_rows, longitudinal_of_point_ahead)
+from companion.frames import matrix_from_quaternion  # noqa: E402
 from companion.io.record import read_record  # noqa: E402
 from configs.mission import load_mission  # noqa: E402
 from configs.perception import EkfConfig, load_perception  # noqa: E402
@@ -41,15 +41,19 @@ STEPS = ("final_approach", "standoff", "refine")
 
 
 def load(record: Path) -> dict:
-    """The record's final-step track messages (with poses), its estimates, report, camera and the truth."""
+    """The record's final-step track messages (with poses), its estimates, report, camera, the mission's heading
+    (rad: the last setpoint's yaw of the final steps; setpoints are published along the final approach's trajectory,
+    whose end heading the stand-off and the refinement keep) and the truth."""
     truth = json.loads((record / "truth.json").read_text())
-    tracks, estimates, report, cam = [], [], None, None
+    tracks, estimates, report, cam, heading = [], [], None, None, math.nan
     for topic, m, _ in read_record(record):
         name = topic.rsplit("/", 1)[1]
         if name == "track" and m["step"] in STEPS:
             tracks.append(m)
         elif name == "estimate" and m["step"] in STEPS and m["ekf"]["initialised"]:
             estimates.append(m)
+        elif name == "setpoint" and m["step"] in STEPS and m.get("yaw_rad") is not None:
+            heading = float(m["yaw_rad"])
         elif name == "report":
             report = m
         elif name == "calibration" and cam is None:
@@ -60,7 +64,7 @@ def load(record: Path) -> dict:
     if not any(t.get("pose") for t in tracks):
         raise ValueError(f"{record}: its track messages carry no pose (recorded before they did)")
     return {"truth": np.asarray(truth["longitudinal_m"], dtype=float), "tracks": tracks, "estimates": estimates,
-            "report": report, "cam": cam}
+            "report": report, "cam": cam, "heading_rad": heading}
 
 
 def _measurement(report: dict, step: str) -> dict | None:
@@ -110,11 +114,9 @@ def replay(d: dict, cfg: EkfConfig) -> tuple[float, float]:
     if refine is not None and pose is not None and ekf.initialised:
         a, b = refine["sightings"]
         H, x = height_and_depth_from_two_rows(a["alt_m"], a["row_px"], b["alt_m"], b["row_px"], cam.fx)
-        if math.isfinite(H) and math.isfinite(x):
+        if math.isfinite(H) and math.isfinite(x) and math.isfinite(d["heading_rad"]):
             pos, R = pose
-            yaw = euler_zyx_from_matrix(R)[2]
-            top = np.array([pos[0] + math.cos(yaw) * x, pos[1] + math.sin(yaw) * x, -H])
-            ekf.update_longitudinal(float(camera_from_world(top, pos, R)[0]),
+            ekf.update_longitudinal(longitudinal_of_point_ahead(pos, R, d["heading_rad"], x, H),
                                     depth_sigma_from_two_rows(x, b["alt_m"] - a["alt_m"], cam.fy,
                                                               cfg.depth_row_sigma_px))
     if not ekf.initialised:

@@ -199,6 +199,17 @@ def depth_sigma_from_two_rows(depth_m: float, dz_m: float, f_px: float, row_sigm
     return depth_m * depth_m / (f_px * abs(dz_m)) * math.sqrt(2.0) * row_sigma_px
 
 
+def longitudinal_of_point_ahead(pos_ned_m: np.ndarray, R_body_to_ned: np.ndarray, heading_rad: float,
+                                distance_m: float, height_m: float) -> float:
+    """The camera-frame longitudinal coordinate (m, along the optical axis) of the point ``distance_m`` ahead of the
+    camera's vertical line along ``heading_rad`` (NED yaw) at ``height_m`` above the NED origin: eq. (4)'s depth,
+    measured level along the heading, as a measurement of the point the EKF tracks from the camera's pose now."""
+    pos = np.asarray(pos_ned_m, dtype=float)
+    point = np.array([pos[0] + math.cos(heading_rad) * distance_m, pos[1] + math.sin(heading_rad) * distance_m,
+                      -height_m])
+    return float(camera_from_world(point, pos, R_body_to_ned)[0])
+
+
 def height_and_depth_from_rows(alts_m: np.ndarray, rows_px: np.ndarray, f_px: float, min_span_m: float = 1.0,
                                reject_sigma: float = 3.0) -> tuple[float, float, int]:
     """Height and longitudinal distance of a point from many level views along one vertical line: eq. (4) as a

@@ -40,7 +40,8 @@ from companion.control.types import ControlOutput, OutputMode
 from companion.estimation.camera_model import PinholeCamera
 from companion.estimation.ekf import TargetEKF
 from companion.estimation.geometry import (camera_from_world, depth_sigma_from_two_rows, height_and_depth_from_rows,
-                                          height_and_depth_from_two_rows, level_pixel, yaw_to_target)
+                                          height_and_depth_from_two_rows, level_pixel,
+                                          longitudinal_of_point_ahead, yaw_to_target)
 from companion.frames import wrap_pi
 from companion.mission.safety import bound_setpoint, hold_output
 from companion.mission.types import (FramePerception, HeightMeasurement, MissionAction, MissionEvent, MissionOutput,
@@ -221,24 +222,25 @@ class TowerMission:
             return None
         cam, R = self.cam, fp.pose.R
         u_l, _ = level_pixel(box[:2], R, cam.cx, cam.cy, cam.fx, cam.fy)
-        return _Sample(fp.stamp_s, *(float(b) for b in box), self._top_uv(fp), self._top_row(fp), u_l,
+        return _Sample(fp.stamp_s, *(float(b) for b in box), fp.top_uv, self._top_row(fp), u_l,
                        fp.pose.altitude_m, fp.pose.pos_ned_m.copy(), fp.pose.yaw_rad)
 
-    def _top_uv(self, fp: FramePerception) -> tuple[float, float] | None:
-        """The frame's top point (px), or None where there is none or, once the top is measured, where it lies
+    def _gate_top(self, fp: FramePerception | None) -> FramePerception | None:
+        """The frame as the mission uses it: once the top is measured, its top point is left out (None) where it lies
         farther than ``final.top_gate_px`` from the measured top's projection at the frame's pose: the upper
         contour point then belongs to another contour (another part of the structure, something behind it)."""
-        top, uv = self.estimate.top_ned_m, fp.top_uv
-        if uv is None or top is None or fp.pose is None:
-            return uv
+        top = self.estimate.top_ned_m
+        if fp is None or fp.top_uv is None or top is None or fp.pose is None:
+            return fp
+        uv = fp.top_uv
         p, in_front = self.cam.project(camera_from_world(top, fp.pose.pos_ned_m, fp.pose.R))
-        if not bool(in_front) or float(np.hypot(uv[0] - p[0], uv[1] - p[1])) > self.cfg.final.top_gate_px:
-            return None
-        return uv
+        if bool(in_front) and float(np.hypot(uv[0] - p[0], uv[1] - p[1])) <= self.cfg.final.top_gate_px:
+            return fp
+        return dataclasses.replace(fp, top_uv=None)
 
     def _top_row(self, fp: FramePerception) -> float:
         """The top's row above the centre row in the levelled image (px); NaN without a top or a pose."""
-        uv = self._top_uv(fp)
+        uv = fp.top_uv
         if uv is None or fp.pose is None:
             return math.nan
         cam = self.cam
@@ -312,6 +314,7 @@ class TowerMission:
 
     def step(self, vs: VehicleSnapshot, fp: FramePerception | None) -> MissionOutput:
         """Advance the mission by one telemetry sample (and the newest frame's perception, if any)."""
+        fp = self._gate_top(fp)
         t = vs.pose.stamp_s
         dt = t - self._last_t if math.isfinite(self._last_t) else 0.02
         self._last_t = t
@@ -674,9 +677,9 @@ class TowerMission:
             return
         pose = fp.pose
         if fp.track is not None:
-            uv = self._top_uv(fp) if fp.track.status == "tracking" else None
+            uv = fp.top_uv if fp.track.status == "tracking" else None
         else:  # DETECT mode: the top point in the detection's box
-            uv = self._top_uv(fp) if fp.target is not None else None
+            uv = fp.top_uv if fp.target is not None else None
         if not self.ekf.initialised:
             if uv is None or self.estimate.top_ned_m is None:
                 return
@@ -795,12 +798,10 @@ class TowerMission:
         tracks: fused into it as the top's longitudinal coordinate from the camera now, with the depth's
         standard deviation for ``depth_row_sigma_px`` of row error per sighting (0.36 m at 21 m, 8 m, 1.5 px).
         The EKF has seen the same climb frame by frame; the sightings add the settled, averaged rows at its ends.
-        Measured (5 flights replayed, ``bench/ekf_replay.py``): the EKF's final error 0.6 % rms, at most 1.0 %."""
+        Measured (18 flights replayed, ``bench/ekf_replay.py``): the EKF's final error 0.75 % rms, at most 1.37 %."""
         if not (self.ekf.initialised and math.isfinite(H) and math.isfinite(x) and x > 0.0 and dz_m > 0.0):
             return
-        hd = np.array([math.cos(self._heading_rad), math.sin(self._heading_rad)])
-        top = np.array([*(vs.pose.pos_ned_m[:2] + hd * x), -H])  # x: from the vertical line the camera is on
-        z = float(camera_from_world(top, vs.pose.pos_ned_m, vs.pose.R)[0])
+        z = longitudinal_of_point_ahead(vs.pose.pos_ned_m, vs.pose.R, self._heading_rad, x, H)
         sigma = depth_sigma_from_two_rows(x, dz_m, self.cam.fy, self.ekf.cfg.depth_row_sigma_px)
         before = float(self.ekf.x_c_m[0])
         st = self.ekf.update_longitudinal(z, sigma)

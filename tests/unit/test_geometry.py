@@ -66,6 +66,20 @@ def test_depth_sigma_from_two_rows_matches_monte_carlo():
     assert float(np.std(xs)) == pytest.approx(g.depth_sigma_from_two_rows(x, a1 - a0, f, 1.5), rel=0.05)
 
 
+def test_longitudinal_of_point_ahead():
+    """A point 21 m ahead along the heading, 3 m above the camera: 21 m along a level optical axis looking that way;
+    pitched up by 10 deg the axis meets it at 21 cos 10 + 3 sin 10; a heading 90 deg off the camera's yaw puts it
+    beside the camera (0 m along the axis)."""
+    pos = np.array([5.0, -4.0, -30.0])
+    yaw = math.radians(35.0)
+    level = matrix_from_euler_zyx(0.0, 0.0, yaw)
+    assert g.longitudinal_of_point_ahead(pos, level, yaw, 21.0, 33.0) == pytest.approx(21.0)
+    up = matrix_from_euler_zyx(0.0, math.radians(10.0), yaw)
+    assert g.longitudinal_of_point_ahead(pos, up, yaw, 21.0, 33.0) == pytest.approx(
+        21.0 * math.cos(math.radians(10.0)) + 3.0 * math.sin(math.radians(10.0)))
+    assert g.longitudinal_of_point_ahead(pos, level, yaw + math.pi / 2, 21.0, 30.0) == pytest.approx(0.0, abs=1e-9)
+
+
 def test_lambda_servo_eqs_9_to_11():
     """A level camera x_c = 80 m from the blade tip: lambda = f/x_c = 4 px/m; eq. (11) lands on the tip."""
     x_c, f, cy = 80.0, 320.0, 240.0
