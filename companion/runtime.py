@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 
 from companion.estimation.pose import Pose, PoseBuffer
-from companion.io.setpoints import bridge_target, same_output
+from companion.io.setpoints import bridge_target, same_output, setpoint_fields
 from companion.io.zenoh_output import Output
 from companion.mission.types import (FAULTS, FramePerception, MissionAction, MissionOutput, PerceptionRequest,
                                      VehicleSnapshot)
@@ -138,6 +138,7 @@ class Runtime:
         self.camera = None
         self._perception_thread: threading.Thread | None = None
         self._faults: dict[str, tuple[float, bool]] = {}  # name -> (monotonic time raised, lasts until cleared)
+        self._output_errors = 0  # messages that could not be published or recorded, as last reported
 
     # ------------------------------------------------------------------ setup
     def _open(self) -> None:
@@ -188,8 +189,8 @@ class Runtime:
         if fault:
             self._note_fault(fault, ev.kind != "link_restored", persistent=True)
         if self.out is not None:
-            self.out.publish("event", self._now(), kind=kind, step=self._step_name, severity=sev, detail=detail,
-                             fault=fault or None)
+            self.out.publish("event", self._event_stamp(), kind=kind, step=self._step_name, severity=sev,
+                             detail=detail, fault=fault or None)
 
     def _note_fault(self, name: str, raised: bool, persistent: bool) -> None:
         """Keep the status's fault list: a raised fault is listed until cleared (``persistent``) or for
@@ -209,6 +210,12 @@ class Runtime:
         """The autopilot's clock now (NaN before the first telemetry sample)."""
         return self._clock(time.monotonic())
 
+    def _event_stamp(self) -> float:
+        """An event's stamp: the autopilot's clock now, 0 before the first telemetry sample gives it (the link's
+        first events and the autopilot's first texts come before)."""
+        t = self._now()
+        return t if math.isfinite(t) else 0.0
+
     def _event(self, kind: str, severity: str, detail: str, fault: str = "", persistent: bool = False) -> None:
         """Log and publish an event of the runtime's own; ``fault``: the fault it raises (kind ``fault``) or
         clears (``fault_cleared``) in the status's list."""
@@ -216,8 +223,8 @@ class Runtime:
         if fault:
             self._note_fault(fault, kind == "fault", persistent)
         if self.out is not None:
-            self.out.publish("event", self._now(), kind=kind, step=self._step_name, severity=severity, detail=detail,
-                             fault=fault or None)
+            self.out.publish("event", self._event_stamp(), kind=kind, step=self._step_name, severity=severity,
+                             detail=detail, fault=fault or None)
 
     # ------------------------------------------------------------------ signals
     def _on_signal(self, signum, frame) -> None:
@@ -526,12 +533,15 @@ class Runtime:
                 # a step on a frame alone that left the setpoint as it was sends nothing (the stream goes on):
                 # an extra send per frame cost the stream's thread the GIL for nothing
                 if fresh or not same_output(out.setpoint, sent):
+                    target = None
                     try:
-                        v.set_setpoint(bridge_target(out.setpoint))
+                        target = bridge_target(out.setpoint)
+                        v.set_setpoint(target)
                         sent = out.setpoint
                     except Exception as exc:  # a setpoint the bridge refuses: hold where we are
                         self._event("fault", "error", f"setpoint refused by the bridge: {exc}", "setpoint_refused")
-                    self._publish_setpoint(vs, out)
+                    if target is not None:  # what was offered to the bridge, unset feed-forwards as null
+                        self.out.publish("setpoint", vs.pose.stamp_s, step=out.step, **setpoint_fields(target))
                 if fp is not None and fp.seq != consumed_seq:  # computed with this frame's perception
                     consumed_seq = fp.seq
                     self._latency_ms.append((self._now() - fp.stamp_s) * 1000.0)
@@ -578,23 +588,25 @@ class Runtime:
     _last_frame_camera = None
 
     # ------------------------------------------------------------------ publishing
-    def _publish_setpoint(self, vs: VehicleSnapshot, out: MissionOutput) -> None:
-        sp = out.setpoint
-        kind = sp.mode.value
-        self.out.publish("setpoint", vs.pose.stamp_s, step=out.step, kind=kind,
-                         pos_ned_m=sp.pos_ned_m if kind == "position" else None,
-                         vel_ned_mps=sp.vel_ned_mps if kind == "position" else None,
-                         acc_ned_mps2=sp.acc_ned_mps2 if kind == "position" else None,
-                         yaw_rad=sp.yaw_rad, q_wxyz=sp.q_wxyz if kind == "attitude" else None,
-                         thrust_norm=sp.thrust_norm if kind == "attitude" else None)
-
     def _publish_estimate(self, stamp: float, step: str, e) -> None:
         self.out.publish("estimate", stamp, step=step, target_class=e.target_class, height_m=e.height_m,
                          depth_m=e.depth_m, ekf={"initialised": e.ekf_initialised, "pos_ned_m": e.ekf_pos_ned_m,
                                                  "cov_ned_m2": e.ekf_cov_ned_m2, "x_c_m": e.ekf_x_c_m,
                                                  "reason": e.ekf_reason})
 
+    def _check_output(self) -> None:
+        """A one-off ``output`` fault when messages could not be published or recorded since the last check (a message
+        its schema refuses, a full disk): the first error's text in the event."""
+        rec = self.record
+        n = self.out.errors + (rec.errors if rec is not None else 0)
+        if n > self._output_errors:
+            first = self.out.last_error or (rec.last_error if rec is not None else None)
+            self._output_errors = n
+            self._event("fault", "warning", f"{n} messages not published or not recorded so far (first: {first})",
+                        "output")
+
     def _publish_status(self, vs: VehicleSnapshot, step: str, rates: dict) -> None:
+        self._check_output()
         rec, dropped, bad = self.camera.counters
         lat = list(self._latency_ms)
         self.out.publish("status", vs.pose.stamp_s, state=step, step=step,

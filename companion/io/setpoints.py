@@ -31,6 +31,21 @@ def bridge_target(out: ControlOutput) -> AttitudeTarget | PositionTarget | Veloc
                           yaw_rate_radps=out.yawspeed_radps if math.isfinite(out.yawspeed_radps) else None)
 
 
+def setpoint_fields(target: AttitudeTarget | PositionTarget | VelocityTarget) -> dict:
+    """The ``setpoint`` message's fields for what went to the bridge: its kind (``position``, ``velocity`` or
+    ``attitude``) and each field it sets, None where it leaves one unset (a feed-forward not sent)."""
+    f: dict = {"kind": "attitude", "pos_ned_m": None, "vel_ned_mps": None, "acc_ned_mps2": None, "yaw_rad": None,
+               "q_wxyz": None, "thrust_norm": None}
+    if isinstance(target, AttitudeTarget):
+        f.update(q_wxyz=target.q_wxyz, thrust_norm=target.thrust_norm)
+        return f
+    f.update(kind="position" if isinstance(target, PositionTarget) else "velocity", vel_ned_mps=target.vel_ned_mps,
+             acc_ned_mps2=target.acc_ned_mps2, yaw_rad=target.yaw_rad)
+    if isinstance(target, PositionTarget):
+        f["pos_ned_m"] = target.pos_ned_m
+    return f
+
+
 _SENT_FIELDS = ("q_wxyz", "thrust_norm", "rates_ff_frd_radps", "pos_ned_m", "vel_ned_mps", "acc_ned_mps2", "yaw_rad",
                 "yawspeed_radps")
 

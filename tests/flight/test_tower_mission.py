@@ -39,6 +39,8 @@ def _check_record(record: Path) -> None:
     recorded, and ``python -m companion report`` makes its three plots from the record and the demo's truth."""
     kinds: dict[str, int] = {}
     frames = 0
+    setpoint_steps: set[str] = set()
+    output_faults = []
     for topic, msg, _ in read_record(record):
         if topic.endswith("/camera/image"):
             frames += 1
@@ -46,7 +48,14 @@ def _check_record(record: Path) -> None:
         if "/companion/" in topic:
             validate_message(msg)
             kinds[topic.rsplit("/", 1)[1]] = kinds.get(topic.rsplit("/", 1)[1], 0) + 1
+            if topic.endswith("/setpoint"):
+                setpoint_steps.add(msg["step"])
+            elif topic.endswith("/event") and msg.get("fault") == "output":
+                output_faults.append(msg["detail"])
     assert set(kinds) >= {"status", "detection", "track", "estimate", "setpoint", "event", "report", "telemetry"}, kinds
+    # every flown step's setpoints are in the record (the carrot's, acceleration unset, once were refused by it)
+    assert setpoint_steps >= {"approach", "climb", "final_approach", "standoff", "refine"}, setpoint_steps
+    assert not output_faults, output_faults
     assert kinds["report"] == 1 and kinds["status"] >= 100 and frames >= 500, (kinds, frames)
     truth = json.loads((record / "truth.json").read_text())
     pngs = make_report(record, record / "plots", truth)

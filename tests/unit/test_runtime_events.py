@@ -31,6 +31,26 @@ def test_statustext_and_link_events_become_zenoh_events(tmp_path) -> None:
     assert rt.out.errors == 0
 
 
+def test_a_message_the_record_refuses_raises_an_output_fault_once(tmp_path) -> None:
+    """A message its schema refuses is counted by the record, not lost silently: the next status check publishes one
+    ``output`` fault naming the first error, and a check with nothing new publishes nothing."""
+    rt = Runtime(RunOptions(target="electric_tower"))
+    rec = FlightRecord(tmp_path, "uav1")
+    rt.record = rec
+    rt.out = Output(None, "uav1", rec)
+    rt._clock.add(12.5, 100.0)
+    rt.out.publish("setpoint", 12.5, step="approach", kind="position", pos_ned_m=[1.0, 2.0, -5.0],
+                   vel_ned_mps=[0.0, 0.0, 0.0], acc_ned_mps2=[float("nan")] * 3, yaw_rad=0.3, q_wxyz=None,
+                   thrust_norm=None)
+    rt._check_output()
+    rt._check_output()
+    rec.close()
+    faults = [m for topic, m, _ in read_record(rec.path) if topic == "uav/uav1/companion/event"]
+    assert len(faults) == 1 and faults[0]["fault"] == "output", faults
+    assert "1 messages" in faults[0]["detail"] and "acc_ned_mps2" in faults[0]["detail"]
+    assert "output" in rt.active_faults()
+
+
 def test_the_wind_turbine_target_is_refused_until_its_steps_exist() -> None:
     import pytest
 
@@ -147,3 +167,18 @@ def test_status_faults_list_lasting_faults_until_cleared_and_one_offs_for_a_whil
     assert rt.active_faults() == ["camera"]
     rt._event("fault_cleared", "notice", "camera frames are back", "camera")
     assert rt.active_faults() == []
+
+
+def test_events_before_the_first_telemetry_sample_are_stamped_0_not_lost(tmp_path) -> None:
+    """The link's first events come before the autopilot's clock is known: stamped 0, published and recorded."""
+    rt = Runtime(RunOptions(target="electric_tower"))
+    rec = FlightRecord(tmp_path, "uav1")
+    rt.record = rec
+    rt.out = Output(None, "uav1", rec)
+    rt._on_link_event(LinkEvent("statustext", 0.0, "PX4 SITL ready", "MANUAL", 6))
+    rt._event("link", "info", "connected")
+    rt._check_output()
+    rec.close()
+    msgs = [m for topic, m, _ in read_record(rec.path) if topic == "uav/uav1/companion/event"]
+    assert [(m["stamp"], m["detail"]) for m in msgs] == [(0.0, "PX4 SITL ready"), (0.0, "connected")]
+    assert rt.out.errors == 0 and rec.errors == 0
