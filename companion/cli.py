@@ -111,6 +111,12 @@ def _add_demo(p: argparse.ArgumentParser) -> None:
     p.add_argument("--handover", action="store_true",
                    help="a ground-station pilot takes off and hands the hover over (the companion runs without "
                         "--takeoff)")
+    p.add_argument("--link-loss", type=float, default=0.0, metavar="P",
+                   help="the MAVLink path through a lossy relay: loss probability per datagram each way (0..1)")
+    p.add_argument("--link-delay-ms", type=float, default=0.0, help="the relay's one-way delay (ms)")
+    p.add_argument("--link-burst-s", type=float, default=0.0,
+                   help="the relay loses whole windows of this length (s), each with probability --link-loss")
+    p.add_argument("--link-seed", type=int, default=0, help="the relay's seed (the way back uses seed + 1)")
     p.add_argument("--json", action="store_true", help="the last line of stdout is the summary as one JSON object")
 
 
@@ -120,9 +126,18 @@ def _demo(args: argparse.Namespace) -> int:
     if not (0.1 <= args.speedup <= 10):
         print("demo: --speedup 0.1..10", file=sys.stderr)
         return 2
+    link = None
+    if args.link_loss > 0.0 or args.link_delay_ms > 0.0:
+        from harness.lossy_link import Impairment
+
+        try:
+            link = Impairment(args.link_loss, args.link_delay_ms / 1000.0, args.link_burst_s, seed=args.link_seed)
+        except ValueError as exc:
+            print(f"demo: --link-*: {exc}", file=sys.stderr)
+            return 2
     s = run_demo(DemoOptions(world=args.world, target=args.target, autopilot=args.autopilot, speedup=args.speedup,
                              seed=args.seed, record=args.record, config=args.config, log_dir=args.logs,
-                             handover=args.handover))
+                             handover=args.handover, link=link))
     print(readable(s), flush=True)
     if args.json:
         print(json.dumps(_finite(s), allow_nan=False, default=str))

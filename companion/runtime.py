@@ -38,6 +38,7 @@ from companion.mission.types import (FAULTS, FramePerception, MissionAction, Mis
 log = logging.getLogger("companion")
 
 STALE_SAMPLE_S = 0.1  # a perception result steps the mission with the newest sample only while it is this fresh (s)
+POSE_WAIT_S = 0.5  # a frame waits at most this long for the telemetry that covers its stamp (s, wall time)
 FAULT_SHOW_S = 5.0  # a one-off fault (an EKF reset, a clipped setpoint) stays in the status's list this long (s)
 
 
@@ -122,6 +123,7 @@ class Runtime:
         self._stop_reason = ""
         self._poses = PoseBuffer(maxlen=250)
         self._poses_lock = threading.Lock()
+        self._poses_added = threading.Condition(self._poses_lock)  # notified with each new pose
         self._clock = ClockMap()
         self._request = PerceptionRequest()
         self._mailbox: FramePerception | None = None
@@ -244,6 +246,14 @@ class Runtime:
         offboard = bool(v.streaming and v.dialect is not None and v.dialect.is_offboard(s.mode))
         return VehicleSnapshot(pose, bool(s.armed), s.mode, offboard, bool(v.link_ok), s.accel_frd_mps2)
 
+    def _pose_at(self, stamp_s: float, wait_s: float = POSE_WAIT_S) -> Pose | None:
+        """The vehicle's pose at a frame's stamp. The telemetry may come later than the frame (a slower or lossy
+        MAVLink path than the camera's): wait for the sample that covers the stamp, at most ``wait_s``, then take
+        what the buffer gives (its short extrapolation, or None)."""
+        with self._poses_added:
+            self._poses_added.wait_for(lambda: self._poses.covers(stamp_s), timeout=wait_s)
+            return self._poses.at(stamp_s)
+
     def _perception_loop(self) -> None:
         calibrated = False
         while not self._stop.is_set():
@@ -252,8 +262,7 @@ class Runtime:
                 continue
             t0 = time.perf_counter()
             self._last_frame_camera = frame.camera
-            with self._poses_lock:
-                pose = self._poses.at(frame.stamp_s)
+            pose = self._pose_at(frame.stamp_s)
             req = self._request
             try:
                 fp = self.pipeline.process(frame, pose, req)
@@ -434,8 +443,9 @@ class Runtime:
         s = self.vehicle.state
         if np.isfinite(s.pos_stamp_s) and np.all(np.isfinite(s.q_wxyz)):
             vs = self._snapshot(s)
-            with self._poses_lock:
+            with self._poses_added:
                 new = self._poses.add(vs.pose)
+                self._poses_added.notify_all()
             if new:
                 self._clock.add(vs.pose.stamp_s, time.monotonic())
 
@@ -520,9 +530,10 @@ class Runtime:
                 last_stamp = s.pos_stamp_s
                 n_tel += 1
                 vs = self._snapshot(s)
-                with self._poses_lock:
+                with self._poses_added:
                     if self._poses.add(vs.pose):
                         self._clock.add(vs.pose.stamp_s, time.monotonic())
+                    self._poses_added.notify_all()
             assert vs is not None
             with self._mail_lock:
                 fp, self._mailbox = self._mailbox, None

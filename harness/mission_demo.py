@@ -29,13 +29,14 @@ import sys
 import tempfile
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from configs.world import ElectricTower, Turbine, World, load_world
+from harness.lossy_link import Impairment, LossyRelay
 from harness.ports import free_tcp_port, free_udp_port
 from harness.sitl_process import REPO, start_sitl, stop_sitl
 
@@ -56,6 +57,7 @@ class DemoOptions:
     depth_tolerance: float = 0.03
     extra_sitl: list[str] = field(default_factory=list)
     log_dir: str | None = None
+    link: Impairment | None = None  # the MAVLink path SITL <-> companion through a lossy relay (each way)
 
 
 def half_width_m(t: ElectricTower | Turbine, h_m: float) -> float:
@@ -311,8 +313,17 @@ def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=Tr
     pilot_port = free_udp_port() if opts.handover else None
     if pilot_port is not None:
         extra += ["--mavlink-out", f"udp:127.0.0.1:{pilot_port}"]
-    sitl = start_sitl(port, opts.world, opts.autopilot, opts.speedup, extra, logs / "sitl.log", camera=True,
-                      zenoh_listen=f"tcp/127.0.0.1:{zp}")
+    relay = None
+    if opts.link is not None:  # the SITL sends to the relay, the relay to the companion's port (both ways impaired)
+        up = replace(opts.link, seed=opts.link.seed + 1)
+        relay = LossyRelay(free_udp_port(), port, opts.link, up).start()
+    try:
+        sitl = start_sitl(relay.listen_port if relay is not None else port, opts.world, opts.autopilot,
+                          opts.speedup, extra, logs / "sitl.log", camera=True, zenoh_listen=f"tcp/127.0.0.1:{zp}")
+    except BaseException:
+        if relay is not None:
+            relay.close()
+        raise
     session = None
     comp: subprocess.Popen | None = None
     pilot: threading.Thread | None = None
@@ -385,6 +396,11 @@ def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=Tr
                 comp.wait(timeout=5.0)
         summary["companion_exit"] = comp.returncode if comp is not None else None
         summary["sitl_exit"] = stop_sitl(sitl)
+        if relay is not None:
+            relay.close()
+            c = relay.counters
+            summary["link"] = {"received": dict(c.received), "dropped": dict(c.dropped),
+                               "delivered": dict(c.delivered)}
         summary["logs"] = str(logs)
         if session is not None:
             session.close()

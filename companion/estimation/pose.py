@@ -90,6 +90,10 @@ class PoseBuffer:
         self._stamps.append(pose.stamp_s)
         return True
 
+    def covers(self, stamp_s: float) -> bool:
+        """Whether a sample at or after ``stamp_s`` is in (so :meth:`at` interpolates, not extrapolates)."""
+        return bool(self._stamps) and self._stamps[-1] >= stamp_s
+
     def at(self, stamp_s: float) -> Pose | None:
         """The pose at ``stamp_s`` (interpolated), or None when the buffer does not cover it."""
         if not self._poses or not math.isfinite(stamp_s):

@@ -7,7 +7,8 @@ EKF's final longitudinal distance within 2 % of the true one, no contact (closes
 the stand-off less 1 m), and the vehicle holding at the end (it moves less than 0.5 m in the 2 s after the
 companion commanded the hold). Real time (speed-up 1): the SITL renders the camera on one core while the
 companion's perception runs on the other, as on CI. Each flight's MCAP record is checked too: every companion
-message against its JSON Schema, and the report's plots made from it.
+message against its JSON Schema, and the report's plots made from it. The PX4 flight of the paper's tower goes
+over a lossy MAVLink path (harness/lossy_link.py): a clean link is the other flights'.
 """
 
 from __future__ import annotations
@@ -21,14 +22,15 @@ import pytest
 from companion.io.record import read_record
 from companion.report import make_report
 from configs.schemas import validate_message
+from harness.lossy_link import Impairment
 from harness.mission_demo import DemoOptions, readable, run_demo
 
 pytestmark = pytest.mark.flight
 
 
-def _fly(tmp_path, world: str, autopilot: str, handover: bool = False) -> dict:
+def _fly(tmp_path, world: str, autopilot: str, handover: bool = False, link: Impairment | None = None) -> dict:
     s = run_demo(DemoOptions(world=world, autopilot=autopilot, log_dir=str(tmp_path / "logs"),
-                             record=str(tmp_path / "record"), timeout_s=400.0, handover=handover))
+                             record=str(tmp_path / "record"), timeout_s=400.0, handover=handover, link=link))
     print("\n" + readable(s))
     _check_record(tmp_path / "record")
     return s
@@ -76,9 +78,19 @@ def _check(s: dict, standoff_m: float = 20.0) -> None:
     assert s["companion_exit"] == 0
 
 
-@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
-def test_paper_tower(tmp_path, autopilot) -> None:
-    _check(_fly(tmp_path, "configs/worlds/paper.yaml", autopilot))
+def test_paper_tower_over_a_lossy_link(tmp_path) -> None:
+    """PX4, the MAVLink path through a relay that loses 20 % of the datagrams and delays the rest by 100 ms, each
+    way (seeded): the same bounds as on a clean link. The telemetry comes 100 ms after the frames it must be matched
+    to; the companion waits for it (a frame is matched to the pose at its stamp, never to an older one)."""
+    s = _fly(tmp_path, "configs/worlds/paper.yaml", "px4", link=Impairment(loss=0.2, delay_s=0.1, seed=1))
+    _check(s)
+    for way in ("down", "up"):
+        assert s["link"]["received"][way] > 1000
+        assert 0.17 <= s["link"]["dropped"][way] / s["link"]["received"][way] <= 0.23, s["link"]
+
+
+def test_paper_tower_ardupilot(tmp_path) -> None:
+    _check(_fly(tmp_path, "configs/worlds/paper.yaml", "ardupilot"))
 
 
 def test_other_tower_from_a_pilots_hand_over(tmp_path) -> None:

@@ -122,3 +122,10 @@ def test_maxlen_is_honoured_and_the_oldest_drop_out():
     assert buf.at(0.875) is not None
     np.testing.assert_allclose(buf.at(0.9375).pos_ned_m, [7.5, 0.0, 0.0], atol=1e-9)
     np.testing.assert_allclose(buf.at(1.3125).pos_ned_m, [10.5, 0.0, 0.0], atol=1e-9)
+
+
+def test_covers_says_whether_a_stamp_is_interpolated():
+    buf = PoseBuffer(maxlen=10)
+    assert not buf.covers(1.0)
+    buf.add(_pose(1.0, (0, 0, -5), (1, 0, 0), Rotation.identity()))
+    assert buf.covers(0.5) and buf.covers(1.0) and not buf.covers(1.01)

@@ -4,6 +4,8 @@ through the flight record, the same ``Output`` that publishes on Zenoh, with no 
 
 from __future__ import annotations
 
+import pytest
+
 from companion.io.record import FlightRecord, read_record
 from companion.io.zenoh_output import Output
 from companion.runtime import Runtime, RunOptions
@@ -182,3 +184,38 @@ def test_events_before_the_first_telemetry_sample_are_stamped_0_not_lost(tmp_pat
     msgs = [m for topic, m, _ in read_record(rec.path) if topic == "uav/uav1/companion/event"]
     assert [(m["stamp"], m["detail"]) for m in msgs] == [(0.0, "PX4 SITL ready"), (0.0, "connected")]
     assert rt.out.errors == 0 and rec.errors == 0
+
+
+def test_a_frame_waits_for_the_telemetry_that_covers_it() -> None:
+    """Telemetry 100 ms behind the camera (a slow MAVLink path): the frame's pose is interpolated from the samples
+    that come after it, not refused for being beyond the buffer's 50 ms extrapolation; with no telemetry at all
+    the wait ends at its bound with None."""
+    import threading
+    import time
+
+    import numpy as np
+
+    from companion.estimation.pose import Pose
+
+    rt = Runtime(RunOptions(target="electric_tower"))
+
+    def pose(t: float) -> Pose:
+        return Pose(t, np.array([t, 0.0, -5.0]), np.array([1.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0, 0.0]),
+                    np.zeros(3))
+
+    with rt._poses_added:
+        rt._poses.add(pose(10.0))
+
+    def late_telemetry() -> None:
+        for k in range(1, 11):  # 10.02 .. 10.20 s, the sample past the frame's stamp (10.13 s) comes late
+            time.sleep(0.01)
+            with rt._poses_added:
+                rt._poses.add(pose(10.0 + 0.02 * k))
+                rt._poses_added.notify_all()
+
+    th = threading.Thread(target=late_telemetry)
+    th.start()
+    p = rt._pose_at(10.13, wait_s=10.0)
+    th.join()
+    assert p is not None and p.pos_ned_m[0] == pytest.approx(10.13)
+    assert rt._pose_at(11.0, wait_s=0.05) is None
