@@ -15,7 +15,8 @@ from dataclasses import dataclass
 class LinkEvent:
     """``kind``: connected, link_lost, link_restored, mode_changed, offboard_lost, armed, disarmed, statustext
     (``detail`` = the autopilot's text, ``severity`` = MAV_SEVERITY 0 emergency .. 7 debug), disarmed_on_ground
-    (the bridge disarmed after a failed step of its own)."""
+    (the bridge disarmed after a failed step of its own), telemetry_rejected (a message the vehicle could not have
+    sent, dropped: said once per message type)."""
 
     kind: str
     t_s: float  # monotonic time of detection

@@ -8,6 +8,7 @@ IMU specific force FRD m/s^2. ``stamp_s`` is autopilot time since boot (from ``t
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 from dataclasses import dataclass, field, replace
@@ -19,6 +20,34 @@ import numpy as np
 from mavlink_bridge.readiness import Readiness, assess
 
 G0_MPS2 = 9.80665
+MAX_STAMP_S = 2**32 / 1000.0  # time_boot_ms's range (49.7 days): a later time_usec does not move the clock
+
+log = logging.getLogger("mavlink_bridge.state")
+
+# What a flying vehicle's telemetry can say, per component: a message with a value outside (or not finite) is
+# dropped whole and counted, so a corrupted or hostile frame never reaches the state the companion flies on.
+_BOUNDS = {"pos_ned_m": 1e7, "vel_ned_mps": 1e3, "euler_rpy_rad": 2.0 * math.pi, "rates_frd_radps": 100.0,
+           "accel_frd_mps2": 2e3, "gyro_frd_radps": 100.0, "lat_deg": 90.0, "lon_deg": 180.0, "alt_amsl_m": 1e5,
+           "rel_alt_m": 1e5, "battery_voltage_v": 1e3, "battery_current_a": 1e4, "battery_remaining": 1.0}
+
+
+def implausible(upd: dict[str, Any]) -> str | None:
+    """Why a handler's fields cannot be the vehicle's (a value not finite or beyond :data:`_BOUNDS`, a quaternion
+    whose norm is not 1 within 10 %, a home off the globe), or None when they can."""
+    for k, v in upd.items():
+        lim = _BOUNDS.get(k)
+        if lim is not None:
+            a = np.asarray(v, dtype=float)
+            if not np.all(np.isfinite(a)) or np.any(np.abs(a) > lim):
+                return f"{k} {np.round(a, 6).tolist()} outside +-{lim:g}"
+        elif k == "q_wxyz":
+            n = float(np.linalg.norm(np.asarray(v, dtype=float)))
+            if not (math.isfinite(n) and abs(n - 1.0) < 0.1):
+                return f"q_wxyz of norm {n:g}"
+        elif k == "home" and not (abs(v.lat_deg) <= 90.0 and abs(v.lon_deg) <= 180.0
+                                  and math.isfinite(v.alt_amsl_m) and abs(v.alt_amsl_m) <= 1e5):
+            return f"home {v.lat_deg:g}, {v.lon_deg:g}, {v.alt_amsl_m:g} m off the globe"
+    return None
 
 
 class LandedState(IntEnum):
@@ -128,6 +157,10 @@ class StateTracker:
         self._lock = threading.Lock()
         self._seen: set[str] = set()
         self._battery_status_seen = False
+        #: messages dropped as implausible, per type, and the first one's reason
+        self.rejected: dict[str, int] = {}
+        self.first_rejection: str | None = None
+        self.last_rejection: str | None = None
 
     def snapshot(self) -> VehicleState:
         with self._lock:
@@ -147,10 +180,22 @@ class StateTracker:
             upd = fn(msg)
             if not upd:
                 return False
+            why = implausible(upd)
+            if why is not None:
+                self.rejected[t] = self.rejected.get(t, 0) + 1
+                if self.rejected[t] == 1:
+                    log.warning("%s dropped: %s", t, why)
+                self.last_rejection = f"{t}: {why}"
+                if self.first_rejection is None:
+                    self.first_rejection = self.last_rejection
+                return False
+            if "q_wxyz" in upd:
+                upd["q_wxyz"] = np.asarray(upd["q_wxyz"], dtype=float) / np.linalg.norm(upd["q_wxyz"])
             self._seen.add(t)
             stamp = upd.pop("_stamp", None)
             # newest autopilot time (NaN-safe); a jump back of more than 5 s is a reboot of the autopilot
-            if stamp is not None and (not (stamp <= self._s.stamp_s) or stamp < self._s.stamp_s - 5.0):
+            if stamp is not None and stamp <= MAX_STAMP_S and (not (stamp <= self._s.stamp_s)
+                                                                or stamp < self._s.stamp_s - 5.0):
                 upd["stamp_s"] = stamp
             self._s = replace(self._s, **upd)
         return True

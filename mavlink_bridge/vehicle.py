@@ -491,9 +491,15 @@ class Vehicle:
         if src != self.target:
             return
         t = msg.get_type()
-        if self._tracker is not None and self._tracker.update(msg):
-            with self._state_cv:
-                self._state_cv.notify_all()
+        if self._tracker is not None:
+            refused_before = self._tracker.rejected.get(t, 0)
+            if self._tracker.update(msg):
+                with self._state_cv:
+                    self._state_cv.notify_all()
+            elif refused_before == 0 and self._tracker.rejected.get(t, 0) == 1:  # said once per message type
+                self._emit([LinkEvent("telemetry_rejected", time.monotonic(),
+                                      f"{self._tracker.last_rejection} (dropped; later ones counted)",
+                                      self.health.mode, 4)])
         if t == "COMMAND_ACK" and self._commands is not None:
             self._commands.on_message(msg)
         elif t == "PARAM_VALUE" and self._params is not None:
