@@ -254,6 +254,26 @@ class Runtime:
             self._poses_added.wait_for(lambda: self._poses.covers(stamp_s), timeout=wait_s)
             return self._poses.at(stamp_s)
 
+    def _stale(self, stamp_s: float) -> bool:
+        """Whether a frame is further behind the newest telemetry than ``safety.frame_max_age_s`` (a camera path that
+        lags): such a frame is not used, counted as bad, and the first of a run of them is a ``camera`` event. Only
+        stale frames: the mission's camera watchdog holds, as for no frames."""
+        with self._poses_lock:
+            newest = self._poses.latest
+        age = newest.stamp_s - stamp_s if newest is not None else 0.0
+        if not age > self.cfg.safety.frame_max_age_s:
+            self._stale_run = 0
+            return False
+        self._stale_frames += 1
+        self._stale_run += 1
+        if self._stale_run == 1:
+            self._event("fault", "warning", f"camera frame {age:.2f} s behind the telemetry: stale frames are not "
+                        f"used (limit {self.cfg.safety.frame_max_age_s:g} s)", "stale_frames")
+        return True
+
+    _stale_frames = 0  # frames not used for being stale, in all
+    _stale_run = 0  # stale frames since the last fresh one
+
     def _perception_loop(self) -> None:
         calibrated = False
         while not self._stop.is_set():
@@ -263,6 +283,8 @@ class Runtime:
             t0 = time.perf_counter()
             self._last_frame_camera = frame.camera
             pose = self._pose_at(frame.stamp_s)
+            if self._stale(frame.stamp_s):
+                continue
             req = self._request
             try:
                 fp = self.pipeline.process(frame, pose, req)
@@ -619,6 +641,8 @@ class Runtime:
     def _publish_status(self, vs: VehicleSnapshot, step: str, rates: dict) -> None:
         self._check_output()
         rec, dropped, bad = self.camera.counters
+        bad += self._stale_frames
+        bad += self._stale_frames
         lat = list(self._latency_ms)
         self.out.publish("status", vs.pose.stamp_s, state=step, step=step,
                          health={"link": vs.link_ok, "camera": self._frames_done > 0 and rates["frames"] != 0,

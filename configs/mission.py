@@ -29,6 +29,9 @@ class SafetyConfig(Strict):
                                             "offboard-loss failsafe has long acted)")
     camera_lost_s: float = Field(1.0, gt=0.0, le=30.0, description="no good frame this long: fault, hold")
     camera_abort_s: float = Field(30.0, gt=0.0, le=600.0, description="no good frame this long: abort")
+    frame_max_age_s: float = Field(0.5, gt=0.0, le=5.0,
+                                   description="a frame older than this behind the newest telemetry is stale: not "
+                                               "used (counted as bad; only stale frames: the camera fault, hold)")
     offboard_retries: int = Field(3, ge=0, le=20,
                                   description="OFFBOARD/GUIDED refused (or the vehicle not ready): tries again this "
                                               "many times before the companion gives up")

@@ -29,6 +29,9 @@ from companion.perception.frame import CameraFrame
 from configs.wire.camera import decode_frame, image_key
 
 
+CLOCK_RESTART_S = 5.0  # a frame stamped this much before the last one: the sender's clock restarted
+
+
 class CameraError(ValueError):
     """A camera source that cannot be used (bad calibration file, device that does not open)."""
 
@@ -81,6 +84,7 @@ class ZenohCamera(_Source):
 
     def __init__(self, session, vehicle_id: str) -> None:
         self._newest = _Newest()
+        self._last_stamp_s = -math.inf  # of the last frame handed out
         self.key = image_key(vehicle_id)
         self._sub = session.declare_subscriber(self.key, self._on_sample)
 
@@ -89,21 +93,29 @@ class ZenohCamera(_Source):
         self._newest.put((bytes(sample.payload.to_bytes()), att.to_bytes() if att is not None else None))
 
     def next_frame(self, timeout_s: float) -> CameraFrame | None:
-        """The newest frame (waiting up to ``timeout_s``), None without one; a corrupted frame counts in ``bad``
-        and gives None (its reason in :attr:`last_error`)."""
+        """The newest frame (waiting up to ``timeout_s``), None without one; a corrupted frame, and one whose stamp
+        is not after the last frame's (repeated, or out of order on the network), counts in ``bad`` and gives None
+        (its reason in :attr:`last_error`)."""
         item = self._newest.take(timeout_s)
         if item is None:
             return None
         payload, att = item
         try:
             rgb, hdr = decode_frame(payload, att)
+            stamp = float(hdr["stamp"])
+            # not after the last: repeated or out of order; more than CLOCK_RESTART_S before it: the sender's
+            # clock restarted (a rebooted autopilot or SITL), taken as the new start
+            if self._last_stamp_s - CLOCK_RESTART_S <= stamp <= self._last_stamp_s:
+                raise ValueError(f"frame {hdr['seq']} stamped {stamp:.3f} s, not after the last frame's "
+                                 f"{self._last_stamp_s:.3f} s (repeated or out of order)")
         except ValueError as exc:
             self._newest.bad += 1
             self._newest.last_error = str(exc)
             return None
+        self._last_stamp_s = stamp
         cam = PinholeCamera(float(hdr["fx"]), float(hdr["fy"]), float(hdr["cx"]), float(hdr["cy"]),
                             int(hdr["width"]), int(hdr["height"]))
-        return CameraFrame(rgb, float(hdr["stamp"]), int(hdr["seq"]), cam)
+        return CameraFrame(rgb, stamp, int(hdr["seq"]), cam)
 
     def close(self) -> None:
         try:

@@ -13,6 +13,7 @@ safety:
   link_abort_s: 60.0
   camera_lost_s: 1.0
   camera_abort_s: 30.0
+  frame_max_age_s: 0.5      # a frame this far behind the newest telemetry is stale: not used
   offboard_retries: 3       # OFFBOARD/GUIDED refused after the companion's take-off: tries again, then returns
   offboard_retry_s: 2.0
 hover:                     # the calibrated hover pose: level, facing heading_deg

@@ -219,3 +219,22 @@ def test_a_frame_waits_for_the_telemetry_that_covers_it() -> None:
     th.join()
     assert p is not None and p.pos_ned_m[0] == pytest.approx(10.13)
     assert rt._pose_at(11.0, wait_s=0.05) is None
+
+
+def test_stale_frames_are_not_used_and_said_once_per_run(tmp_path) -> None:
+    """Frames 1 s behind the newest telemetry (limit 0.5 s) are stale: not used, counted, one ``stale_frames``
+    event for a run of them; a fresh frame ends the run and the next stale one is said again."""
+    import numpy as np
+
+    from companion.estimation.pose import Pose
+
+    rt = Runtime(RunOptions(target="electric_tower"))
+    rec = FlightRecord(tmp_path, "uav1")
+    rt.out = Output(None, "uav1", rec)
+    rt._poses.add(Pose(20.0, np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)))
+    assert [rt._stale(t) for t in (19.0, 19.02, 19.6, 19.0)] == [True, True, False, True]
+    assert rt._stale_frames == 3
+    rec.close()
+    evs = [m for topic, m, _ in read_record(rec.path) if topic == "uav/uav1/companion/event"]
+    assert [m["fault"] for m in evs] == ["stale_frames", "stale_frames"]
+    assert "1.00 s behind the telemetry" in evs[0]["detail"]
