@@ -10,6 +10,8 @@ params:
   WPNAV_SPEED: {type: REAL32, default: 500.0, min: 20.0, max: 2000.0, unit: cm/s, description: Horizontal speed in auto modes}
   WPNAV_SPEED_UP: {type: REAL32, default: 250.0, min: 10.0, max: 1000.0, unit: cm/s, description: Climb speed in auto modes (and full climb-rate demand)}
   WPNAV_SPEED_DN: {type: REAL32, default: 150.0, min: 10.0, max: 500.0, unit: cm/s, description: Descent speed in auto modes (and full descent-rate demand)}
+  WPNAV_RADIUS: {type: REAL32, default: 200.0, min: 5.0, max: 1000.0, unit: cm, description: "Waypoint radius: a mission waypoint with param2 0 is reached within it (3-D distance)"}
+  AUTO_OPTIONS: {type: INT32, default: 0, min: 0, max: 255, description: "AUTO options bitmask: 1 = arming allowed in AUTO"}
   WPNAV_ACCEL: {type: REAL32, default: 250.0, min: 50.0, max: 500.0, unit: cm/s^2, description: Horizontal acceleration in auto modes}
   PILOT_TKOFF_ALT: {type: REAL32, default: 0.0, min: 0.0, max: 1000.0, unit: cm, description: Pilot takeoff altitude (unused without RC)}
   LAND_SPEED: {type: REAL32, default: 50.0, min: 30.0, max: 200.0, unit: cm/s, description: Final descent speed}

@@ -15,6 +15,14 @@ What it presents on the wire:
   (velocity and acceleration: stop; position+velocity: keep the position; attitude: level, hold the climb rate 0).
 - SET_ATTITUDE_TARGET thrust is a climb-rate demand (0.5 hold, 1 = WPNAV_SPEED_UP, 0 = WPNAV_SPEED_DN) unless
   ``GUID_OPTIONS`` bit 3 (8) is set, then it is thrust. Throttle-ignore is refused; rates all three or none.
+- AUTO flies the uploaded mission with ArduCopter's conventions (:data:`MISSION_RULES`): item 0 is home (a download
+  answers it with home; MISSION_CURRENT's total leaves it out) and flight starts at item 1; NAV_WAYPOINT reached
+  within param2 m, or ``WPNAV_RADIUS`` (cm) when param2 is 0, of the 3-D distance; entering AUTO armed on the ground
+  needs a NAV_TAKEOFF first ("Auto: Missing Takeoff Cmd"), and the mission then waits for MAV_CMD_MISSION_START
+  (300, params 1-2 must be 0; it also switches to AUTO); arming in AUTO only with ``AUTO_OPTIONS`` bit 0. A final
+  NAV_LAND disarms on touchdown (not reported reached, the item stays current until the disarm resets the mission
+  to 0); a mission whose last item is not a land or return holds at its last waypoint in AUTO (MISSION_STATE
+  COMPLETE). MISSION_CURRENT is in the EXTENDED_STATUS group and goes out when the item changes.
 - Streams nothing but HEARTBEAT until asked (SET_MESSAGE_INTERVAL, REQUEST_DATA_STREAM).
 - Parameters numerically cast in PARAM_VALUE (no bytewise encoding), ArduPilot names and units.
 
@@ -25,19 +33,21 @@ ArduPilot's semantics (no stream-loss failsafe, one-shot positions, GUID_TIMEOUT
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from configs.loader import load_model
 from sitl.autopilot.commander import (Commander, CommanderSettings, FailsafeAction, FlightMode, MavResult,
                                       Outcome)
+from sitl.autopilot.mission_flight import MissionRules
 from sitl.autopilot.navigator import NavSettings, yaw_from_q
 from sitl.autopilot.offboard import Decoded, OffboardStream
 from sitl.autopilot.params import ParamStore, ParamTable
-from sitl.autopilot.personality import (MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_DO_SET_MODE, MAV_CMD_NAV_LAND,
-                                        MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_CMD_NAV_TAKEOFF, CommandRequest,
-                                        Personality, register)
+from sitl.autopilot.personality import (MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_DO_SET_MODE, MAV_CMD_MISSION_START,
+                                        MAV_CMD_NAV_LAND, MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_CMD_NAV_TAKEOFF,
+                                        MISSION_MODE_IN_MISSION, MISSION_MODE_UNKNOWN, CommandRequest,
+                                        MissionCurrent, Personality, mission_state, register)
 from sitl.autopilot.types import AttitudeSetpoint, EstimatedState, RatesSetpoint, Setpoint, TrajectorySetpoint
 
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
@@ -61,7 +71,7 @@ CUSTOM_MODE_ENABLED, GUIDED_ENABLED, STABILIZE_ENABLED, MANUAL_INPUT_ENABLED, SA
 # REQUEST_DATA_STREAM groups -> messages the SITL can build (ArduCopter's GCS_MAVLink stream lists, trimmed)
 DATA_STREAMS: dict[int, tuple[str, ...]] = {
     1: ("HIGHRES_IMU",),  # RAW_SENSORS (ArduPilot sends RAW_IMU/SCALED_IMU; the SITL builds HIGHRES_IMU)
-    2: ("SYS_STATUS", "GPS_RAW_INT", "EXTENDED_SYS_STATE"),  # EXTENDED_STATUS
+    2: ("SYS_STATUS", "GPS_RAW_INT", "EXTENDED_SYS_STATE", "MISSION_CURRENT"),  # EXTENDED_STATUS
     6: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),  # POSITION
     10: ("ATTITUDE",),  # EXTRA1
     11: ("VFR_HUD",),  # EXTRA2
@@ -72,6 +82,10 @@ DATA_STREAMS: dict[int, tuple[str, ...]] = {
 _POS, _VEL, _ACC = 0b111, 0b111 << 3, 0b111 << 6
 _FORCE, _YAW, _YAW_RATE = 1 << 9, 1 << 10, 1 << 11
 MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_OFFSET_NED, MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED = 1, 7, 8, 9
+
+#: ArduCopter's AUTO (the acceptance radius comes from WPNAV_RADIUS: :meth:`ArduPilotPersonality.commander_settings`)
+MISSION_RULES = MissionRules(first_item=1, accept_sphere=True, insert_takeoff=False, wait_for_start=True,
+                             disarm_on_land=True)
 
 # inner-loop tuning the SITL's (PX4-cascade) controller reads, taken from px4.yaml
 _INNER_PREFIXES = ("MPC_", "MC_", "HTE_", "IMU_")
@@ -278,6 +292,7 @@ class ArduPilotPersonality(Personality):
     origin_set_text = "EKF3 IMU0 origin set"
     gps_in_use_text = "EKF3 IMU0 is using GPS"
     GYRO_SETTLE_S = 2.0
+    mission_home_first = True
 
     def __init__(self) -> None:
         self.guid_options = 0
@@ -351,16 +366,23 @@ class ArduPilotPersonality(Personality):
             if mode is None:
                 return Outcome(MavResult.DENIED, f"Unknown mode {p[1]!r}")
             return self.enter(commander, t_s, mode)
+        if c == MAV_CMD_MISSION_START:
+            if p[0] != 0.0 or p[1] != 0.0:  # first / last item: ArduCopter supports neither
+                return Outcome(MavResult.DENIED, "Mission start: first/last item unsupported")
+            out = self.enter(commander, t_s, FlightMode.AUTO_MISSION)
+            return commander.start_mission(t_s) if out.ok else out
         return None
 
     def enter(self, commander: Commander, t_s: float, mode: FlightMode) -> Outcome:
-        """A mode change; GUIDED starts by holding the current position."""
+        """A mode change; GUIDED starts by holding the current position. A refused change answers FAILED, as
+        ArduCopter's ``set_mode``."""
         if mode == FlightMode.OFFBOARD and commander.mode != FlightMode.OFFBOARD:
             if commander._est is None or not commander.health.local_position:
                 return Outcome(MavResult.FAILED, "Mode change to GUIDED failed: requires position")
             if isinstance(commander.stream, GuidedStream):
                 commander.stream.hold_here(commander._est)
-        return commander.set_mode(t_s, mode)
+        out = commander.set_mode(t_s, mode)
+        return out if out.ok or out.result == MavResult.UNSUPPORTED else Outcome(MavResult.FAILED, out.text)
 
     def _takeoff(self, commander: Commander, t_s: float, alt_m: float) -> Outcome:
         est = commander._est
@@ -474,7 +496,8 @@ class ArduPilotPersonality(Personality):
             hover_thrust=g("MOT_THST_HOVER"),
             manual_control=True,  # ArduPilot's SITL simulates RC: sticks centred, throttle low
             restore_mode_on_disarm=False,  # ArduPilot stays in the mode it disarmed in (LAND is not armable)
-            unsupported_modes=frozenset({FlightMode.AUTO_MISSION}),  # AUTO: home is item 0 there; not flown yet
+            mission=replace(MISSION_RULES, accept_radius_m=g("WPNAV_RADIUS") / 100.0),
+            arm_in_mission=bool(params.get_int("AUTO_OPTIONS") & 1),
             boot_mode=FlightMode.STABILIZED,
             arm_without_position_in=frozenset({FlightMode.STABILIZED, FlightMode.ALTCTL, FlightMode.ACRO,
                                                FlightMode.MANUAL}))
@@ -482,6 +505,13 @@ class ArduPilotPersonality(Personality):
     # --- telemetry --------------------------------------------------------------------------------------------
     def default_streams(self, profile: str) -> dict[str, float]:
         return {}  # nothing but HEARTBEAT until a stream is requested
+
+    def mission_current(self, seq: int, n_items: int, in_mission: bool, complete: bool) -> MissionCurrent:
+        """As ArduPilot's ``send_mission_current``: total without home (item 0); no mission with home alone;
+        mission_mode 1 in AUTO, else 0."""
+        total = max(n_items - 1, 0)
+        return MissionCurrent(seq, total, mission_state(total, in_mission, complete),
+                              MISSION_MODE_IN_MISSION if in_mission else MISSION_MODE_UNKNOWN)
 
     def data_stream_messages(self, stream_id: int) -> tuple[str, ...]:
         """REQUEST_DATA_STREAM group -> messages (0 = all groups)."""

@@ -20,7 +20,8 @@ from enum import Enum, IntEnum
 import numpy as np
 
 from sitl.autopilot.geofence import Fence, FenceItemLike, fence_from_items
-from sitl.autopilot.mission_flight import MissionFlight, MissionItemLike
+from sitl.autopilot.mission_flight import (NAV_TAKEOFF, PX4_RULES, MissionFlight, MissionItemLike, MissionRules,
+                                           first_nav_item)
 from sitl.autopilot.navigator import Navigator, NavPhase, NavSettings, yaw_from_q
 from sitl.autopilot.offboard import OffboardStream
 from sitl.autopilot.types import AttitudeSetpoint, EstimatedState, Setpoint, TrajectorySetpoint
@@ -142,8 +143,10 @@ class CommanderSettings:
     boot_mode: FlightMode = FlightMode.AUTO_LOITER  # the mode after power-on (ArduCopter: STABILIZE)
     # modes that arm without a position estimate or GPS (ArduCopter's manual modes; PX4 needs a position always)
     arm_without_position_in: frozenset = frozenset()
-    # modes this personality does not fly (ArduPilot's AUTO: its missions number home as item 0)
+    # modes this personality does not fly
     unsupported_modes: frozenset = frozenset()
+    mission: MissionRules = PX4_RULES  # how AUTO.MISSION flies the list (ArduCopter: item 0 is home, ...)
+    arm_in_mission: bool = False  # arming allowed in AUTO.MISSION (ArduCopter AUTO_OPTIONS bit 0)
 
 
 _NEEDS_STICKS = {FlightMode.MANUAL, FlightMode.STABILIZED, FlightMode.ACRO}
@@ -309,7 +312,8 @@ class Commander:
             return "no local position"
         if self.in_air:
             return "vehicle in air"
-        if self.mode in _PREVENTS_ARMING:
+        armable_mission = self.mode == FlightMode.AUTO_MISSION and self.settings.arm_in_mission
+        if self.mode in _PREVENTS_ARMING and not armable_mission:
             return f"mode {self.mode.value} not suitable for arming"
         if self.mode == FlightMode.OFFBOARD and not self.stream.alive(t_s, self.settings.offboard_stream_max_age_s):
             return "offboard setpoint stream missing"
@@ -328,7 +332,8 @@ class Commander:
         self.land_detector.landed = True
         why = reason or ("forced" if force else "")
         self._event("disarmed" + (f" ({why})" if why else ""))
-        if self._flight is not None and self._flight.finished:  # a mission flown to its end starts again at 0
+        f = self._flight
+        if f is not None and (f.finished or f.disarm_requested):  # a mission flown to its end starts again at 0
             self._flight = None
             self.mission_seq = 0
             self._mission_seq_changed = True
@@ -340,9 +345,15 @@ class Commander:
         """Switch flight mode (user request or failsafe)."""
         if mode in self.settings.unsupported_modes:
             return self._refuse(MavResult.UNSUPPORTED, f"Mode {mode.value} not supported")
-        if mode == FlightMode.AUTO_MISSION and not self.mission:
-            return self._refuse(MavResult.TEMPORARILY_REJECTED,
-                                "Switching to Mission is currently not available: no valid mission")
+        if mode == FlightMode.AUTO_MISSION:
+            rules = self.settings.mission
+            if len(self.mission) <= rules.first_item:
+                return self._refuse(MavResult.TEMPORARILY_REJECTED,
+                                    "Switching to Mission is currently not available: no valid mission")
+            first = first_nav_item(self.mission, max(self.mission_seq, rules.first_item))
+            if (not rules.insert_takeoff and self.armed and not self.in_air and self.mode != mode
+                    and (first is None or first.command != NAV_TAKEOFF)):
+                return self._refuse(MavResult.TEMPORARILY_REJECTED, "Auto: Missing Takeoff Cmd")
         if mode in _NEEDS_STICKS and not self.settings.manual_control and not reason:
             return self._refuse(MavResult.TEMPORARILY_REJECTED, f"Switching to {mode.value} is currently not "
                                 "available: no manual control input")
@@ -439,7 +450,27 @@ class Commander:
         """MISSION_SET_CURRENT: fly on from item ``seq`` (at once if AUTO.MISSION is flying)."""
         self.mission_seq = int(seq)
         if self.mode == FlightMode.AUTO_MISSION and self.home_lla is not None:
-            self._flight = MissionFlight(self.nav, self.mission, self.home_lla, self.mission_seq)
+            released = self._flight is not None and self._flight.released
+            self._flight = self._new_flight(self._est)
+            self._flight.released |= released
+            self.mission_seq = self._flight.current_seq
+
+    def start_mission(self, t_s: float) -> Outcome:
+        """MISSION_START in AUTO.MISSION: a mission waiting on the ground (ArduCopter) may lift off."""
+        if self.mode != FlightMode.AUTO_MISSION:
+            return self._refuse(MavResult.FAILED, "Mission start: not in AUTO")
+        if self._flight is None:  # the last run ended with a disarm: start again
+            self._flight = self._new_flight(self._est)
+        self._flight.released = True
+        return ACCEPTED
+
+    def _new_flight(self, est: EstimatedState | None) -> MissionFlight:
+        """A run of the stored mission from ``mission_seq``, about home (unknown: where the vehicle is)."""
+        home = self.home_lla
+        if home is None:
+            assert est is not None
+            home = (est.lat_deg, est.lon_deg, est.alt_amsl_m)
+        return MissionFlight(self.nav, self.mission, home, self.mission_seq, self.settings.mission, self.in_air)
 
     def terminate(self, t_s: float, reason: str = "flight termination") -> Outcome:
         """Motors off now, in air or not."""
@@ -478,8 +509,7 @@ class Commander:
                 self.nav.start_rtl(est)
         elif mode == FlightMode.AUTO_MISSION:
             if self.mode != FlightMode.AUTO_MISSION or self._flight is None:
-                home = self.home_lla if self.home_lla is not None else (est.lat_deg, est.lon_deg, est.alt_amsl_m)
-                self._flight = MissionFlight(self.nav, self.mission, home, self.mission_seq)
+                self._flight = self._new_flight(est)
         self._set_mode_value(mode, reason)
 
     def _failsafe(self, t_s: float, what: str, action: FailsafeAction) -> None:
@@ -601,8 +631,9 @@ class Commander:
             self.mode in (FlightMode.AUTO_RTL, FlightMode.AUTO_MISSION) and self.nav.phase == NavPhase.LAND)
 
     def _mission_setpoint(self, est: EstimatedState, dt_s: float, on_ground: bool) -> Setpoint | None:
+        if self._flight is None:  # armed again in AUTO after the last run ended (ArduCopter AUTO_OPTIONS bit 0)
+            self._flight = self._new_flight(est)
         f = self._flight
-        assert f is not None
         sp = f.update(est, dt_s, on_ground, self.settings.nav.takeoff_alt_m)
         if f.reached:
             for seq in f.reached:
@@ -612,6 +643,9 @@ class Commander:
         if f.current_seq != self.mission_seq:
             self.mission_seq = f.current_seq
             self._mission_seq_changed = True
+        if f.disarm_requested:
+            self.disarm(est.t_s, reason="mission landed")  # ArduCopter: at once, not after DISARM_DELAY
+            return None
         return sp
 
     def _setpoint(self, t_s: float, est: EstimatedState, dt_s: float) -> Setpoint | None:

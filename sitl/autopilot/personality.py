@@ -49,6 +49,30 @@ MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_CMD_REQUEST_MESSAGE = 512
 MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES = 520
+MAV_CMD_MISSION_START = 300
+# MISSION_CURRENT.mission_state (MISSION_STATE) and .mission_mode
+MISSION_STATE_NO_MISSION, MISSION_STATE_NOT_STARTED, MISSION_STATE_ACTIVE, MISSION_STATE_COMPLETE = 1, 2, 3, 5
+MISSION_MODE_UNKNOWN, MISSION_MODE_IN_MISSION, MISSION_MODE_SUSPENDED = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class MissionCurrent:
+    """MISSION_CURRENT's fields: seq, total (items), mission_state (MISSION_STATE), mission_mode."""
+
+    seq: int
+    total: int
+    state: int
+    mode: int
+
+
+def mission_state(total: int, in_mission: bool, complete: bool) -> int:
+    """MISSION_STATE of a mission of ``total`` items: none, complete (last item flown), active (flown in the
+    mission mode) or not started."""
+    if not total:
+        return MISSION_STATE_NO_MISSION
+    if complete:
+        return MISSION_STATE_COMPLETE
+    return MISSION_STATE_ACTIVE if in_mission else MISSION_STATE_NOT_STARTED
 
 
 def float_bits_of_int(value: int) -> float:
@@ -85,6 +109,8 @@ class Personality(ABC):
     position_delay_s: float = 0.0
     origin_set_text: str = ""
     gps_in_use_text: str = ""
+    #: mission item 0 is home (ArduPilot): a download answers it with home, MISSION_CURRENT's total leaves it out
+    mission_home_first: bool = False
 
     # --- modes --------------------------------------------------------------------------------------------
     @abstractmethod
@@ -149,6 +175,12 @@ class Personality(ABC):
         """Message name -> rate (Hz, simulator time) streamed without a request on a link of ``profile``
         (``"onboard"`` for the API/companion link, ``"normal"`` for a ground station)."""
 
+    def mission_current(self, seq: int, n_items: int, in_mission: bool, complete: bool) -> MissionCurrent:
+        """MISSION_CURRENT of the flight's current item ``seq`` in a list of ``n_items`` (PX4: the count as
+        stored; mission_mode in-mission in AUTO.MISSION, suspended otherwise). ``complete``: the last item flown."""
+        return MissionCurrent(seq, n_items, mission_state(n_items, in_mission, complete),
+                              MISSION_MODE_IN_MISSION if in_mission else MISSION_MODE_SUSPENDED)
+
     def data_stream_messages(self, stream_id: int) -> tuple[str, ...]:
         """REQUEST_DATA_STREAM group -> message names (ArduPilot); PX4 ignores the message: none."""
         return ()
@@ -182,6 +214,6 @@ def get_personality(name: str) -> Personality:
 
 
 __all__ = [
-    "CommandRequest", "Personality", "PERSONALITIES", "register", "get_personality", "float_bits_of_int",
-    "int_of_float_bits", "MavResult", "MAV_PARAM_TYPE_INT32", "MAV_PARAM_TYPE_REAL32",
+    "CommandRequest", "MissionCurrent", "Personality", "PERSONALITIES", "register", "get_personality",
+    "float_bits_of_int", "int_of_float_bits", "MavResult", "MAV_PARAM_TYPE_INT32", "MAV_PARAM_TYPE_REAL32",
 ]

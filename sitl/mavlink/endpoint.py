@@ -53,8 +53,6 @@ DUPLICATE_WINDOW_S = 1.5
 MAV_CMD_GET_HOME_POSITION = 410
 MAV_CMD_DO_SET_MISSION_CURRENT = 224
 MISSION_CURRENT_ID = 42
-MISSION_STATE_NO_MISSION, MISSION_STATE_NOT_STARTED, MISSION_STATE_ACTIVE, MISSION_STATE_COMPLETE = 1, 2, 3, 5
-MISSION_MODE_IN_MISSION, MISSION_MODE_SUSPENDED = 1, 2  # MISSION_CURRENT.mission_mode
 # Requests whose only effect is an answer (or a stream rate): run every time, retransmission or not, as PX4 does.
 # MAVSDK asks for AUTOPILOT_VERSION twice within a second from two plugins; answering the second with an ACK only
 # left the plugin that waited for the message without it.
@@ -128,7 +126,7 @@ class MavlinkEndpoint:
         self._socks = [ls.link.sock for ls in self.links]
         self._next_due_t = -math.inf  # simulator time at which the next stream or heartbeat is due
         self._next_wall_hb = -math.inf  # wall time at which a heartbeat is due on some link
-        self.missions = MissionProtocol()
+        self.missions = MissionProtocol(home_first=personality.mission_home_first)
         # the lists the commander has (its mission and its fence)
         self._given: dict[int, list[ms.MissionItem]] = {t: self.missions.store.items(t) for t in (ms.MISSION, ms.FENCE)}
         # telemetry's builders plus those of state kept here (the mission store)
@@ -382,6 +380,7 @@ class MavlinkEndpoint:
         mtype = int(getattr(msg, "mission_type", 0))
         now = time.monotonic()
         mp = self.missions
+        mp.home_lla = self.commander.home_lla if self._snap is not None and self._snap.health.global_position else None
         if t == "MISSION_COUNT":
             out = mp.on_count(partner, int(msg.count), mtype, now)
         elif t == "MISSION_ITEM_INT":
@@ -407,7 +406,7 @@ class MavlinkEndpoint:
         self._mission_send(out)
 
     def _set_mission_current(self, seq: int) -> tuple[bool, list[ms.Out]]:
-        """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: the store's current item and the flight's."""
+        """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: checked by the protocol, kept by the commander."""
         ok, out = self.missions.set_current(seq)
         if ok:
             self.commander.set_mission_seq(seq)
@@ -419,7 +418,6 @@ class MavlinkEndpoint:
         for r in reached:
             self._broadcast(lambda mav, r=r: mav.mission_item_reached_encode(r))
         if seq is not None:
-            self.missions.store.current_seq = seq
             self._broadcast(lambda mav: self._mission_current(self._snap, mav))
 
     def _mission_send(self, out: list[ms.Out]) -> None:
@@ -460,18 +458,13 @@ class MavlinkEndpoint:
                                                       x, y, i.z, i.mission_type))
 
     def _mission_current(self, snap: VehicleSnapshot | None, mav: mavlink.MAVLink) -> mavlink.MAVLink_message:
-        """MISSION_CURRENT: the current item, the mission's item count, its state (MISSION_STATE) and whether
-        AUTO.MISSION flies."""
-        cur = self.missions.current()
-        in_mission = snap is not None and snap.mode == FlightMode.AUTO_MISSION
-        if not cur.total:
-            state = MISSION_STATE_NO_MISSION
-        elif self.commander.mission_complete:
-            state = MISSION_STATE_COMPLETE
-        else:
-            state = MISSION_STATE_ACTIVE if in_mission else MISSION_STATE_NOT_STARTED
-        return mav.mission_current_encode(cur.seq, cur.total, state,
-                                          MISSION_MODE_IN_MISSION if in_mission else MISSION_MODE_SUSPENDED)
+        """MISSION_CURRENT: the commander's current item, the mission's item count, its state (MISSION_STATE) and
+        whether AUTO.MISSION flies, as the personality numbers them."""
+        c = self.commander
+        cur = self.personality.mission_current(c.mission_seq, len(self.missions.store.items(ms.MISSION)),
+                                               snap is not None and snap.mode == FlightMode.AUTO_MISSION,
+                                               c.mission_complete)
+        return mav.mission_current_encode(cur.seq, cur.total, cur.state, cur.mode)
 
     # --- setpoints ----------------------------------------------------------------------------------------
     def _setpoint(self, msg: mavlink.MAVLink_message, snap: VehicleSnapshot) -> None:

@@ -14,7 +14,11 @@ partner's own timeouts run on); nothing here reads a clock.
   A count of 0 clears the list (as PX4).
 - Download: MISSION_REQUEST_LIST -> MISSION_COUNT; MISSION_REQUEST_INT / MISSION_REQUEST for any stored seq ->
   MISSION_ITEM_INT / MISSION_ITEM; the partner drives it (its MISSION_ACK ends it, nothing to time out here).
-- MISSION_CLEAR_ALL (one type or MAV_MISSION_TYPE_ALL) -> MISSION_ACK; MISSION_SET_CURRENT -> MISSION_CURRENT.
+- MISSION_CLEAR_ALL (one type or MAV_MISSION_TYPE_ALL) -> MISSION_ACK; MISSION_SET_CURRENT -> MISSION_CURRENT. The
+  current item itself is the flight's (the commander's ``mission_seq``); the protocol only checks the range.
+- ``home_first`` (ArduPilot): item 0 of the mission list is home. Uploaded item 0 is validated and stored like any
+  item (the flight starts at item 1), and a download answers item 0 with home (:func:`home_item`, from
+  :attr:`MissionProtocol.home_lla`) once home is known, as ArduPilot's ``AP_Mission`` reads command 0.
 
 Item coordinates are kept as MISSION_ITEM_INT carries them: x/y latitude/longitude in 1e-7 deg for the global
 frames, z in m (AMSL in MAV_FRAME_GLOBAL(_INT), above home in MAV_FRAME_GLOBAL_RELATIVE_ALT(_INT)).
@@ -125,20 +129,24 @@ def float_xy(item: MissionItem) -> tuple[float, float]:
     return to_float(item.x), to_float(item.y)
 
 
+def home_item(home_lla: tuple[float, float, float]) -> MissionItem:
+    """Home as ArduPilot downloads mission item 0: NAV_WAYPOINT in MAV_FRAME_GLOBAL (altitude AMSL, m)."""
+    lat, lon, alt = home_lla
+    return MissionItem(0, FRAME_GLOBAL, NAV_WAYPOINT, 0, 1, 0.0, 0.0, 0.0, 0.0, round(lat * 1e7), round(lon * 1e7),
+                       float(alt))
+
+
 @dataclass
 class MissionStore:
-    """The three lists (mission, fence, rally) and the mission's current item."""
+    """The three lists (mission, fence, rally)."""
 
     lists: dict[int, list[MissionItem]] = field(default_factory=lambda: {MISSION: [], FENCE: [], RALLY: []})
-    current_seq: int = 0
 
     def items(self, mission_type: int) -> list[MissionItem]:
         return self.lists[mission_type]
 
     def replace(self, mission_type: int, items: list[MissionItem]) -> None:
         self.lists[mission_type] = list(items)
-        if mission_type == MISSION:
-            self.current_seq = 0
 
     def clear(self, mission_type: int) -> None:
         for t in (MISSION, FENCE, RALLY) if mission_type == ALL_TYPES else (mission_type,):
@@ -181,10 +189,7 @@ class SendAck:
 
 @dataclass(frozen=True)
 class SendCurrent:
-    """MISSION_CURRENT to every link."""
-
-    seq: int
-    total: int
+    """MISSION_CURRENT to every link (its fields are the flight's: the endpoint fills them in)."""
 
 
 @dataclass(frozen=True)
@@ -274,11 +279,15 @@ class MissionProtocol:
     """The mission microservice's state: one upload at a time (any mission type), downloads answered on demand.
 
     ``max_items``: the most items each type may hold (a larger MISSION_COUNT: MAV_MISSION_NO_SPACE).
+    ``home_first``: ArduPilot's numbering, item 0 of the mission is home (see the module docstring).
     """
 
     def __init__(self, store: MissionStore | None = None, max_items: dict[int, int] | None = None,
-                 retry_s: float = 0.5, max_retries: int = 5) -> None:
+                 retry_s: float = 0.5, max_retries: int = 5, home_first: bool = False) -> None:
         self.store = store if store is not None else MissionStore()
+        self.home_first = bool(home_first)
+        #: home (lat deg, lon deg, alt AMSL m) once known: item 0 of a download when ``home_first``
+        self.home_lla: tuple[float, float, float] | None = None
         self.max_items = dict(DEFAULT_MAX_ITEMS if max_items is None else max_items)
         self.retry_s = float(retry_s)
         self.max_retries = int(max_retries)
@@ -291,9 +300,6 @@ class MissionProtocol:
     def deadline_s(self) -> float:
         """When :meth:`tick` has something to do (inf: nothing pending)."""
         return self._upload.deadline_s if self._upload is not None else math.inf
-
-    def current(self) -> SendCurrent:
-        return SendCurrent(self.store.current_seq, len(self.store.items(MISSION)))
 
     # --- upload -------------------------------------------------------------------------------------------
     def on_count(self, partner: Partner, count: int, mission_type: int, now_s: float) -> list[Out]:
@@ -310,7 +316,7 @@ class MissionProtocol:
         if count <= 0:
             self.store.replace(mission_type, [])
             out: list[Out] = [SendAck(partner, ACCEPTED, mission_type)]
-            return out + ([self.current()] if mission_type == MISSION else [])
+            return out + ([SendCurrent()] if mission_type == MISSION else [])
         self._upload = _Upload(partner, mission_type, int(count), deadline_s=now_s + self.retry_s)
         return [SendRequest(partner, 0, mission_type, True)]
 
@@ -343,7 +349,7 @@ class MissionProtocol:
         self.store.replace(up.mission_type, up.items)
         out: list[Out] = [SendAck(partner, ACCEPTED, up.mission_type),
                           SayText(SEV_INFO, f"{TYPE_NAMES[up.mission_type]} uploaded: {up.count} items")]
-        return out + ([self.current()] if up.mission_type == MISSION else [])
+        return out + ([SendCurrent()] if up.mission_type == MISSION else [])
 
     def tick(self, now_s: float) -> list[Out]:
         """Re-request the item awaited if its deadline has passed; cancel the upload after ``max_retries``."""
@@ -382,6 +388,8 @@ class MissionProtocol:
         if not 0 <= seq < len(items):
             return self._refuse(partner, INVALID_SEQUENCE, mission_type,
                                 f"{TYPE_NAMES[mission_type]} item {seq} requested, {len(items)} stored")
+        if seq == 0 and mission_type == MISSION and self.home_first and self.home_lla is not None:
+            return [SendItem(partner, home_item(self.home_lla), as_int)]
         return [SendItem(partner, items[seq], as_int)]
 
     def on_ack(self, partner: Partner, result: int, mission_type: int) -> list[Out]:
@@ -398,17 +406,18 @@ class MissionProtocol:
             return self._refuse(partner, UNSUPPORTED, mission_type, f"mission type {mission_type} unsupported")
         self.store.clear(mission_type)
         out: list[Out] = [SendAck(partner, ACCEPTED, mission_type)]
-        return out + ([self.current()] if mission_type in (MISSION, ALL_TYPES) else [])
+        return out + ([SendCurrent()] if mission_type in (MISSION, ALL_TYPES) else [])
 
     def set_current(self, seq: int) -> tuple[bool, list[Out]]:
-        """MISSION_SET_CURRENT / MAV_CMD_DO_SET_MISSION_CURRENT: (accepted, what to send). Out of range: refused
-        with a STATUSTEXT, the current item unchanged; MISSION_CURRENT goes out either way."""
+        """MISSION_SET_CURRENT / MAV_CMD_DO_SET_MISSION_CURRENT: (``seq`` is an item of the mission, what to send).
+        Out of range: refused with a STATUSTEXT; MISSION_CURRENT goes out either way. The caller moves the flight's
+        current item when accepted."""
         n = len(self.store.items(MISSION))
         if not 0 <= seq < n:
-            return False, [SayText(SEV_CRITICAL, f"mission item {seq} does not exist ({n} items)"), self.current()]
-        self.store.current_seq = int(seq)
-        return True, [self.current()]
+            return False, [SayText(SEV_CRITICAL, f"mission item {seq} does not exist ({n} items)"), SendCurrent()]
+        return True, [SendCurrent()]
 
 
-__all__ = ["MissionItem", "MissionStore", "MissionProtocol", "item_from_float", "float_xy", "validate_item",
-           "validate_polygons", "Out", "SendCount", "SendRequest", "SendItem", "SendAck", "SendCurrent", "SayText"]
+__all__ = ["MissionItem", "MissionStore", "MissionProtocol", "item_from_float", "float_xy", "home_item",
+           "validate_item", "validate_polygons", "Out", "SendCount", "SendRequest", "SendItem", "SendAck", "SendCurrent",
+           "SayText"]

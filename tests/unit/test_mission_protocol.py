@@ -60,7 +60,7 @@ def test_upload_requests_each_item_in_order_then_accepts_and_replaces():
     assert p.on_item(GCS, items[1], True, 0.2) == [SendRequest(GCS, 2, m.MISSION, True)]
     out = p.on_item(GCS, items[2], True, 0.3)
     assert acks(out) == [SendAck(GCS, m.ACCEPTED, m.MISSION)]
-    assert SendCurrent(0, 3) in out
+    assert SendCurrent() in out
     assert p.store.items(m.MISSION) == items and not p.uploading
     assert p.deadline_s() == math.inf
 
@@ -236,12 +236,12 @@ def test_count_zero_clears_and_set_current_within_range():
     p = MissionProtocol()
     upload(p, [wp(0), wp(1, 1e-4), wp(2, 2e-4)])
     ok, out = p.set_current(2)
-    assert ok and out == [SendCurrent(2, 3)]
+    assert ok and out == [SendCurrent()]  # the range checked; the flight keeps the item
     ok, out = p.set_current(3)
-    assert not ok and out[-1] == SendCurrent(2, 3) and isinstance(out[0], SayText)
+    assert not ok and out[-1] == SendCurrent() and isinstance(out[0], SayText)
     out = p.on_count(GCS, 0, m.MISSION, 0.0)
-    assert out == [SendAck(GCS, m.ACCEPTED, m.MISSION), SendCurrent(0, 0)]
-    assert p.store.items(m.MISSION) == [] and p.store.current_seq == 0
+    assert out == [SendAck(GCS, m.ACCEPTED, m.MISSION), SendCurrent()]
+    assert p.store.items(m.MISSION) == []
 
 
 def test_legacy_mission_item_converted_and_answered_in_kind():
@@ -259,3 +259,45 @@ def test_legacy_mission_item_converted_and_answered_in_kind():
     # a mission-frame item keeps its raw x/y
     do = item_from_float(0, m.FRAME_MISSION, m.DO_CHANGE_SPEED, 0, 1, 1, 3, -1, 0, 7.0, 0.0, 0.0)
     assert (do.x, do.y) == (7, 0) and float_xy(do) == (7.0, 0.0)
+
+
+# --- ArduPilot's numbering: item 0 is home ------------------------------------------------------------------
+HOME = (47.39, 8.54, 488.25)
+
+
+def test_home_first_download_answers_item_0_with_home_the_rest_as_uploaded():
+    p = MissionProtocol(home_first=True)
+    items = [wp(0, 0.5, z=0.0), wp(1, 1e-4, cmd=m.NAV_TAKEOFF), wp(2, 2e-4)]  # item 0: whatever the sender had
+    assert acks(upload(p, items)) == [SendAck(GCS, m.ACCEPTED, m.MISSION)]
+    assert p.on_request_list(GCS, m.MISSION) == [SendCount(GCS, 3, m.MISSION)]
+    assert p.on_request(GCS, 0, m.MISSION, True) == [SendItem(GCS, items[0], True)]  # home not known yet
+    p.home_lla = HOME
+    (got,) = p.on_request(GCS, 0, m.MISSION, True)
+    h = got.item
+    assert (h.seq, h.frame, h.command, h.x, h.y, h.z) == (0, m.FRAME_GLOBAL, m.NAV_WAYPOINT, 473900000, 85400000,
+                                                         488.25)  # AMSL, as ArduPilot's home
+    assert [p.on_request(GCS, s, m.MISSION, True)[0].item for s in (1, 2)] == items[1:]
+    assert p.store.items(m.MISSION) == items  # stored as uploaded: the flight skips item 0
+    # the other lists have no home item
+    fence = [MissionItem(i, 5, 5001, 0, 1, 3, 0, 0, 0, 473900000 + i * 100, 85400000 + (i % 2) * 100, 0.0, m.FENCE)
+             for i in range(3)]
+    upload(p, fence, m.FENCE)
+    assert p.on_request(GCS, 0, m.FENCE, True) == [SendItem(GCS, fence[0], True)]
+
+
+@pytest.mark.parametrize("bad, result", [
+    (wp(1, frame=1), m.UNSUPPORTED_FRAME),  # LOCAL_NED
+    (wp(0, frame=1), m.UNSUPPORTED_FRAME),  # item 0 is validated like any other (ArduPilot converts it too)
+    (wp(2, cmd=31), m.UNSUPPORTED),
+])
+def test_home_first_bad_item_refused_previous_mission_kept(bad, result):
+    p = MissionProtocol(home_first=True)
+    old = [wp(0), wp(1, 1e-4, cmd=m.NAV_TAKEOFF), wp(2, 2e-4)]
+    upload(p, old)
+    new = [wp(0), wp(1, 3e-4, cmd=m.NAV_TAKEOFF), wp(2, 4e-4)]
+    new[bad.seq] = bad
+    out = upload(p, new)
+    assert acks(out) == [SendAck(GCS, result, m.MISSION)]
+    assert p.store.items(m.MISSION) == old
+    too_long = MissionProtocol(home_first=True, max_items={m.MISSION: 3, m.FENCE: 1, m.RALLY: 1})
+    assert acks(too_long.on_count(GCS, 4, m.MISSION, 0.0)) == [SendAck(GCS, m.NO_SPACE, m.MISSION)]
