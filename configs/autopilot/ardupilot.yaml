@@ -25,6 +25,8 @@ params:
   MOT_THST_HOVER: {type: REAL32, default: 0.46, min: 0.125, max: 0.6875, description: Hover thrust (normalised collective)}
   ANGLE_MAX: {type: REAL32, default: 3000.0, min: 1000.0, max: 8000.0, unit: cdeg, description: Maximum lean angle}
   FENCE_ENABLE: {type: INT32, default: 0, min: 0, max: 1, description: Geofence enable}
+  FENCE_TYPE: {type: INT32, default: 7, min: 0, max: 15, description: "Fence types enabled: 1 max altitude, 2 circle (FENCE_RADIUS about home), 4 uploaded polygons and circles (8 min altitude: not simulated)"}
+  FENCE_OPTIONS: {type: INT32, default: 0, min: 0, max: 7, description: "Fence options: 2 = inside any inclusion area (union) instead of inside all of them"}
   FENCE_ACTION: {type: INT32, default: 1, min: 0, max: 5, description: "Fence action: 0 report, 1 RTL or land, 2 land, 3 SmartRTL or RTL or land, 4 brake or land, 5 SmartRTL or land"}
   FENCE_RADIUS: {type: REAL32, default: 300.0, min: 30.0, max: 10000.0, unit: m, description: Circular fence radius}
   FENCE_ALT_MAX: {type: REAL32, default: 100.0, min: 10.0, max: 1000.0, unit: m, description: Fence maximum altitude}

@@ -23,6 +23,8 @@ What it presents on the wire:
   NAV_LAND disarms on touchdown (not reported reached, the item stays current until the disarm resets the mission
   to 0); a mission whose last item is not a land or return holds at its last waypoint in AUTO (MISSION_STATE
   COMPLETE). MISSION_CURRENT is in the EXTENDED_STATUS group and goes out when the item changes.
+- Fence with FENCE_ENABLE 1: FENCE_TYPE 1 FENCE_ALT_MAX, 2 FENCE_RADIUS, 4 the uploaded polygons and circles (inside
+  every inclusion area, as ArduPilot; FENCE_OPTIONS bit 1: any); FENCE_ACTION once per breach.
 - Streams nothing but HEARTBEAT until asked (SET_MESSAGE_INTERVAL, REQUEST_DATA_STREAM).
 - Parameters numerically cast in PARAM_VALUE (no bytewise encoding), ArduPilot names and units.
 
@@ -480,6 +482,7 @@ class ArduPilotPersonality(Personality):
             rtl_return_alt_m=g("RTL_ALT") / 100.0, rtl_descend_alt_m=max(g("RTL_ALT_FINAL") / 100.0, 2.0),
             rtl_land_delay_s=g("RTL_LOIT_TIME") / 1000.0, acc_hor_mps2=g("WPNAV_ACCEL") / 100.0)
         fence = params.get_int("FENCE_ENABLE") == 1
+        fence_type = params.get_int("FENCE_TYPE") if fence else 0  # 1 max altitude, 2 circle, 4 polygons
         fence_action = {0: FailsafeAction.WARN, 1: FailsafeAction.RETURN, 2: FailsafeAction.LAND,
                         3: FailsafeAction.RETURN, 4: FailsafeAction.HOLD, 5: FailsafeAction.RETURN}
         delay = float(params.get_int("DISARM_DELAY")) or -1.0
@@ -488,9 +491,10 @@ class ArduPilotPersonality(Personality):
             offboard_loss_timeout_s=1e9,  # GUIDED has no setpoint-stream failsafe
             offboard_loss_action=FailsafeAction.HOLD,
             geofence_action=fence_action.get(params.get_int("FENCE_ACTION"), FailsafeAction.RETURN),
-            geofence_max_hor_m=g("FENCE_RADIUS") if fence else 0.0,
-            geofence_max_ver_m=g("FENCE_ALT_MAX") if fence else 0.0,
-            geofence_uploaded=False,  # ArduPilot's polygon fence (FENCE_TYPE) is not simulated: stored only
+            geofence_max_hor_m=g("FENCE_RADIUS") if fence_type & 2 else 0.0,
+            geofence_max_ver_m=g("FENCE_ALT_MAX") if fence_type & 1 else 0.0,
+            geofence_uploaded=bool(fence_type & 4),  # the uploaded polygons and circles
+            geofence_inclusion_union=bool(params.get_int("FENCE_OPTIONS") & 2),
             disarm_land_s=min(delay, 2.0) if delay > 0 else -1.0, disarm_preflight_s=delay,
             arm_without_gps=params.get_int("ARMING_CHECK") == 0,
             hover_thrust=g("MOT_THST_HOVER"),

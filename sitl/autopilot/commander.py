@@ -129,6 +129,7 @@ class CommanderSettings:
     geofence_max_hor_m: float = 0.0  # GF_MAX_HOR_DIST, 0 = off
     geofence_max_ver_m: float = 0.0  # GF_MAX_VER_DIST, 0 = off
     geofence_uploaded: bool = True  # the uploaded fence (polygons, circles) is enforced too
+    geofence_inclusion_union: bool = True  # inside any inclusion area (PX4); False: inside all (ArduPilot)
     disarm_land_s: float = 2.0  # COM_DISARM_LAND, < 0 off
     disarm_preflight_s: float = 10.0  # COM_DISARM_PRFLT, < 0 off
     land_z_vel_max_mps: float = 0.25  # LNDMC_Z_VEL_MAX
@@ -437,14 +438,14 @@ class Commander:
     def outside_geofence(self, pos_ned_m: np.ndarray, margin: float = 1.0) -> bool:
         """Is a point (local NED about home, m) outside the geofence: farther than ``margin`` times
         GF_MAX_HOR_DIST from home or higher than ``margin`` times GF_MAX_VER_DIST above it, or outside the
-        uploaded fence (PX4's rule, :meth:`~sitl.autopilot.geofence.Fence.contains`)?"""
+        uploaded fence (:meth:`~sitl.autopilot.geofence.Fence.contains`, PX4's or ArduPilot's inclusion rule)?"""
         s = self.settings
         px, py, pz = np.asarray(pos_ned_m, float).tolist()
         if (s.geofence_max_hor_m > 0 and math.hypot(px, py) > margin * s.geofence_max_hor_m) or \
                 (s.geofence_max_ver_m > 0 and -pz > margin * s.geofence_max_ver_m):
             return True
         fence = self._uploaded_fence()
-        return fence is not None and not fence.contains(px, py)
+        return fence is not None and not fence.contains(px, py, s.geofence_inclusion_union)
 
     def set_mission_seq(self, seq: int) -> None:
         """MISSION_SET_CURRENT: fly on from item ``seq`` (at once if AUTO.MISSION is flying)."""

@@ -6,7 +6,9 @@ polygon or the radius of a circle in m) are projected once onto the local NED pl
 fences of a few km.
 
 PX4's rule: a point is inside the fence when it lies inside at least one inclusion area (if there is any) and
-outside every exclusion area. A fence without areas (empty, or a return point only) constrains nothing.
+outside every exclusion area. ArduPilot's (``AC_PolyFence_loader::breached``): inside every inclusion area, unless
+FENCE_OPTIONS bit 1 asks for PX4's union. A fence without areas (empty, or a return point only) constrains
+nothing.
 """
 
 from __future__ import annotations
@@ -80,12 +82,13 @@ class Fence:
     def empty(self) -> bool:
         return not self.areas
 
-    def contains(self, north_m: float, east_m: float) -> bool:
-        """Inside at least one inclusion area (if any) and outside every exclusion area (PX4)."""
-        inclusions = [a for a in self.areas if a.inclusion]
+    def contains(self, north_m: float, east_m: float, inclusion_union: bool = True) -> bool:
+        """Outside every exclusion area and inside at least one inclusion area, if any (PX4; ``inclusion_union``
+        False: inside every inclusion area, ArduPilot's default)."""
+        inclusions = [a.contains(north_m, east_m) for a in self.areas if a.inclusion]
         if any(a.contains(north_m, east_m) for a in self.areas if not a.inclusion):
             return False
-        return not inclusions or any(a.contains(north_m, east_m) for a in inclusions)
+        return not inclusions or (any(inclusions) if inclusion_union else all(inclusions))
 
 
 def fence_from_items(items: list[FenceItemLike], frame: NedFrame) -> Fence:

@@ -71,3 +71,14 @@ def test_items_projected_onto_home_plane():
     assert fence.areas[1].north_m == pytest.approx(10.0, abs=0.01) and fence.areas[1].radius_m == 5.0
     assert fence.contains(0.0, 0.0) and fence.contains(-19.0, 19.0)
     assert not fence.contains(21.0, 0.0) and not fence.contains(12.0, 0.0)
+
+
+def test_two_inclusion_areas_px4_union_ardupilot_intersection():
+    a = gf.FencePolygon(SQUARE, inclusion=True)  # n, e -10..10
+    b = gf.FenceCircle(15.0, 0.0, 10.0, inclusion=True)  # n 5..25 on e 0
+    fence = gf.Fence((a, b))
+    for n, e, union, both in [(0.0, 0.0, True, False), (8.0, 0.0, True, True), (20.0, 0.0, True, False),
+                              (30.0, 0.0, False, False)]:
+        assert fence.contains(n, e) is union, (n, e)
+        assert fence.contains(n, e, inclusion_union=False) is both, (n, e)
+    assert gf.Fence((a, gf.FenceCircle(8.0, 0.0, 1.0, inclusion=False))).contains(8.0, 0.0, False) is False
