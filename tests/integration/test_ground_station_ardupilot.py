@@ -3,7 +3,9 @@
 AUTO, arm, MAV_CMD_MISSION_START), scored against the simulator's truth: item 0 home and never flown, the takeoff
 climbing straight up, each waypoint passed within its acceptance radius (WPNAV_RADIUS or param2), the
 MISSION_ITEM_REACHED sequence (the final NAV_LAND not in it), MISSION_CURRENT's progress in the EXTENDED_STATUS
-stream, the disarm on touchdown, a download answering item 0 with home, and a refused upload keeping the mission.
+stream, the disarm on touchdown, a download answering item 0 with home, and a refused upload keeping the mission;
+then an uploaded fence of two inclusion areas breached as ArduPilot judges it (inside all of them), FENCE_ACTION
+land.
 
 One SITL in this process for the module (its truth comes from a step hook), paced at up to 3x real time."""
 
@@ -75,6 +77,8 @@ def ap():
     th.start()
     m = connect(port)
     try:
+        st = recv(m, "STATUSTEXT", lambda s: "is using GPS" in s.text, timeout_s=60.0)  # GUIDED / AUTO need it
+        assert st is not None, "no 'EKF3 IMU0 is using GPS' within 60 s"
         yield sim, truth, m
     finally:
         m.close()
@@ -121,8 +125,6 @@ def param_set(m, name: str, value: float) -> None:
 def test_mission_flown_as_arducopter(ap):
     sim, truth, m = ap
     home = NedFrame(sim.home.lat_deg, sim.home.lon_deg, sim.home.alt_amsl_m)
-    st = recv(m, "STATUSTEXT", lambda s: "is using GPS" in s.text, timeout_s=60.0)  # GUIDED / AUTO need it
-    assert st is not None, "no 'EKF3 IMU0 is using GPS' within 60 s"
     m.mav.request_data_stream_send(1, 1, 2, 4, 1)  # EXTENDED_STATUS (MISSION_CURRENT among it) at 4 Hz
     param_set(m, "LAND_ALT_LOW", 300.0)  # the slow final descent from 3 m, not 10 m: a shorter test
     items = mission(home)
@@ -211,3 +213,41 @@ def test_mission_flown_as_arducopter(ap):
     ack, _ = upload(m, bad)
     assert ack is not None and ack.type == MAV.MAV_MISSION_UNSUPPORTED_FRAME
     assert [item_diff(a, b) for a, b in zip(download(m)[1:], items[1:])] == [None] * (len(items) - 1)
+
+
+def test_uploaded_fence_breach_lands_inside_every_inclusion_area_required(ap):
+    """FENCE_ENABLE 1, FENCE_ACTION 2 (land) and a fence of two inclusion areas uploaded as
+    MAV_MISSION_TYPE_FENCE, about where the vehicle stands (n0, e0): a square (n -10..40, e -10..10) and a circle
+    of 15 m. A GUIDED target 25 m north is inside the square only: ArduPilot's rule (inside all inclusions)
+    breaches on the way, PX4's union would not. The fence download has no home item."""
+    sim, truth, m = ap
+    home = NedFrame(sim.home.lat_deg, sim.home.lon_deg, sim.home.alt_amsl_m)
+    n0, e0, _ = truth.last()[1]
+
+    def ll(n: float, e: float) -> tuple[int, int]:
+        lat, lon, _ = home.ned_to_geodetic(np.array([n0 + n, e0 + e, 0.0]))
+        return round(lat * 1e7), round(lon * 1e7)
+    square = [(-10.0, -10.0), (40.0, -10.0), (40.0, 10.0), (-10.0, 10.0)]
+    fence = [MAV.MAVLink_mission_item_int_message(1, 1, i, 5, 5001, 0, 1, 4, 0, 0, 0, *ll(n, e), 0.0, 1)
+             for i, (n, e) in enumerate(square)]
+    fence.append(MAV.MAVLink_mission_item_int_message(1, 1, 4, 5, 5003, 0, 1, 15.0, 0, 0, 0, *ll(0.0, 0.0), 0.0, 1))
+    ack, _ = upload(m, fence, mtype=1)
+    assert ack is not None and ack.type == MAV.MAV_MISSION_ACCEPTED
+    assert [item_diff(a, b) for a, b in zip(download(m, mtype=1), fence)] == [None] * len(fence)
+    for name, value in (("FENCE_ENABLE", 1.0), ("FENCE_ACTION", 2.0), ("LAND_ALT_LOW", 300.0)):
+        param_set(m, name, value)
+    assert command(m, 176, 1, 4).result == MAV.MAV_RESULT_ACCEPTED  # GUIDED
+    assert command(m, 400, 1).result == MAV.MAV_RESULT_ACCEPTED
+    assert command(m, 22, 0, 0, 0, 0, 0, 0, 5.0).result == MAV.MAV_RESULT_ACCEPTED
+    t_wall = time.monotonic()
+    while -truth.last()[1][2] < 4.5:
+        assert time.monotonic() - t_wall < 30.0, "no takeoff to 5 m"
+        m.recv_match(blocking=True, timeout=0.1)
+    m.mav.set_position_target_local_ned_send(0, 1, 1, MAV.MAV_FRAME_LOCAL_NED, 0b110111111000, n0 + 25.0, e0,
+                                             -5.0, 0, 0, 0, 0, 0, 0, 0, 0)
+    hb = recv(m, "HEARTBEAT", lambda h: h.get_srcComponent() == 1 and h.custom_mode == 9, timeout_s=30.0)
+    assert hb is not None, "no LAND after the breach"
+    _, p, _ = truth.last()
+    out = math.hypot(p[0] - n0, p[1] - e0)
+    assert 14.5 <= out < 20.0, p.tolist()  # at the circle (the estimate crossed it), well inside the square
+    print(f"\nfence breach: LAND {out - 15.0:+.2f} m from the 15 m circle (truth)")
