@@ -10,6 +10,8 @@ params:
   WPNAV_SPEED: {type: REAL32, default: 500.0, min: 20.0, max: 2000.0, unit: cm/s, description: Horizontal speed in auto modes}
   WPNAV_SPEED_UP: {type: REAL32, default: 250.0, min: 10.0, max: 1000.0, unit: cm/s, description: Climb speed in auto modes (and full climb-rate demand)}
   WPNAV_SPEED_DN: {type: REAL32, default: 150.0, min: 10.0, max: 500.0, unit: cm/s, description: Descent speed in auto modes (and full descent-rate demand)}
+  WPNAV_RADIUS: {type: REAL32, default: 200.0, min: 5.0, max: 1000.0, unit: cm, description: "Waypoint radius: a mission waypoint with param2 0 is reached within it (3-D distance)"}
+  AUTO_OPTIONS: {type: INT32, default: 0, min: 0, max: 255, description: "AUTO options bitmask: 1 = arming allowed in AUTO"}
   WPNAV_ACCEL: {type: REAL32, default: 250.0, min: 50.0, max: 500.0, unit: cm/s^2, description: Horizontal acceleration in auto modes}
   PILOT_TKOFF_ALT: {type: REAL32, default: 0.0, min: 0.0, max: 1000.0, unit: cm, description: Pilot takeoff altitude (unused without RC)}
   LAND_SPEED: {type: REAL32, default: 50.0, min: 30.0, max: 200.0, unit: cm/s, description: Final descent speed}
@@ -23,6 +25,8 @@ params:
   MOT_THST_HOVER: {type: REAL32, default: 0.46, min: 0.125, max: 0.6875, description: Hover thrust (normalised collective)}
   ANGLE_MAX: {type: REAL32, default: 3000.0, min: 1000.0, max: 8000.0, unit: cdeg, description: Maximum lean angle}
   FENCE_ENABLE: {type: INT32, default: 0, min: 0, max: 1, description: Geofence enable}
+  FENCE_TYPE: {type: INT32, default: 7, min: 0, max: 15, description: "Fence types enabled: 1 max altitude, 2 circle (FENCE_RADIUS about home), 4 uploaded polygons and circles (8 min altitude: not simulated)"}
+  FENCE_OPTIONS: {type: INT32, default: 0, min: 0, max: 7, description: "Fence options: 2 = inside any inclusion area (union) instead of inside all of them"}
   FENCE_ACTION: {type: INT32, default: 1, min: 0, max: 5, description: "Fence action: 0 report, 1 RTL or land, 2 land, 3 SmartRTL or RTL or land, 4 brake or land, 5 SmartRTL or land"}
   FENCE_RADIUS: {type: REAL32, default: 300.0, min: 30.0, max: 10000.0, unit: m, description: Circular fence radius}
   FENCE_ALT_MAX: {type: REAL32, default: 100.0, min: 10.0, max: 1000.0, unit: m, description: Fence maximum altitude}
