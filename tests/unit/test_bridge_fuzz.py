@@ -7,11 +7,11 @@ from __future__ import annotations
 
 import math
 import random
-import struct
 
 import numpy as np
 import pytest
 
+from harness.mavlink_fuzz import mutate_payload, pack, random_message
 from mavlink_bridge.connection import mavlink
 from mavlink_bridge.dialects import ArduPilotDialect, Px4Dialect
 from mavlink_bridge.state import StateTracker, implausible
@@ -19,10 +19,6 @@ from mavlink_bridge.state import StateTracker, implausible
 TYPES = ("HEARTBEAT", "LOCAL_POSITION_NED", "ATTITUDE", "ATTITUDE_QUATERNION", "HIGHRES_IMU", "SCALED_IMU",
          "SCALED_IMU2", "GLOBAL_POSITION_INT", "GPS_RAW_INT", "HOME_POSITION", "EXTENDED_SYS_STATE", "BATTERY_STATUS",
          "EKF_STATUS_REPORT", "ESTIMATOR_STATUS", "SYS_STATUS")
-FLOATS = (0.0, -0.0, math.nan, math.inf, -math.inf, 3.4e38, -3.4e38, 1e-45, 1.0, -1.0, 1e7, 123.456)
-INT_RANGES = {"int8_t": (-128, 127), "uint8_t": (0, 255), "int16_t": (-32768, 32767), "uint16_t": (0, 65535),
-              "int32_t": (-2**31, 2**31 - 1), "uint32_t": (0, 2**32 - 1), "int64_t": (-2**63, 2**63 - 1),
-              "uint64_t": (0, 2**64 - 1)}
 
 
 def _valid_baseline(tr: StateTracker, mav: mavlink.MAVLink) -> None:
@@ -45,40 +41,6 @@ def _checked(s) -> dict:
             "gyro_frd_radps": s.gyro_frd_radps, "home": s.home, "battery_voltage_v": s.battery_voltage_v}
 
 
-def _field_value(rng: random.Random, ftype: str, length: int):
-    base = ftype.split("[")[0]
-    def one():
-        if base in ("float", "double"):
-            return rng.choice(FLOATS) if rng.random() < 0.7 else rng.gauss(0.0, 1e3)
-        if base == "char":
-            return "x"
-        lo, hi = INT_RANGES[base]
-        return rng.choice((lo, hi, 0, 1, rng.randint(lo, hi)))
-    if base == "char":
-        return "x" * rng.randint(0, max(length, 1))
-    return [one() for _ in range(length)] if length else one()
-
-
-def _random_message(rng: random.Random, mav: mavlink.MAVLink, name: str):
-    cls = mavlink.mavlink_map[getattr(mavlink, f"MAVLINK_MSG_ID_{name}")]
-    args = [_field_value(rng, t, n) for t, n in zip(cls.fieldtypes, cls.array_lengths)]
-    return cls(*args)
-
-
-def _crc_valid_mutation(rng: random.Random, frame: bytes) -> bytes:
-    """A MAVLink 2 frame with random payload bytes and a recomputed CRC (the parser accepts it as sent)."""
-    b = bytearray(frame)
-    n = b[1]
-    for _ in range(rng.randint(1, 4)):
-        if n:
-            b[10 + rng.randrange(n)] = rng.randrange(256)
-    msgid = b[7] | (b[8] << 8) | (b[9] << 16)
-    crc = mavlink.x25crc(bytes(b[1:10 + n]))
-    crc.accumulate(struct.pack("B", mavlink.mavlink_map[msgid].crc_extra))
-    b[10 + n:12 + n] = struct.pack("<H", crc.crc)
-    return bytes(b)
-
-
 @pytest.mark.parametrize("dialect", [Px4Dialect(), ArduPilotDialect()], ids=["px4", "ardupilot"])
 def test_fuzzed_telemetry_never_raises_and_never_corrupts_the_state(dialect) -> None:
     rng = random.Random(20261217)
@@ -89,13 +51,11 @@ def test_fuzzed_telemetry_never_raises_and_never_corrupts_the_state(dialect) -> 
     rx.robust_parsing = True
     parsed = changed = refused = 0
     for i in range(6000):
-        msg = _random_message(rng, tx, TYPES[i % len(TYPES)])
-        try:
-            frame = msg.pack(tx)
-        except (struct.error, OverflowError, TypeError, ValueError):
-            continue  # pymavlink itself refuses to pack it: nothing a sender could put on the wire
+        frame = pack(random_message(rng, TYPES[i % len(TYPES)]), tx)
+        if frame is None:
+            continue
         if i % 2:
-            frame = _crc_valid_mutation(rng, frame)
+            frame = mutate_payload(rng, frame)
         for got in rx.parse_buffer(frame) or []:
             if got.get_type() == "BAD_DATA":
                 continue
