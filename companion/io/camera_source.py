@@ -108,9 +108,9 @@ class ZenohCamera(_Source):
             if self._last_stamp_s - CLOCK_RESTART_S <= stamp <= self._last_stamp_s:
                 raise ValueError(f"frame {hdr['seq']} stamped {stamp:.3f} s, not after the last frame's "
                                  f"{self._last_stamp_s:.3f} s (repeated or out of order)")
-        except ValueError as exc:
+        except Exception as exc:  # ValueError names the fault; anything else is a decoder's bug: bad all the same
             self._newest.bad += 1
-            self._newest.last_error = str(exc)
+            self._newest.last_error = str(exc) if isinstance(exc, ValueError) else f"{type(exc).__name__}: {exc}"
             return None
         self._last_stamp_s = stamp
         cam = PinholeCamera(float(hdr["fx"]), float(hdr["fy"]), float(hdr["cx"]), float(hdr["cy"]),

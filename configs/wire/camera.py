@@ -67,9 +67,11 @@ def _as_bytes(data: Any, what: str) -> bytes:
 
 def _number(h: dict[str, Any], key: str) -> float:
     v = h[key]
-    # bool is an int subclass; JSON true is no number here
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ValueError(f"camera image header: {key!r} must be a finite number, got {v!r}")
+    # bool is an int subclass; JSON true is no number here. An integer beyond a float's range is no finite number
+    # either (math.isfinite would raise OverflowError on it)
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or (isinstance(v, int) and abs(v) > 2**1023) \
+            or not math.isfinite(v):
+        raise ValueError(f"camera image header: {key!r} must be a finite number, got {str(v)[:40]}")
     return float(v)
 
 
