@@ -41,7 +41,7 @@ def _square(args: argparse.Namespace) -> int:
     plan = FlightPlan(altitude_m=args.altitude, side_m=args.side, speedup=args.speedup,
                       attitude_hold_s=args.attitude_hold)
     summary = run_demo(args.world, args.autopilot, plan, tlog=args.tlog, sitl_log=args.sitl_log,
-                       signing_key_hex=args.signing_key)
+                       signing_key_hex=key.hex() if key is not None else None)
     print(json.dumps(_finite(summary), allow_nan=False))
     return 0 if summary["result"] == "ok" else 1
 
@@ -73,6 +73,12 @@ def _add_run(p: argparse.ArgumentParser) -> None:
                    help="arm and take off to ALT m first (without it the companion never arms and waits for the "
                         "pilot to hand over a hover in OFFBOARD/GUIDED)")
     p.add_argument("--record", default=None, metavar="DIR", help="write the flight record (MCAP) into DIR")
+    p.add_argument("--signing-key", default=None, metavar="HEX64",
+                   help="MAVLink 2 signing with this 32-byte key: everything sent is signed, unsigned or wrongly "
+                        "signed frames are refused (the autopilot needs the same key)")
+    p.add_argument("--signing-key-file", default=None, metavar="PATH",
+                   help="the signing key from a file (32 raw bytes or 64 hex digits; it stays out of the process "
+                        "list)")
     p.add_argument("-v", "--verbose", action="store_true", help="log every event on stderr")
 
 
@@ -86,10 +92,18 @@ def _run(args: argparse.Namespace) -> int:
     if args.takeoff is not None and not (1.0 <= args.takeoff <= 100.0):
         print("run: --takeoff must lie in [1, 100] m", file=sys.stderr)
         return 2
+    from configs.bridge import read_signing_key
+
+    try:
+        key = read_signing_key(args.signing_key, args.signing_key_file)
+    except ValueError as exc:
+        print(f"run: {exc}", file=sys.stderr)
+        return 2
     opts = RunOptions(target=args.target, mavlink=args.mavlink, baud=args.baud, camera=args.camera,
                       camera_calibration=args.camera_calibration, vehicle_id=args.vehicle_id, config=args.config,
                       zenoh_connect=args.zenoh_connect, zenoh_listen=args.zenoh_listen,
-                      zenoh_scouting=not args.no_zenoh_scouting, takeoff_m=args.takeoff, record=args.record)
+                      zenoh_scouting=not args.no_zenoh_scouting, takeoff_m=args.takeoff, record=args.record,
+                      signing_key_hex=key.hex() if key is not None else None)
     try:
         rt = Runtime(opts)
     except SetupError as exc:
@@ -117,6 +131,10 @@ def _add_demo(p: argparse.ArgumentParser) -> None:
     p.add_argument("--link-burst-s", type=float, default=0.0,
                    help="the relay loses whole windows of this length (s), each with probability --link-loss")
     p.add_argument("--link-seed", type=int, default=0, help="the relay's seed (the way back uses seed + 1)")
+    p.add_argument("--signing-key", default=None, metavar="HEX64",
+                   help="MAVLink 2 signing: the SITL requires it, the companion (and the pilot) sign with this key")
+    p.add_argument("--intruder", action="store_true",
+                   help="a third MAVLink client without the key commands a landing and a disarm every 2 s")
     p.add_argument("--json", action="store_true", help="the last line of stdout is the summary as one JSON object")
 
 
@@ -137,7 +155,8 @@ def _demo(args: argparse.Namespace) -> int:
             return 2
     s = run_demo(DemoOptions(world=args.world, target=args.target, autopilot=args.autopilot, speedup=args.speedup,
                              seed=args.seed, record=args.record, config=args.config, log_dir=args.logs,
-                             handover=args.handover, link=link))
+                             handover=args.handover, link=link, signing_key_hex=args.signing_key,
+                             intruder=args.intruder))
     print(readable(s), flush=True)
     if args.json:
         print(json.dumps(_finite(s), allow_nan=False, default=str))

@@ -58,6 +58,7 @@ class RunOptions:
     zenoh_scouting: bool = True
     takeoff_m: float | None = None
     record: str | None = None
+    signing_key_hex: str | None = None  # MAVLink 2 signing: sign what is sent, refuse unsigned frames
     ready_timeout_s: float = 120.0
     handover_timeout_s: float = 300.0
 
@@ -177,7 +178,11 @@ class Runtime:
         self.pipeline = PerceptionPipeline(Detector.load(), self.pcfg)
         from mavlink_bridge import Vehicle
 
-        self.vehicle = Vehicle(url=o.mavlink, baud=o.baud)
+        signing = {"signing": {"key_hex": o.signing_key_hex, "incoming": "require"}} if o.signing_key_hex else {}
+        try:
+            self.vehicle = Vehicle(url=o.mavlink, baud=o.baud, **signing)
+        except ValueError as exc:  # pydantic's ValidationError: a malformed key or URL
+            raise SetupError(f"MAVLink link: {exc}") from None
         self.vehicle.on_event(self._on_link_event)
 
     def _on_link_event(self, ev) -> None:

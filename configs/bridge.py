@@ -6,6 +6,7 @@ Defaults live in ``configs/bridge/default.yaml``; this module only holds the sch
 from __future__ import annotations
 
 import re
+from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
@@ -96,6 +97,24 @@ class SigningConfig(BaseModel):
     @property
     def key(self) -> bytes | None:
         return bytes.fromhex(self.key_hex) if self.key_hex else None
+
+
+def read_signing_key(key_hex: str | None = None, key_file: str | Path | None = None) -> bytes | None:
+    """The 32-byte MAVLink 2 signing key of a command line: 64 hex digits, or a file holding 32 raw bytes or 64 hex
+    digits (a key in a file stays out of the process list); None for neither. ValueError naming the fault."""
+    if key_hex and key_file:
+        raise ValueError("give the signing key or its file, not both")
+    if key_file:
+        try:
+            raw = Path(key_file).read_bytes()
+        except OSError as exc:
+            raise ValueError(f"signing key file: {exc}") from None
+        key_hex = raw.hex() if len(raw) == 32 else raw.decode("ascii", errors="replace").strip()
+    if not key_hex:
+        return None
+    if not re.fullmatch(r"[0-9a-fA-F]{64}", key_hex):
+        raise ValueError("the signing key must be 64 hex digits (32 bytes)")
+    return bytes.fromhex(key_hex)
 
 
 class BridgeConfig(BaseModel):

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from configs.world import ElectricTower, Turbine, World, load_world
+from harness.intruder import start_intruder
 from harness.lossy_link import Impairment, LossyRelay
 from harness.ports import free_tcp_port, free_udp_port
 from harness.sitl_process import REPO, start_sitl, stop_sitl
@@ -58,6 +59,8 @@ class DemoOptions:
     extra_sitl: list[str] = field(default_factory=list)
     log_dir: str | None = None
     link: Impairment | None = None  # the MAVLink path SITL <-> companion through a lossy relay (each way)
+    signing_key_hex: str | None = None  # MAVLink 2 signing, required by the SITL; the companion and pilot sign
+    intruder: bool = False  # a third client without the key commands a landing and a disarm (harness.intruder)
 
 
 def half_width_m(t: ElectricTower | Turbine, h_m: float) -> float:
@@ -275,7 +278,7 @@ def score(world: World, opts: DemoOptions, rep: dict, lst: _Listener) -> dict[st
     return out
 
 
-def _start_pilot(url: str, altitude_m: float, stop: threading.Event):
+def _start_pilot(url: str, altitude_m: float, stop: threading.Event, signing_key_hex: str | None = None):
     """The ground-station pilot (harness.pilot) in a thread: take off, hand over; its link closes when done."""
     from harness.pilot import PilotLog, connect_pilot, hand_over
 
@@ -283,7 +286,7 @@ def _start_pilot(url: str, altitude_m: float, stop: threading.Event):
 
     def fly() -> None:
         try:
-            v = connect_pilot(url)
+            v = connect_pilot(url, signing_key_hex=signing_key_hex)
         except Exception as exc:
             log.error = f"pilot link: {type(exc).__name__}: {exc}"
             log.done.set()
@@ -313,6 +316,11 @@ def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=Tr
     pilot_port = free_udp_port() if opts.handover else None
     if pilot_port is not None:
         extra += ["--mavlink-out", f"udp:127.0.0.1:{pilot_port}"]
+    if opts.signing_key_hex:
+        extra += ["--signing-key", opts.signing_key_hex, "--require-signing"]
+    intruder_port = free_udp_port() if opts.intruder else None
+    if intruder_port is not None:
+        extra += ["--mavlink-out", f"udp:127.0.0.1:{intruder_port}"]
     relay = None
     if opts.link is not None:  # the SITL sends to the relay, the relay to the companion's port (both ways impaired)
         up = replace(opts.link, seed=opts.link.seed + 1)
@@ -327,6 +335,7 @@ def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=Tr
     session = None
     comp: subprocess.Popen | None = None
     pilot: threading.Thread | None = None
+    intruder: threading.Thread | None = None
     pilot_stop = threading.Event()
     summary: dict[str, Any] = {"target": opts.target, "success": False, "error": ""}
     try:
@@ -344,13 +353,18 @@ def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=Tr
             cmd += ["--record", opts.record]
         if opts.config:
             cmd += ["--config", opts.config]
+        if opts.signing_key_hex:
+            cmd += ["--signing-key", opts.signing_key_hex]
         comp_log = open(logs / "companion.log", "wb")
         comp = subprocess.Popen(cmd, cwd=REPO, stdout=comp_log, stderr=subprocess.STDOUT,
                                 env={**os.environ, "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"},
                                 start_new_session=True)
         log(f"demo: sitl pid {sitl.pid}, companion pid {comp.pid}, logs in {logs}")
         if pilot_port is not None:
-            pilot_log, pilot = _start_pilot(f"udpin:127.0.0.1:{pilot_port}", opts.takeoff_m, pilot_stop)
+            pilot_log, pilot = _start_pilot(f"udpin:127.0.0.1:{pilot_port}", opts.takeoff_m, pilot_stop,
+                                            opts.signing_key_hex)
+        if intruder_port is not None:
+            intruder_log, intruder = start_intruder(intruder_port, opts.autopilot, pilot_stop)
         wall_limit = opts.timeout_s / max(opts.speedup, 0.1) + 60.0  # simulated bound, plus start-up
         t_end = time.monotonic() + wall_limit
         while time.monotonic() < t_end and comp.poll() is None and not lst.got_report.is_set():
@@ -387,6 +401,10 @@ def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=Tr
         if pilot is not None:
             pilot.join(timeout=10.0)
             summary["pilot"] = {"steps": [f"{t:.1f} s: {w}" for t, w in pilot_log.steps], "error": pilot_log.error}
+        if intruder is not None:
+            intruder.join(timeout=5.0)
+            summary["intruder"] = {"sent": intruder_log.sent, "acked": intruder_log.acked,
+                                   "heard": intruder_log.heard, "error": intruder_log.error}
         if comp is not None and comp.poll() is None:
             comp.terminate()
             try:

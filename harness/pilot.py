@@ -30,9 +30,11 @@ class PilotLog:
         self.steps.append((time.monotonic() - t0, what))
 
 
-def connect_pilot(url: str, timeout_s: float = 60.0) -> Vehicle:
-    """A ground-station link: its own system/component ids, so the autopilot sees a second client."""
-    return Vehicle(url=url, source_system=255, source_component=190).connect(timeout_s=timeout_s)
+def connect_pilot(url: str, timeout_s: float = 60.0, signing_key_hex: str | None = None) -> Vehicle:
+    """A ground-station link: its own system/component ids, so the autopilot sees a second client (signing with
+    ``signing_key_hex`` where the link requires it)."""
+    signing = {"signing": {"key_hex": signing_key_hex, "incoming": "require"}} if signing_key_hex else {}
+    return Vehicle(url=url, source_system=255, source_component=190, **signing).connect(timeout_s=timeout_s)
 
 
 def switch_mode(v: Vehicle, name: str) -> None:

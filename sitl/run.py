@@ -20,7 +20,6 @@ import argparse
 import logging
 import sys
 import time
-from pathlib import Path
 
 from sitl.stop_signal import install
 
@@ -104,6 +103,7 @@ def main(args: argparse.Namespace) -> int:
     import os
 
     os.environ.setdefault("JSBSIM_DEBUG", "0")
+    from configs.bridge import read_signing_key
     from configs.loader import ConfigError
     from configs.sensors import load_sensors
     from configs.vehicle import load_vehicle
@@ -117,12 +117,7 @@ def main(args: argparse.Namespace) -> int:
         sensors = load_sensors(args.sensors)
         outs = [parse_link_url(u) for u in (args.mavlink_out or DEFAULT_OUTS)]
         params = _parse_params(args.param)
-        key = bytes.fromhex(args.signing_key) if args.signing_key else None
-        if args.signing_key_file:
-            raw = Path(args.signing_key_file).read_bytes()
-            key = raw if len(raw) == 32 else bytes.fromhex(raw.decode("ascii", errors="replace").strip())
-        if key is not None and len(key) != 32:
-            raise ValueError("--signing-key must be 64 hex digits (32 bytes)")
+        key = read_signing_key(args.signing_key, args.signing_key_file)
         if not 0.01 <= args.speedup <= 1000.0:
             raise ValueError("--speedup must be within 0.01..1000")
         if not 1 <= args.sysid <= 250:

@@ -8,7 +8,8 @@ the stand-off less 1 m), and the vehicle holding at the end (it moves less than 
 companion commanded the hold). Real time (speed-up 1): the SITL renders the camera on one core while the
 companion's perception runs on the other, as on CI. Each flight's MCAP record is checked too: every companion
 message against its JSON Schema, and the report's plots made from it. The PX4 flight of the paper's tower goes
-over a lossy MAVLink path (harness/lossy_link.py): a clean link is the other flights'.
+over a lossy MAVLink path (harness/lossy_link.py): a clean link is the other flights'. The ArduPilot flight is
+signed end to end while a client without the key tries to land and disarm the vehicle.
 """
 
 from __future__ import annotations
@@ -26,11 +27,14 @@ from harness.lossy_link import Impairment
 from harness.mission_demo import DemoOptions, readable, run_demo
 
 pytestmark = pytest.mark.flight
+KEY_HEX = "a5" * 32  # the signed flight's key
 
 
-def _fly(tmp_path, world: str, autopilot: str, handover: bool = False, link: Impairment | None = None) -> dict:
+def _fly(tmp_path, world: str, autopilot: str, handover: bool = False, link: Impairment | None = None,
+         signing_key_hex: str | None = None, intruder: bool = False) -> dict:
     s = run_demo(DemoOptions(world=world, autopilot=autopilot, log_dir=str(tmp_path / "logs"),
-                             record=str(tmp_path / "record"), timeout_s=400.0, handover=handover, link=link))
+                             record=str(tmp_path / "record"), timeout_s=400.0, handover=handover, link=link,
+                             signing_key_hex=signing_key_hex, intruder=intruder))
     print("\n" + readable(s))
     _check_record(tmp_path / "record")
     return s
@@ -89,8 +93,15 @@ def test_paper_tower_over_a_lossy_link(tmp_path) -> None:
         assert 0.17 <= s["link"]["dropped"][way] / s["link"]["received"][way] <= 0.23, s["link"]
 
 
-def test_paper_tower_ardupilot(tmp_path) -> None:
-    _check(_fly(tmp_path, "configs/worlds/paper.yaml", "ardupilot"))
+def test_paper_tower_ardupilot_signed_with_an_intruder(tmp_path) -> None:
+    """ArduPilot, the link signed end to end (the SITL requires signing, the companion signs with the same key) while
+    a third client without the key commands a landing and a forced disarm every 2 s, unsigned and wrongly signed:
+    the mission flies within its bounds and none of those commands is answered."""
+    s = _fly(tmp_path, "configs/worlds/paper.yaml", "ardupilot", signing_key_hex=KEY_HEX, intruder=True)
+    _check(s)
+    intr = s["intruder"]
+    assert intr["error"] is None and intr["heard"] > 100 and intr["sent"] >= 100, intr
+    assert intr["acked"] == [], intr
 
 
 def test_other_tower_from_a_pilots_hand_over(tmp_path) -> None:

@@ -203,3 +203,19 @@ def test_state_stamp_is_newest_and_follows_a_reboot():
     assert tr.snapshot().stamp_s == pytest.approx(100.0) and tr.snapshot().pos_stamp_s == pytest.approx(99.99)
     tr.update(MAV.attitude_encode(1_000, 0, 0, 0, 0, 0, 0))  # the autopilot rebooted
     assert tr.snapshot().stamp_s == pytest.approx(1.0)
+
+
+def test_read_signing_key_from_hex_or_a_file(tmp_path):
+    """The command lines' signing key: 64 hex digits, or a file of 32 raw bytes or 64 hex digits; nothing else."""
+    from configs.bridge import read_signing_key
+
+    assert read_signing_key() is None
+    assert read_signing_key("aB" * 32) == bytes([0xAB]) * 32
+    raw, text = tmp_path / "raw.key", tmp_path / "hex.key"
+    raw.write_bytes(bytes(range(32)))
+    text.write_text("0f" * 32 + "\n")
+    assert read_signing_key(key_file=raw) == bytes(range(32))
+    assert read_signing_key(key_file=str(text)) == bytes([0x0F]) * 32
+    for args in (("ab" * 31, None), ("zz" * 32, None), ("ab" * 32, raw), (None, tmp_path / "none.key")):
+        with pytest.raises(ValueError):
+            read_signing_key(*args)
