@@ -41,7 +41,7 @@ def _square(args: argparse.Namespace) -> int:
     plan = FlightPlan(altitude_m=args.altitude, side_m=args.side, speedup=args.speedup,
                       attitude_hold_s=args.attitude_hold)
     summary = run_demo(args.world, args.autopilot, plan, tlog=args.tlog, sitl_log=args.sitl_log,
-                       signing_key_hex=key.hex() if key is not None else None)
+                       signing_key_hex=args.signing_key)
     print(json.dumps(_finite(summary), allow_nan=False))
     return 0 if summary["result"] == "ok" else 1
 

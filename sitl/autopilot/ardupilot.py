@@ -77,7 +77,7 @@ DATA_STREAMS: dict[int, tuple[str, ...]] = {
     6: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),  # POSITION
     10: ("ATTITUDE",),  # EXTRA1
     11: ("VFR_HUD",),  # EXTRA2
-    12: ("SYSTEM_TIME", "BATTERY_STATUS"),  # EXTRA3
+    12: ("SYSTEM_TIME", "BATTERY_STATUS", "EKF_STATUS_REPORT"),  # EXTRA3
 }
 
 # SET_POSITION_TARGET type_mask bits

@@ -12,6 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as apm
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.autopilot.commander import FlightMode, Health, LandedState
@@ -202,6 +203,42 @@ def position_target_local_ned(s: VehicleSnapshot, mav: mavlink.MAVLink) -> mavli
                                                 float(sp.yawspeed_radps) if math.isfinite(sp.yawspeed_radps) else 0.0)
 
 
+# ESTIMATOR_STATUS_FLAGS (ArduPilot's EKF_STATUS_FLAGS are the same bits)
+E_ATTITUDE, E_VEL_HORIZ, E_VEL_VERT, E_POS_HORIZ_REL, E_POS_HORIZ_ABS, E_POS_VERT_ABS = 1, 2, 4, 8, 16, 32
+E_CONST_POS_MODE, E_PRED_POS_HORIZ_REL, E_PRED_POS_HORIZ_ABS = 128, 256, 512
+
+
+def estimator_flags(h: Health) -> int:
+    """The estimator's solution as its status flags say it: attitude (gyro and accelerometer healthy) from the
+    start; velocities and the relative horizontal position once the local position is usable, absolute positions
+    with the global one; constant-position mode (no horizontal aiding) before."""
+    f = E_ATTITUDE if h.gyro and h.accel else 0
+    if not h.local_position:
+        return f | E_CONST_POS_MODE
+    f |= E_VEL_HORIZ | E_VEL_VERT | E_POS_HORIZ_REL | E_PRED_POS_HORIZ_REL
+    if h.global_position:
+        f |= E_POS_HORIZ_ABS | E_POS_VERT_ABS | E_PRED_POS_HORIZ_ABS
+    return f
+
+
+def _accuracy_m(s: VehicleSnapshot) -> tuple[float, float]:
+    g = s.gps
+    return (float(g.eph_m), float(g.epv_m)) if g is not None else (math.nan, math.nan)
+
+
+def estimator_status(s: VehicleSnapshot, mav: mavlink.MAVLink) -> mavlink.MAVLink_message:
+    """PX4's ESTIMATOR_STATUS: the flags, test ratios of a healthy filter (0.1), the GPS's accuracy."""
+    eph, epv = _accuracy_m(s)
+    return mav.estimator_status_encode(_us(s.t_s), estimator_flags(s.health), 0.1, 0.1, 0.1, 0.1, 0.0, 0.0,
+                                       eph if math.isfinite(eph) else 0.0, epv if math.isfinite(epv) else 0.0)
+
+
+def ekf_status_report(s: VehicleSnapshot, mav: mavlink.MAVLink) -> apm.MAVLink_message:
+    """ArduPilot's EKF_STATUS_REPORT (its own dialect's message; packed with any dialect's encoder, its CRC_EXTRA
+    travels with it): the flags and the variances of a healthy filter (0.1)."""
+    return apm.MAVLink_ekf_status_report_message(estimator_flags(s.health), 0.1, 0.1, 0.1, 0.1, 0.0, 0.0)
+
+
 Builder = Callable[[VehicleSnapshot, mavlink.MAVLink], "mavlink.MAVLink_message | None"]
 
 BUILDERS: dict[str, Builder] = {
@@ -220,7 +257,9 @@ BUILDERS: dict[str, Builder] = {
     "SYSTEM_TIME": system_time,
     "ATTITUDE_TARGET": attitude_target,
     "POSITION_TARGET_LOCAL_NED": position_target_local_ned,
+    "ESTIMATOR_STATUS": estimator_status,
+    "EKF_STATUS_REPORT": ekf_status_report,
 }
 
 #: MAVLink message id -> builder name
-BUILDER_IDS: dict[int, str] = {i: c.msgname for i, c in mavlink.mavlink_map.items() if c.msgname in BUILDERS}
+BUILDER_IDS: dict[int, str] = {i: c.msgname for i, c in apm.mavlink_map.items() if c.msgname in BUILDERS}

@@ -63,3 +63,19 @@ def test_statustext_chunks_reassembled_and_bounded():
         out += a.feed(_st("D" * 50, 6, 7, i), 5.0)
     assert out and all(len(d.text) <= MAX_TEXT for d in out) and len(a.recent) == 3
     assert [d.text for d in a.since(4.5)][-1].startswith("D")
+
+
+def test_the_sitls_estimator_flags_mean_ready_only_with_a_position() -> None:
+    """The SITL's ESTIMATOR_STATUS / EKF_STATUS_REPORT flags, read by the bridge's readiness rule: constant-position
+    mode (not ready) until the local position is usable, every required bit once the global one is too."""
+    from mavlink_bridge.readiness import EST_FORBIDDEN, EST_REQUIRED
+    from sitl.autopilot.commander import Health
+    from sitl.mavlink.telemetry import estimator_flags
+
+    before = estimator_flags(Health(local_position=False, global_position=False))
+    local = estimator_flags(Health(local_position=True, global_position=False))
+    both = estimator_flags(Health())
+    assert before & EST_FORBIDDEN and EST_REQUIRED & ~before
+    assert not local & EST_FORBIDDEN and EST_REQUIRED & ~local  # no absolute position yet
+    assert both & EST_REQUIRED == EST_REQUIRED and not both & EST_FORBIDDEN
+    assert not estimator_flags(Health(gyro=False)) & 1  # no attitude without the gyro
