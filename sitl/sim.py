@@ -258,7 +258,8 @@ class Simulation:
             mag=self._last_mag, battery_voltage_v=self.battery.voltage_v, battery_current_a=self.battery.current_a,
             battery_consumed_mah=self.battery.consumed_mah,
             battery_remaining_pct=int(round(100 * self.battery.remaining)), thrust_norm=self.output.thrust_norm,
-            att_sp_q_wxyz=self.output.att_sp_q_wxyz, traj_sp=sp if isinstance(sp, TrajectorySetpoint) else None)
+            att_sp_q_wxyz=self.output.att_sp_q_wxyz, traj_sp=sp if isinstance(sp, TrajectorySetpoint) else None,
+            orbit=c.orbit_status())
 
     def poll_mavlink(self) -> None:
         if self.endpoint is not None:

@@ -11,8 +11,9 @@ params:
   COM_DISARM_LAND: {type: REAL32, default: 2.0, min: -1.0, max: 20.0, unit: s, description: Auto-disarm after landing (-1 off)}
   COM_DISARM_PRFLT: {type: REAL32, default: 10.0, min: -1.0, max: 20.0, unit: s, description: Auto-disarm if not taking off after arming (-1 off)}
   COM_ARM_WO_GPS: {type: INT32, default: 0, min: 0, max: 1, description: Allow arming without GPS}
-  COM_RC_IN_MODE: {type: INT32, default: 4, min: 0, max: 4, description: "Manual control input: 4 = none (SITL default: no RC)"}
-  NAV_RCL_ACT: {type: INT32, default: 0, min: 0, max: 6, description: RC loss action (0 disabled; no RC in SITL)}
+  COM_RC_IN_MODE: {type: INT32, default: 3, min: 0, max: 4, description: "Manual control input: 0 RC only (the SITL has no RC: sticks ignored), 1 joystick (MAVLink MANUAL_CONTROL) only, 2 RC and joystick with fallback, 3 RC or joystick keep first, 4 stick input disabled"}
+  COM_RC_LOSS_T: {type: REAL32, default: 0.5, min: 0.0, max: 35.0, unit: s, description: Manual control (MANUAL_CONTROL) loss timeout}
+  NAV_RCL_ACT: {type: INT32, default: 0, min: 0, max: 6, description: "Manual control loss action in POSCTL / ALTCTL: 0 disabled (warn, hold), 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm (PX4 default 2; 0 here: no RC in SITL)"}
   NAV_DLL_ACT: {type: INT32, default: 0, min: 0, max: 6, description: "GCS data link loss action: 0 disabled, 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm"}
   COM_DL_LOSS_T: {type: REAL32, default: 10.0, min: 5.0, max: 300.0, unit: s, description: GCS heartbeat loss timeout (simulator time)}
   MPC_XY_VEL_MAX: {type: REAL32, default: 12.0, min: 0.0, max: 20.0, unit: m/s, description: Maximum horizontal velocity}
@@ -41,6 +42,20 @@ params:
   MPC_Z_VEL_P_ACC: {type: REAL32, default: 4.0, min: 2.0, max: 15.0, description: Vertical velocity P gain}
   MPC_Z_VEL_I_ACC: {type: REAL32, default: 2.0, min: 0.2, max: 3.0, description: Vertical velocity I gain}
   MPC_Z_VEL_D_ACC: {type: REAL32, default: 0.0, min: 0.0, max: 2.0, description: Vertical velocity D gain}
+  MC_ORBIT_RAD_MAX: {type: REAL32, default: 1000.0, min: 1.0, max: 10000.0, unit: m, description: Maximum radius of orbit}
+  MPC_VEL_MANUAL: {type: REAL32, default: 10.0, min: 3.0, max: 20.0, unit: m/s, description: Maximum horizontal velocity from the sticks in POSCTL}
+  MPC_MAN_Y_MAX: {type: REAL32, default: 150.0, min: 0.0, max: 400.0, unit: deg/s, description: Maximum yaw rate from the yaw stick}
+  MPC_MAN_TILT_MAX: {type: REAL32, default: 35.0, min: 0.0, max: 90.0, unit: deg, description: Maximum tilt from the sticks in ALTCTL}
+  MPC_HOLD_DZ: {type: REAL32, default: 0.1, min: 0.0, max: 1.0, description: Stick deadzone (fraction of full deflection)}
+  MPC_XY_MAN_EXPO: {type: REAL32, default: 0.6, min: 0.0, max: 1.0, description: Roll / pitch stick expo}
+  MPC_Z_MAN_EXPO: {type: REAL32, default: 0.6, min: 0.0, max: 1.0, description: Throttle stick expo}
+  MPC_YAW_EXPO: {type: REAL32, default: 0.6, min: 0.0, max: 1.0, description: Yaw stick expo}
+  FLW_TGT_HT: {type: REAL32, default: 8.0, min: 8.0, unit: m, description: "Follow target height above the target (stored; AUTO.FOLLOW_TARGET is not flown: refused)"}
+  FLW_TGT_DST: {type: REAL32, default: 8.0, min: 1.0, unit: m, description: Follow target distance (stored only)}
+  FLW_TGT_FA: {type: REAL32, default: 180.0, min: -180.0, max: 180.0, unit: deg, description: "Follow angle, 0 in front of the target's course, clockwise (stored only)"}
+  FLW_TGT_ALT_M: {type: INT32, default: 0, min: 0, max: 2, description: "Follow altitude mode: 0 constant above home, 1 terrain, 2 track the target (stored only)"}
+  FLW_TGT_MAX_VEL: {type: REAL32, default: 5.0, min: 0.0, max: 20.0, unit: m/s, description: Follow orbit maximum tangential velocity (stored only)}
+  FLW_TGT_RS: {type: REAL32, default: 0.1, min: 0.0, max: 1.0, description: Follow target estimator responsiveness (stored only)}
   MPC_YAWRAUTO_MAX: {type: REAL32, default: 45.0, min: 0.0, max: 360.0, unit: deg/s, description: Maximum yaw rate in auto modes}
   MC_ROLL_P: {type: REAL32, default: 6.5, min: 0.0, max: 12.0, description: Roll attitude gain}
   MC_PITCH_P: {type: REAL32, default: 6.5, min: 0.0, max: 12.0, description: Pitch attitude gain}

@@ -23,6 +23,8 @@ from sitl.autopilot.geofence import Fence, FenceItemLike, fence_from_items
 from sitl.autopilot.mission_flight import MissionFlight, MissionItemLike
 from sitl.autopilot.navigator import Navigator, NavPhase, NavSettings, yaw_from_q
 from sitl.autopilot.offboard import OffboardStream
+from sitl.autopilot.orbit import OrbitStatus, OrbitYaw
+from sitl.autopilot.sticks import StickFlight, Sticks, StickSettings, expo_deadzone
 from sitl.autopilot.types import AttitudeSetpoint, EstimatedState, Setpoint, TrajectorySetpoint
 from sitl.geo import NedFrame
 
@@ -41,6 +43,7 @@ class FlightMode(Enum):
     AUTO_MISSION = "AUTO.MISSION"
     AUTO_RTL = "AUTO.RTL"
     AUTO_LAND = "AUTO.LAND"
+    ORBIT = "ORBIT"  # PX4's NAVIGATION_STATE_ORBIT (reported as POSCTL, sub mode ORBIT)
 
 
 class LandedState(IntEnum):
@@ -128,6 +131,9 @@ class CommanderSettings:
     geofence_max_hor_m: float = 0.0  # GF_MAX_HOR_DIST, 0 = off
     geofence_max_ver_m: float = 0.0  # GF_MAX_VER_DIST, 0 = off
     geofence_uploaded: bool = True  # the uploaded fence (polygons, circles) is enforced too
+    sticks: StickSettings = StickSettings()  # MPC_VEL_MANUAL, MPC_MAN_Y_MAX, MPC_HOLD_DZ, ...
+    manual_loss_timeout_s: float = 0.5  # COM_RC_LOSS_T
+    manual_loss_action: FailsafeAction = FailsafeAction.NONE  # NAV_RCL_ACT
     disarm_land_s: float = 2.0  # COM_DISARM_LAND, < 0 off
     disarm_preflight_s: float = 10.0  # COM_DISARM_PRFLT, < 0 off
     land_z_vel_max_mps: float = 0.25  # LNDMC_Z_VEL_MAX
@@ -147,6 +153,7 @@ class CommanderSettings:
 
 
 _NEEDS_STICKS = {FlightMode.MANUAL, FlightMode.STABILIZED, FlightMode.ACRO}
+_STICK_MODES = (FlightMode.POSCTL, FlightMode.ALTCTL)  # flown from MANUAL_CONTROL sticks when they come
 _PREVENTS_ARMING = {FlightMode.AUTO_RTL, FlightMode.AUTO_LAND, FlightMode.AUTO_MISSION}
 
 
@@ -229,6 +236,11 @@ class Commander:
         #: the stored fence list and its areas on home's tangent plane (built when home is known)
         self.fence_items: list[FenceItemLike] = []
         self._fence: tuple[tuple[float, float, float], Fence] | None = None  # (the home it was projected about, areas)
+        #: virtual sticks (MANUAL_CONTROL): the latest, when they came (simulator s), whether the stream is lost
+        self._sticks: Sticks | None = None
+        self._sticks_t_s = -math.inf
+        self._sticks_lost = False
+        self.stick_flight = StickFlight()
 
     # --- configuration ------------------------------------------------------------------------------------
     def apply_settings(self, settings: CommanderSettings) -> None:
@@ -351,6 +363,8 @@ class Commander:
                                 "Switching to Offboard is currently not available: no setpoint stream")
         if mode == FlightMode.AUTO_TAKEOFF:
             return self.takeoff(t_s)
+        if mode == FlightMode.ORBIT and not reason:
+            return self.orbit(t_s)  # PX4: the default orbit (1 m, 1 m/s) about where the vehicle is
         if self._est is None:
             return self._refuse(MavResult.TEMPORARILY_REJECTED, "No position estimate yet")
         if not reason:
@@ -400,6 +414,32 @@ class Commander:
         self.nav.start_goto(self._est, t, yaw_rad, speed_mps)
         self._set_mode_value(FlightMode.AUTO_LOITER, "reposition")
         return ACCEPTED
+
+    def orbit(self, t_s: float, center_xy_m: np.ndarray | None = None, center_z_m: float | None = None,
+              radius_m: float | None = None, velocity_mps: float | None = None,
+              yaw_behaviour: OrbitYaw | None = None) -> Outcome:
+        """Orbit a point (PX4 MAV_CMD_DO_ORBIT; local NED about home, m; ``None`` keeps the orbit's value or its
+        default, :meth:`Navigator.start_orbit`). Refused on the ground, and outside the geofence as a reposition."""
+        if not self.armed or not self.in_air or self._est is None:
+            return self._refuse(MavResult.TEMPORARILY_REJECTED, "Orbit denied: not flying")
+        vals = [v for v in (center_z_m, radius_m, velocity_mps) if v is not None]
+        if center_xy_m is not None:
+            vals += [float(x) for x in np.asarray(center_xy_m, float)[:2]]
+        if not all(math.isfinite(v) and abs(v) <= 10_000.0 for v in vals):
+            return self._refuse(MavResult.DENIED, "Orbit denied: invalid centre, radius or speed")
+        if self.settings.geofence_action not in (FailsafeAction.NONE, FailsafeAction.WARN) and center_xy_m is not None \
+                and self.outside_geofence(np.array([center_xy_m[0], center_xy_m[1], self._est.pos_ned_m[2]])):
+            return self._refuse(MavResult.DENIED, "Orbit denied: centre outside the geofence")
+        self.failsafe = None
+        if self.mode != FlightMode.ORBIT:
+            self.nav.phase = NavPhase.IDLE  # a fresh orbit: the defaults, not a previous orbit's values
+        st = self.nav.start_orbit(self._est, center_xy_m, center_z_m, radius_m, velocity_mps, yaw_behaviour)
+        self._set_mode_value(FlightMode.ORBIT, f"orbit r {st.radius_m:+.1f} m")
+        return ACCEPTED
+
+    def orbit_status(self) -> OrbitStatus | None:
+        """The orbit being flown (None unless in ORBIT)."""
+        return self.nav.orbit_status() if self.mode == FlightMode.ORBIT else None
 
     def set_mission(self, items: list[MissionItemLike]) -> None:
         """A new mission list (accepted upload or clear): current item 0; a mission being flown stops (hold)."""
@@ -453,6 +493,21 @@ class Commander:
             self._datalink_lost = False
             self._event("data link regained")
 
+    def manual_input(self, t_s: float, sticks: Sticks) -> None:
+        """Stick positions (MANUAL_CONTROL, as RC): flown in POSCTL / ALTCTL only, ignored in every other mode
+        (no COM_RC_OVERRIDE: moving them never takes an auto or offboard mode over)."""
+        self._sticks = sticks
+        self._sticks_t_s = t_s
+        if self._sticks_lost:
+            self._sticks_lost = False
+            self.stick_flight.reset()  # the locks are taken afresh where the vehicle is now
+            self._text(SEV_INFO, "Manual control regained")
+            self._event("manual control regained")
+
+    def _live_sticks(self, t_s: float) -> Sticks | None:
+        fresh = t_s - self._sticks_t_s <= self.settings.manual_loss_timeout_s
+        return self._sticks if fresh and not self._sticks_lost else None
+
     def external_setpoint(self, t_s: float, setpoint: Setpoint) -> None:
         """An accepted offboard setpoint: proof of life in any mode, applied only in OFFBOARD."""
         self.stream.on_setpoint(t_s, setpoint)
@@ -470,6 +525,8 @@ class Commander:
         if mode in (FlightMode.AUTO_LOITER, FlightMode.POSCTL, FlightMode.ALTCTL):
             if mode != self.mode or self.nav.phase != NavPhase.HOLD:
                 self.nav.start_hold(est)
+            if mode != self.mode:
+                self.stick_flight.reset()
         elif mode == FlightMode.AUTO_LAND:
             if self.mode != FlightMode.AUTO_LAND:
                 self.nav.start_land(est)
@@ -501,6 +558,16 @@ class Commander:
 
     def _check_failsafes(self, t_s: float, est: EstimatedState) -> None:
         s = self.settings
+        if self._sticks is not None and not self._sticks_lost and t_s - self._sticks_t_s > s.manual_loss_timeout_s:
+            self._sticks_lost = True  # until sticks come again
+            if self.mode in _STICK_MODES:
+                self.nav.start_hold(est)  # centred sticks: hold here
+            if s.manual_loss_action != FailsafeAction.NONE and self.armed and self.in_air \
+                    and self.mode in _STICK_MODES:
+                self._failsafe(t_s, "manual control lost", s.manual_loss_action)
+            else:
+                self._text(SEV_WARNING, "Manual control lost")
+                self._event("manual control lost")
         if self.mode == FlightMode.OFFBOARD and not self.stream.alive(t_s, s.offboard_loss_timeout_s):
             self._failsafe(t_s, "offboard signal lost", s.offboard_loss_action)
         if (s.datalink_loss_action != FailsafeAction.NONE and self._gcs_hb_t_s is not None
@@ -630,6 +697,11 @@ class Commander:
                 self.nav.finish_takeoff(est)
                 self._set_mode_value(FlightMode.AUTO_LOITER, "takeoff complete")
             return sp
+        sticks = self._live_sticks(t_s) if m in _STICK_MODES else None
+        if sticks is not None and (not on_ground or expo_deadzone(sticks.throttle, 0.0, self.settings.sticks.deadzone)
+                                   > 0.0):  # on the ground, throttle up lifts off (PX4's stick takeoff)
+            return self.stick_flight.update(est, sticks, yaw_from_q(est.q_wxyz), self.settings.sticks, dt_s,
+                                            altitude_only=m == FlightMode.ALTCTL)
         if on_ground:
             self._hold_on_ground(est)
             return None  # idle on the ground until a takeoff (PX4: auto modes do not lift off by themselves)

@@ -10,7 +10,11 @@ Pure: the commander calls it with the estimate, the time step and its settings; 
   ``land_speed`` below ``land_alt2`` (PX4 ``MPC_LAND_ALT1/2``), the descent rate changing at most at
   ``acc_down`` (``MPC_ACC_DOWN_MAX``);
 - return (AUTO.RTL): climb to ``max(current, rtl_return_alt)``, fly home at ``cruise_speed``, descend to
-  ``rtl_descend_alt``, wait ``rtl_land_delay`` (negative: stay), land.
+  ``rtl_descend_alt``, wait ``rtl_land_delay`` (negative: stay), land;
+- orbit (PX4's ORBIT, MAV_CMD_DO_ORBIT): off the circle, a straight line at ``cruise_speed`` to its nearest point
+  at the orbit's altitude, facing the centre; on it, :func:`~sitl.autopilot.orbit.circle_setpoint` (velocity and
+  centripetal feed-forward) at the orbit's altitude, the heading by the yaw behaviour, slewed at ``yaw_rate_auto``
+  (``MPC_YAWRAUTO_MAX``). Drifting more than 2 m off the circle starts the approach again (PX4).
 
 Straight moves (takeoff, goto, the RTL legs) follow a :class:`Segment`: a trapezoidal speed profile along the line
 that accelerates and brakes at most at the axis's limit (``acc_hor`` = ``MPC_ACC_HOR`` horizontally, ``acc_up`` =
@@ -30,6 +34,18 @@ from enum import Enum
 
 import numpy as np
 
+from sitl.autopilot.orbit import (
+    DEFAULT_RADIUS_M,
+    DEFAULT_VELOCITY_MPS,
+    OrbitStatus,
+    OrbitYaw,
+    circle_setpoint,
+    closest_point_on_circle,
+    on_circle,
+    orbit_yaw,
+    sanitize_orbit,
+    slew_yaw,
+)
 from sitl.autopilot.types import EstimatedState, TrajectorySetpoint
 from sitl.dynamics.rotation import euler_from_quat
 
@@ -52,6 +68,9 @@ class NavSettings:
     acc_hor_mps2: float = 3.0
     acc_up_mps2: float = 4.0
     acc_down_mps2: float = 3.0
+    orbit_radius_max_m: float = 1000.0  # MC_ORBIT_RAD_MAX
+    yaw_rate_auto_radps: float = math.radians(45.0)  # MPC_YAWRAUTO_MAX
+    alt_accept_m: float = 0.8  # NAV_MC_ALT_RAD: "at the orbit's altitude"
 
 
 class NavPhase(Enum):
@@ -64,6 +83,7 @@ class NavPhase(Enum):
     RTL_DESCEND = "rtl_descend"
     RTL_LOITER = "rtl_loiter"
     GOTO = "goto"
+    ORBIT = "orbit"
 
 
 def yaw_from_q(q_wxyz: np.ndarray) -> float:
@@ -204,6 +224,11 @@ class Navigator:
         self._hold_sp: TrajectorySetpoint | None = None
         self._land_vz = 0.0
         self.takeoff_done = False
+        # the orbit: centre (NED, m; z its altitude), radius (m), signed speed (m/s), yaw behaviour, the yaw setpoint
+        self._orbit_center = np.zeros(3)
+        self._orbit_r, self._orbit_v = DEFAULT_RADIUS_M, DEFAULT_VELOCITY_MPS
+        self._orbit_yaw_mode = OrbitYaw.HOLD_FRONT_TO_CIRCLE_CENTER
+        self._orbit_yaw_sp = 0.0
 
     def _segment(self, est: EstimatedState, end_ned_m: np.ndarray, v_hor_mps: float,
                  from_ned_m: np.ndarray | None = None) -> Segment:
@@ -270,6 +295,79 @@ class Navigator:
         self._yaw = yaw_from_q(est.q_wxyz)
         self._enter(NavPhase.RTL_CLIMB, est.t_s)
 
+    def start_orbit(self, est: EstimatedState, center_xy_m: np.ndarray | None = None,
+                    center_z_m: float | None = None, radius_m: float | None = None,
+                    velocity_mps: float | None = None, yaw_behaviour: OrbitYaw | None = None) -> OrbitStatus:
+        """Orbit a centre (x, y NED about home, m) at altitude ``center_z_m`` (NED z) with ``radius_m`` (> 0 m)
+        and ``velocity_mps`` (> 0 clockwise seen from above). ``None`` keeps the orbit's value if one is being
+        flown (PX4 applyCommandParameters), else: the centre and altitude here, 1 m, 1 m/s, front to the centre.
+        The pair is bounded by :func:`~sitl.autopilot.orbit.sanitize_orbit`. Returns what will be flown."""
+        p = np.asarray(est.pos_ned_m, float)
+        fresh = self.phase != NavPhase.ORBIT
+        if fresh:
+            self._orbit_center = p.copy()
+            self._orbit_r, self._orbit_v = DEFAULT_RADIUS_M, DEFAULT_VELOCITY_MPS
+            self._orbit_yaw_mode = OrbitYaw.HOLD_FRONT_TO_CIRCLE_CENTER
+            self._orbit_yaw_sp = yaw_from_q(est.q_wxyz)
+        if center_xy_m is not None:
+            self._orbit_center[:2] = np.asarray(center_xy_m, float)[:2]
+        if center_z_m is not None:
+            self._orbit_center[2] = float(center_z_m)
+        r = self._orbit_r if radius_m is None else abs(float(radius_m))
+        clockwise = self._orbit_v >= 0 if radius_m is None else radius_m > 0
+        speed = abs(self._orbit_v) if velocity_mps is None else abs(float(velocity_mps))
+        self._orbit_r, self._orbit_v = sanitize_orbit(r, speed if clockwise else -speed,
+                                                      self.settings.orbit_radius_max_m)
+        if yaw_behaviour is not None:
+            self._orbit_yaw_mode = yaw_behaviour
+        self._yaw = yaw_from_q(est.q_wxyz)  # the initial heading (HOLD_INITIAL_HEADING): at each command, as PX4
+        self._seg = None
+        if not on_circle(p, self._orbit_center, self._orbit_r, self.settings.alt_accept_m):
+            self._orbit_approach(est)
+        self._enter(NavPhase.ORBIT, est.t_s)
+        return self.orbit_status()
+
+    def orbit_status(self) -> OrbitStatus | None:
+        """The orbit being flown (None: not orbiting)."""
+        if self.phase != NavPhase.ORBIT:
+            return None
+        return OrbitStatus(self._orbit_center.copy(), math.copysign(self._orbit_r, self._orbit_v),
+                           self._orbit_yaw_mode)
+
+    def _orbit_approach(self, est: EstimatedState) -> None:
+        """A straight line from here to the circle's nearest point at the orbit's altitude (cruise speed)."""
+        c = self._orbit_center
+        xy = closest_point_on_circle(np.asarray(est.pos_ned_m, float), c, self._orbit_r)
+        self._seg = self._segment(est, np.array([xy[0], xy[1], c[2]]), self.settings.cruise_speed_mps)
+
+    def _orbit_update(self, est: EstimatedState, dt_s: float) -> TrajectorySetpoint:
+        s = self.settings
+        p = np.asarray(est.pos_ned_m, float)
+        c, r, v = self._orbit_center, self._orbit_r, self._orbit_v
+        if self._seg is None and not on_circle(p, c, r, s.alt_accept_m):
+            self._orbit_approach(est)  # pushed off the circle: join it again (PX4)
+        seg = self._seg
+        if seg is not None:
+            seg.step(dt_s)
+            to_c = c[:2] - p[:2]
+            if float(np.hypot(*to_c)) > 0.5:  # face the centre while approaching (PX4)
+                self._orbit_yaw_sp = slew_yaw(self._orbit_yaw_sp, math.atan2(to_c[1], to_c[0]),
+                                              s.yaw_rate_auto_radps, dt_s)
+            sp = seg.setpoint(self._orbit_yaw_sp)
+            if seg.done:
+                self._seg = None
+            return sp
+        vel, acc = circle_setpoint(p, c, r, v)
+        yaw, _rate = orbit_yaw(self._orbit_yaw_mode, p, c, r, v, self._yaw)
+        nan = float("nan")
+        if math.isfinite(yaw):
+            self._orbit_yaw_sp = slew_yaw(self._orbit_yaw_sp, yaw, s.yaw_rate_auto_radps, dt_s)
+        else:
+            self._orbit_yaw_sp = yaw_from_q(est.q_wxyz)  # uncontrolled: the next controlled yaw slews from here
+        return TrajectorySetpoint(pos_ned_m=np.array([nan, nan, c[2]]), vel_ned_mps=np.array([vel[0], vel[1], nan]),
+                                  acc_ned_mps2=np.array([acc[0], acc[1], nan]), yaw_rad=yaw if not math.isfinite(yaw)
+                                  else self._orbit_yaw_sp)
+
     def _enter(self, phase: NavPhase, t_s: float) -> None:
         self.phase = phase
         self._phase_t_s = t_s
@@ -301,6 +399,8 @@ class Navigator:
                 self._seg = None
                 self._enter(NavPhase.HOLD, est.t_s)
             return sp
+        if self.phase == NavPhase.ORBIT:
+            return self._orbit_update(est, dt_s)
         if self.phase == NavPhase.LAND:
             vz_want = land_descent_speed(-p[2], s)
             dv = max(s.acc_down_mps2, 0.1) * dt_s

@@ -27,6 +27,7 @@ import numpy as np
 from sitl.autopilot.commander import Commander, CommanderSettings, FlightMode, MavResult, Outcome
 from sitl.autopilot.offboard import Decoded
 from sitl.autopilot.params import MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32, ParamStore
+from sitl.autopilot.sticks import Sticks
 
 
 @dataclass(frozen=True)
@@ -78,6 +79,8 @@ class Personality(ABC):
     #: answer a read or write of an unknown parameter with PARAM_ERROR (MAV_PARAM_ERROR_DOES_NOT_EXIST), as PX4
     #: does; False: a STATUSTEXT only
     sends_param_error: bool = False
+    #: the COMMAND_ACK.command a SET_MODE message is acknowledged with (PX4: 176, DO_SET_MODE); None: no ACK
+    set_mode_ack_command: int | None = None
     #: boot timeline (simulator seconds after the first 3D fix): the origin and home are set after
     #: ``origin_delay_s``, the estimator's position is usable (LOCAL_POSITION_NED sent, GUIDED / OFFBOARD possible)
     #: after ``position_delay_s``; the texts are said at those moments
@@ -125,6 +128,11 @@ class Personality(ABC):
                                           home_lla: tuple[float, float, float]) -> Decoded:
         """SET_POSITION_TARGET_GLOBAL_INT message -> setpoint (default: unsupported)."""
         return Decoded(None, "SET_POSITION_TARGET_GLOBAL_INT unsupported")
+
+    def decode_manual_control(self, msg: object, params: ParamStore) -> Sticks | None:
+        """MANUAL_CONTROL message -> stick positions (None: this personality, or its parameters, ignore it;
+        the default)."""
+        return None
 
     def accepts_setpoints_in(self, mode: FlightMode) -> bool:
         """Whether external setpoints count at all in ``mode`` (PX4: any mode; ArduPilot: guided modes only)."""

@@ -12,7 +12,9 @@ Handled on every link: HEARTBEAT (ground stations' feed the data-link-loss fails
 HOME_POSITION 242, HEARTBEAT 0, MISSION_CURRENT 42, any streamable message), REQUEST_AUTOPILOT_CAPABILITIES 520,
 GET_HOME_POSITION 410 here; anything else UNSUPPORTED), SET_MODE, SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT, SET_ATTITUDE_TARGET, PARAM_REQUEST_LIST /
 PARAM_REQUEST_READ / PARAM_SET, PING (echoed to the sender), TIMESYNC (answered with the simulator clock),
-REQUEST_DATA_STREAM (personalities that have groups), and the mission protocol (:mod:`sitl.mavlink.mission`:
+REQUEST_DATA_STREAM (personalities that have groups), MANUAL_CONTROL (virtual sticks, to the commander
+when the personality takes them), the log protocol with no logs (LOG_REQUEST_LIST / _DATA / _END, LOG_ERASE),
+and the mission protocol (:mod:`sitl.mavlink.mission`:
 MISSION_COUNT / _ITEM_INT / _ITEM / _REQUEST_LIST / _REQUEST_INT / _REQUEST / _ACK / _CLEAR_ALL / _SET_CURRENT and
 MAV_CMD_DO_SET_MISSION_CURRENT 224; MISSION_CURRENT 42 is streamable and requestable; its retries run on the wall
 clock, the partner's own timeouts' clock; an accepted mission goes to the commander, whose AUTO.MISSION progress
@@ -282,10 +284,21 @@ class MavlinkEndpoint:
         elif t == "SET_MODE":
             if msg.target_system == self.sysid:
                 mode = self.personality.mode_from_set_mode(msg.base_mode, msg.custom_mode)
-                if mode is None:
-                    self.statustext(SEV_CRITICAL, f"Unknown mode {msg.base_mode}/{msg.custom_mode}")
-                else:
-                    self.commander.set_mode(snap.t_s, mode)
+                text = f"Unknown mode {msg.base_mode}/{msg.custom_mode}"
+                outcome = Outcome(MavResult.DENIED, text) if mode is None else self.commander.set_mode(snap.t_s, mode)
+                ack = self.personality.set_mode_ack_command
+                if ack is not None:  # PX4 runs SET_MODE as a DO_SET_MODE command and acknowledges it as one
+                    self._ack(ls, ack, outcome.result, (msg.get_srcSystem(), msg.get_srcComponent()))
+                if outcome.text and not self._text_already_queued(outcome.text):
+                    self.statustext(SEV_CRITICAL, outcome.text)
+        elif t == "MANUAL_CONTROL":
+            if msg.target in (0, self.sysid):
+                sticks = self.personality.decode_manual_control(msg, self.params)
+                if sticks is not None:
+                    self.commander.manual_input(snap.t_s, sticks)
+        elif t in ("LOG_REQUEST_LIST", "LOG_REQUEST_DATA", "LOG_REQUEST_END", "LOG_ERASE"):
+            if self._for_us(msg):
+                self._log_request(ls, msg)
         elif t == "REQUEST_DATA_STREAM":  # ArduPilot's group rates; PX4 personalities list no groups
             if self._for_us(msg):
                 on = bool(msg.start_stop) and msg.req_message_rate > 0
@@ -373,6 +386,19 @@ class MavlinkEndpoint:
         if build(snap, self.links[0].link.mav) is None:
             return None
         return lambda mav: build(snap, mav)
+
+    # --- logs ---------------------------------------------------------------------------------------------
+    def _log_request(self, ls: _LinkState, msg: mavlink.MAVLink_message) -> None:
+        """The log protocol with no logs on board (the SITL keeps none): LOG_REQUEST_LIST -> one LOG_ENTRY with
+        ``num_logs`` 0 (what PX4's log handler sends with an empty log directory, so a requester is told at once);
+        LOG_REQUEST_DATA -> LOG_DATA with ``count`` 0 at the offset asked (the end of the log: PX4 stays silent,
+        which leaves a requester to time out); LOG_REQUEST_END and LOG_ERASE: nothing to stop or erase, no
+        answer (the protocol has none)."""
+        t = msg.get_type()
+        if t == "LOG_REQUEST_LIST":
+            ls.link.send(ls.link.mav.log_entry_encode(0, 0, 0, 0, 0))
+        elif t == "LOG_REQUEST_DATA":
+            ls.link.send(ls.link.mav.log_data_encode(msg.id, msg.ofs, 0, [0] * 90))
 
     # --- missions -----------------------------------------------------------------------------------------
     def _mission(self, ls: _LinkState, msg: mavlink.MAVLink_message) -> None:

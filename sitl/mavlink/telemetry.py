@@ -15,8 +15,10 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.autopilot.commander import FlightMode, Health, LandedState
+from sitl.autopilot.orbit import OrbitStatus
 from sitl.autopilot.types import EstimatedState, TrajectorySetpoint
 from sitl.dynamics.rotation import euler_from_quat
+from sitl.geo import NedFrame
 from sitl.sensors import BaroSample, GpsSample, ImuSample, MagSample
 
 # MAV_SYS_STATUS_SENSOR bits
@@ -54,6 +56,7 @@ class VehicleSnapshot:
     att_sp_q_wxyz: np.ndarray | None = None
     traj_sp: TrajectorySetpoint | None = None
     load: float = 0.0
+    orbit: OrbitStatus | None = None
 
 
 def _ms(t_s: float) -> int:
@@ -202,6 +205,17 @@ def position_target_local_ned(s: VehicleSnapshot, mav: mavlink.MAVLink) -> mavli
                                                 float(sp.yawspeed_radps) if math.isfinite(sp.yawspeed_radps) else 0.0)
 
 
+def orbit_execution_status(s: VehicleSnapshot, mav: mavlink.MAVLink) -> mavlink.MAVLink_message | None:
+    """ORBIT_EXECUTION_STATUS while orbiting (PX4: radius signed by direction, centre in MAV_FRAME_GLOBAL, z the
+    orbit's altitude AMSL); nothing otherwise."""
+    o = s.orbit
+    if o is None:
+        return None
+    lat, lon, alt = NedFrame(s.home_lat_deg, s.home_lon_deg, s.home_alt_amsl_m).ned_to_geodetic(o.center_ned_m)
+    return mav.orbit_execution_status_encode(_us(s.t_s), float(o.radius_m), 0, _i32(lat * 1e7), _i32(lon * 1e7),
+                                             float(alt))
+
+
 Builder = Callable[[VehicleSnapshot, mavlink.MAVLink], "mavlink.MAVLink_message | None"]
 
 BUILDERS: dict[str, Builder] = {
@@ -220,6 +234,7 @@ BUILDERS: dict[str, Builder] = {
     "SYSTEM_TIME": system_time,
     "ATTITUDE_TARGET": attitude_target,
     "POSITION_TARGET_LOCAL_NED": position_target_local_ned,
+    "ORBIT_EXECUTION_STATUS": orbit_execution_status,
 }
 
 #: MAVLink message id -> builder name

@@ -232,8 +232,13 @@ def test_mode_changes_show_in_heartbeat(gcs):
     assert mavutil.interpret_px4_mode(hb.base_mode, hb.custom_mode) == "POSCTL"
     ack = command(gcs, 176, 1, 4, 6)  # AUTO.LAND
     assert ack.result == 0 and heartbeat_mode(gcs, 100925440) is not None
-    gcs.mav.set_mode_send(1, 1, 50593792)  # SET_MODE message: AUTO.LOITER
+    gcs.mav.set_mode_send(1, 1, 50593792)  # SET_MODE message: AUTO.LOITER, acknowledged as DO_SET_MODE (PX4)
+    ack = recv(gcs, "COMMAND_ACK", lambda a: a.command == 176)
+    assert ack is not None and ack.result == 0 and ack.target_system == GCS_SYS and ack.target_component == GCS_COMP
     assert heartbeat_mode(gcs, 50593792) is not None
+    gcs.mav.set_mode_send(1, 1, 393216)  # SET_MODE OFFBOARD without a stream: refused, and the ACK says so
+    ack = recv(gcs, "COMMAND_ACK", lambda a: a.command == 176)
+    assert ack is not None and ack.result == 1
     # OFFBOARD without a setpoint stream: refused, heartbeat unchanged, STATUSTEXT says why
     ack = command(gcs, 176, 1, 6, 0)
     assert ack.result == 1  # TEMPORARILY_REJECTED
@@ -326,6 +331,19 @@ def test_set_message_interval(gcs):
     gcs.recv_match(type="ATTITUDE", blocking=True, timeout=0.5)
     assert rate("ATTITUDE") == pytest.approx(50.0, rel=0.15)
     assert command(gcs, 511, 99999, 1000).result == 3
+
+
+def test_log_protocol_with_no_logs_answers_at_once(gcs):
+    """LOG_REQUEST_LIST: one LOG_ENTRY with num_logs 0 (PX4 with an empty log directory); LOG_REQUEST_DATA: the
+    end of the log (LOG_DATA, count 0) at the offset asked; LOG_REQUEST_END: nothing to answer."""
+    gcs.mav.log_request_list_send(1, 1, 0, 0xFFFF)
+    entry = recv(gcs, "LOG_ENTRY")
+    assert entry is not None and entry.num_logs == 0 and entry.last_log_num == 0 and entry.size == 0
+    gcs.mav.log_request_data_send(1, 1, 0, 512, 90)
+    data = recv(gcs, "LOG_DATA")
+    assert data is not None and data.id == 0 and data.ofs == 512 and data.count == 0
+    gcs.mav.log_request_end_send(1, 1)
+    assert recv(gcs, "LOG_ENTRY", timeout_s=0.5) is None
 
 
 def test_ping_echo(gcs):
