@@ -431,9 +431,8 @@ class Commander:
                 and self.outside_geofence(np.array([center_xy_m[0], center_xy_m[1], self._est.pos_ned_m[2]])):
             return self._refuse(MavResult.DENIED, "Orbit denied: centre outside the geofence")
         self.failsafe = None
-        if self.mode != FlightMode.ORBIT:
-            self.nav.phase = NavPhase.IDLE  # a fresh orbit: the defaults, not a previous orbit's values
-        st = self.nav.start_orbit(self._est, center_xy_m, center_z_m, radius_m, velocity_mps, yaw_behaviour)
+        st = self.nav.start_orbit(self._est, center_xy_m, center_z_m, radius_m, velocity_mps, yaw_behaviour,
+                                  keep=self.mode == FlightMode.ORBIT)
         self._set_mode_value(FlightMode.ORBIT, f"orbit r {st.radius_m:+.1f} m")
         return ACCEPTED
 

@@ -297,14 +297,15 @@ class Navigator:
 
     def start_orbit(self, est: EstimatedState, center_xy_m: np.ndarray | None = None,
                     center_z_m: float | None = None, radius_m: float | None = None,
-                    velocity_mps: float | None = None, yaw_behaviour: OrbitYaw | None = None) -> OrbitStatus:
-        """Orbit a centre (x, y NED about home, m) at altitude ``center_z_m`` (NED z) with ``radius_m`` (> 0 m)
-        and ``velocity_mps`` (> 0 clockwise seen from above). ``None`` keeps the orbit's value if one is being
-        flown (PX4 applyCommandParameters), else: the centre and altitude here, 1 m, 1 m/s, front to the centre.
-        The pair is bounded by :func:`~sitl.autopilot.orbit.sanitize_orbit`. Returns what will be flown."""
+                    velocity_mps: float | None = None, yaw_behaviour: OrbitYaw | None = None,
+                    keep: bool = False) -> OrbitStatus:
+        """Orbit a centre (x, y NED about home, m) at altitude ``center_z_m`` (NED z) with ``radius_m`` (> 0
+        clockwise seen from above, < 0 counter-clockwise) at ``velocity_mps``. ``None`` keeps the value of the
+        orbit being flown when ``keep`` (PX4 applyCommandParameters), else takes PX4's defaults: the centre and
+        altitude here, 1 m, 1 m/s, front to the centre. The pair is bounded by
+        :func:`~sitl.autopilot.orbit.sanitize_orbit`. Returns what will be flown."""
         p = np.asarray(est.pos_ned_m, float)
-        fresh = self.phase != NavPhase.ORBIT
-        if fresh:
+        if not (keep and self.phase == NavPhase.ORBIT):
             self._orbit_center = p.copy()
             self._orbit_r, self._orbit_v = DEFAULT_RADIUS_M, DEFAULT_VELOCITY_MPS
             self._orbit_yaw_mode = OrbitYaw.HOLD_FRONT_TO_CIRCLE_CENTER

@@ -1,7 +1,10 @@
 """MAVSDK-Python's own example flows, through the ``mavsdk-grpc`` client and the ``mavsdk_server`` it ships,
 against ``python -m sitl run`` (PX4 personality): firmware version, parameters (an unknown one answered at once),
 takeoff and land, ``goto_location`` with a yaw, and the sequences of ``offboard_position_ned.py`` and
-``offboard_velocity_body.py``, the mission and geofence upload / download / clear. The vehicle's pose is scored on the SITL's telemetry as MAVSDK reports it.
+``offboard_velocity_body.py``, the mission and geofence upload / download / clear, ``do_orbit.py``, virtual
+sticks (``manual_control``), ``log_files`` with no logs and ``follow_me``'s configuration. The vehicle's pose is
+scored on the SITL's telemetry as MAVSDK reports it (the orbit and the sticks on the simulator's truth as well:
+tests/unit/test_orbit.py, tests/unit/test_sticks.py).
 
 Everything is bounded: each await has a wall-clock timeout (MAVSDK's API gives no autopilot clock), at least
 twice what the step takes with the SITL at ``--speedup 2`` and so enough for a SITL a busy machine slows to real
@@ -12,6 +15,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import math
 import socket
 import time
@@ -20,8 +24,11 @@ from collections.abc import AsyncIterator
 import pytest
 
 from mavsdk_grpc import System
-from mavsdk_grpc.action import ActionError
+from mavsdk_grpc.action import ActionError, OrbitYawBehavior
+from mavsdk_grpc.follow_me import Config as FollowConfig
+from mavsdk_grpc.follow_me import FollowMeError
 from mavsdk_grpc.geofence import FenceType, GeofenceData, Point, Polygon
+from mavsdk_grpc.log_files import LogFilesError, LogFilesResult
 from mavsdk_grpc.mission import MissionItem, MissionPlan
 from mavsdk_grpc.offboard import PositionNedYaw, VelocityBodyYawspeed
 from mavsdk_grpc.param import ParamError
@@ -112,7 +119,7 @@ def test_firmware_version_and_parameters(sitl):
         await drone.param.set_param_float("MIS_TAKEOFF_ALT", 6.5)
         assert await drone.param.get_param_float("MIS_TAKEOFF_ALT") == pytest.approx(6.5)
         await drone.param.set_param_float("MIS_TAKEOFF_ALT", 5.0)
-        for name in ("SYS_FAILURE_EN", "FLW_TGT_HT"):  # parameters this SITL does not have
+        for name in ("SYS_FAILURE_EN", "NOT_A_PARAM"):  # parameters this SITL does not have
             t0 = time.monotonic()
             with pytest.raises(ParamError):
                 await drone.param.set_param_int(name, 1)
@@ -351,3 +358,178 @@ def test_geofence_polygon_breach_holds_then_returns(sitl):
             await asyncio.wait_for(drone.geofence.clear_geofence(), 10.0)
             await drone.param.set_param_int("GF_ACTION", 2)
     run(flown(sitl.port, flow), 240.0)
+
+
+@contextlib.asynccontextmanager
+async def collecting(drone: System, *names: str) -> AsyncIterator[dict[str, list[dict]]]:
+    """Raw messages of the given names (MAVSDK's mavlink_direct, fields as JSON) collected while in the block."""
+    got: dict[str, list[dict]] = {n: [] for n in names}
+
+    async def listen(name: str) -> None:
+        async for m in drone.mavlink_direct.message(name):
+            got[name].append(json.loads(m.fields_json))
+    tasks = [asyncio.ensure_future(listen(n)) for n in names]
+    try:
+        yield got
+    finally:
+        for t in tasks:
+            t.cancel()
+
+
+ORBIT_CUSTOM_MODE = (3 << 16) | (1 << 24)  # PX4: main mode POSCTL, sub mode ORBIT
+
+
+def test_do_orbit_example_radius_speed_direction_and_mode(sitl):
+    """``do_orbit.py``'s flow: take off, ``do_orbit`` 5 m about a point 5 m east at 2 m/s facing the centre
+    (clockwise, radius > 0), then the same centre with radius -5 m (counter-clockwise), then Hold. Scored on the
+    position MAVSDK reports: after the approach, over most of a lap (300 deg swept), the radius within 0.5 m of
+    5 m and the ground speed within 0.3 m/s of 2 m/s (the in-process lap on the simulator's truth, tighter:
+    tests/unit/test_orbit.py); the angle swept about the centre grows clockwise, then shrinks; the heartbeat shows
+    POSCTL / ORBIT while orbiting and ORBIT_EXECUTION_STATUS carries the signed radius and the centre; Hold ends
+    the orbit."""
+    async def flow(drone: System):
+        await takeoff(drone)
+        here = await first(drone.telemetry.position(), lambda _: True, 5.0, "position")
+        n0, e0, _ = await ned(drone)
+        m_lon = 1.0 / (111_200.0 * math.cos(math.radians(here.latitude_deg)))
+        c_lat, c_lon, alt = here.latitude_deg, here.longitude_deg + 5.0 * m_lon, here.absolute_altitude_m
+        cn, ce = n0, e0 + 5.0  # the centre in the local frame (the vehicle starts on the circle's west point)
+        front = OrbitYawBehavior.HOLD_FRONT_TO_CIRCLE_CENTER
+
+        async def lap(min_swept_deg: float, timeout_s: float) -> tuple[list[float], list[float], float]:
+            """Radii and speeds until the angle swept about the centre reaches ``min_swept_deg`` (signed)."""
+            radii, speeds, swept, last = [], [], 0.0, None
+            t0 = time.monotonic()
+            async for pv in drone.telemetry.position_velocity_ned():
+                dn, de = pv.position.north_m - cn, pv.position.east_m - ce
+                ang = math.degrees(math.atan2(de, dn))
+                if last is not None:
+                    swept += (ang - last + 180.0) % 360.0 - 180.0
+                last = ang
+                radii.append(math.hypot(dn, de))
+                speeds.append(math.hypot(pv.velocity.north_m_s, pv.velocity.east_m_s))
+                if abs(swept) >= abs(min_swept_deg) and swept * min_swept_deg > 0:
+                    break
+                assert time.monotonic() - t0 < timeout_s, f"swept {swept:.0f} deg in {timeout_s} s"
+            return radii, speeds, swept
+
+        async with collecting(drone, "HEARTBEAT", "ORBIT_EXECUTION_STATUS") as got:
+            await drone.action.do_orbit(5.0, 2.0, front, c_lat, c_lon, alt)
+            await lap(30.0, 20.0)  # the start: from hover to 2 m/s
+            radii, speeds, swept = await lap(300.0, 40.0)
+            print(f"clockwise: radius {min(radii):.2f}..{max(radii):.2f} m, speed {min(speeds):.2f}.."
+                  f"{max(speeds):.2f} m/s over {swept:.0f} deg")
+            assert all(abs(r - 5.0) < 0.5 for r in radii), (min(radii), max(radii))
+            assert all(abs(v - 2.0) < 0.3 for v in speeds), (min(speeds), max(speeds))
+            mode = await first(drone.telemetry.flight_mode(), lambda _: True, 5.0, "flight mode")
+            assert mode == FlightMode.POSCTL, mode  # MAVSDK reads PX4's main mode only
+            orbit_hb = [h for h in got["HEARTBEAT"] if h.get("custom_mode") == ORBIT_CUSTOM_MODE]
+            assert orbit_hb and orbit_hb[-1]["base_mode"] & 128, got["HEARTBEAT"][-3:]
+            st = got["ORBIT_EXECUTION_STATUS"][-1]
+            assert st["radius"] == pytest.approx(5.0)
+            assert st["x"] == pytest.approx(c_lat * 1e7, abs=2) and st["y"] == pytest.approx(c_lon * 1e7, abs=2)
+            assert st["z"] == pytest.approx(alt, abs=0.05)
+            await drone.action.do_orbit(-5.0, 2.0, front, c_lat, c_lon, alt)  # the other way round
+            _, _, swept = await lap(-30.0, 20.0)
+            _, _, swept = await lap(-90.0, 20.0)
+            print(f"counter-clockwise: {swept:.0f} deg")
+            assert got["ORBIT_EXECUTION_STATUS"][-1]["radius"] == pytest.approx(-5.0)
+            await drone.action.hold()
+            await first(drone.telemetry.flight_mode(), lambda m: m == FlightMode.HOLD, 5.0, "HOLD after the orbit")
+            n_status = len(got["ORBIT_EXECUTION_STATUS"])
+            await asyncio.sleep(1.5)
+            assert len(got["ORBIT_EXECUTION_STATUS"]) <= n_status + 1  # no longer streamed (one may be in flight)
+        await land_and_disarm(drone)
+    run(flown(sitl.port, flow), 240.0)
+
+
+def test_manual_control_virtual_sticks_fly_position_control(sitl):
+    """``manual_control.py``'s flow with virtual sticks at 20 Hz (z 0.5 centred): take off, POSCTL by
+    ``start_position_control``; throttle up climbs, centred holds the altitude; pitch forward flies along the
+    heading, centred stops and holds; the sticks stopping (manual control lost) leaves the vehicle holding."""
+    async def flow(drone: System):
+        await takeoff(drone)
+        sticks = [0.0, 0.0, 0.5, 0.0]  # x pitch, y roll, z throttle (0..1), r yaw
+
+        async def feed() -> None:
+            while True:
+                await drone.manual_control.set_manual_control_input(*sticks)
+                await asyncio.sleep(0.05)
+        feeder = asyncio.ensure_future(feed())
+
+        async def until(pred, timeout_s: float, what: str) -> None:
+            t0 = time.monotonic()
+            while not pred(await ned(drone)):
+                assert time.monotonic() - t0 < timeout_s, f"timed out after {timeout_s} s waiting for {what}"
+                await asyncio.sleep(0.05)
+
+        async def still(seconds: float) -> float:
+            """How far the vehicle moves over ``seconds`` of wall time (m)."""
+            a = await ned(drone)
+            await asyncio.sleep(seconds)
+            return math.dist(a, await ned(drone))
+        try:
+            await asyncio.sleep(0.3)
+            await drone.manual_control.start_position_control()
+            await first(drone.telemetry.flight_mode(), lambda m: m == FlightMode.POSCTL, 5.0, "POSCTL")
+            n0, e0, d0 = await ned(drone)
+            sticks[2] = 0.8  # throttle up
+            await until(lambda p: p[2] < d0 - 2.0, 15.0, "a 2 m climb")
+            sticks[2] = 0.5
+            await asyncio.sleep(1.0)
+            drift = await still(1.5)
+            print(f"altitude hold after the climb: moved {drift:.3f} m in 1.5 s")
+            assert drift < 0.3
+            n0, e0, _ = await ned(drone)
+            heading = math.radians(await yaw_deg(drone))
+            sticks[0] = 0.6  # pitch forward
+            await until(lambda p: math.hypot(p[0] - n0, p[1] - e0) > 6.0, 20.0, "6 m forward")
+            n1, e1, _ = await ned(drone)
+            off = math.degrees(abs((math.atan2(e1 - e0, n1 - n0) - heading + math.pi) % (2 * math.pi) - math.pi))
+            sticks[0] = 0.0
+            await first(drone.telemetry.velocity_ned(), lambda v: math.hypot(v.north_m_s, v.east_m_s) < 0.2, 15.0,
+                        "stopped")
+            await asyncio.sleep(1.0)  # the position lock settles
+            drift = await still(1.5)
+            print(f"moved {off:.1f} deg off the heading; position hold after stopping: {drift:.3f} m in 1.5 s")
+            assert off < 10.0 and drift < 0.3
+        finally:
+            feeder.cancel()
+        await asyncio.sleep(1.0)  # no sticks (COM_RC_LOSS_T 0.5 s): holds, NAV_RCL_ACT 0
+        assert await still(1.0) < 0.3
+        await land_and_disarm(drone)
+    run(flown(sitl.port, flow), 200.0)
+
+
+def test_log_files_get_entries_empty_at_once(sitl):
+    """``log_files`` ``get_entries``: the SITL keeps no logs and says so at once (LOG_ENTRY, num_logs 0), which
+    MAVSDK reports as its NO_LOGFILES result (as against PX4 with an empty log directory), not a timeout."""
+    async def flow(drone: System):
+        t0 = time.monotonic()
+        with pytest.raises(LogFilesError) as err:
+            await asyncio.wait_for(drone.log_files.get_entries(), 10.0)
+        took = time.monotonic() - t0
+        assert err.value._result.result == LogFilesResult.Result.NO_LOGFILES and took < 2.0, (err.value, took)
+    run(flown(sitl.port, flow), 60.0)
+
+
+def test_follow_me_config_accepted_and_follow_target_refused_at_once(sitl):
+    """``follow_me`` ``set_config`` writes PX4's FLW_TGT_* parameters (typed as PX4 has them: FLW_TGT_ALT_M an
+    INT32) and ``get_config`` reads them back; ``start`` (AUTO.FOLLOW_TARGET, which the SITL does not fly) is
+    refused at once with a reason, not a timeout."""
+    async def flow(drone: System):
+        cfg = FollowConfig(10.0, 6.0, 0.2, FollowConfig.FollowAltitudeMode.TERRAIN, 4.0, 90.0)
+        await asyncio.wait_for(drone.follow_me.set_config(cfg), 10.0)
+        assert await drone.param.get_param_float("FLW_TGT_DST") == pytest.approx(6.0)
+        assert await drone.param.get_param_int("FLW_TGT_ALT_M") == 1
+        back = await asyncio.wait_for(drone.follow_me.get_config(), 10.0)
+        assert back.follow_height_m == pytest.approx(10.0) and back.follow_angle_deg == pytest.approx(90.0)
+        async with collecting(drone, "STATUSTEXT") as got:
+            t0 = time.monotonic()
+            with pytest.raises(FollowMeError):
+                await asyncio.wait_for(drone.follow_me.start(), 10.0)
+            assert time.monotonic() - t0 < 2.0
+            await asyncio.sleep(0.5)
+        texts = [m.get("text", "") for m in got["STATUSTEXT"]]
+        assert any("Follow target mode is not supported" in t for t in texts), texts
+    run(flown(sitl.port, flow), 60.0)

@@ -188,3 +188,28 @@ def test_stick_flight_on_truth_climbs_moves_and_holds():
     assert math.hypot(v[0], v[1]) == pytest.approx(want, abs=0.25)
     assert abs(math.degrees(math.atan2(moved[1], moved[0]) - yaw)) < 5.0
     assert np.linalg.norm(p3 - p2) < 0.3
+
+
+def test_throttle_up_lifts_off_in_posctl():
+    """Armed on the ground in POSCTL: centred sticks keep the motors idle, throttle up lifts off (PX4's stick
+    takeoff) and the land detector sees the vehicle in the air."""
+    from configs.world import load_world
+    from sitl.sim import Simulation
+
+    sim = Simulation(load_world("empty"), on_log=lambda s: None)
+    try:
+        c = sim.commander
+        sim.run_for(3.0)
+        assert c.set_mode(sim.t_s, FlightMode.POSCTL).ok and c.arm(sim.t_s).ok
+        for _ in range(20):  # 1 s centred: stays on the ground
+            c.manual_input(sim.t_s, sk.Sticks())
+            sim.run_for(0.05)
+        assert not c.in_air and sim.state.pos_ned_m[2] > -0.1
+        for _ in range(60):  # 3 s at throttle 0.8
+            c.manual_input(sim.t_s, sk.Sticks(throttle=0.8))
+            sim.run_for(0.05)
+        height = -float(sim.state.pos_ned_m[2])
+    finally:
+        sim.close()
+    print(f"lifted off to {height:.2f} m")
+    assert c.in_air and height > 2.0
