@@ -50,12 +50,12 @@ params:
   MPC_XY_MAN_EXPO: {type: REAL32, default: 0.6, min: 0.0, max: 1.0, description: Roll / pitch stick expo}
   MPC_Z_MAN_EXPO: {type: REAL32, default: 0.6, min: 0.0, max: 1.0, description: Throttle stick expo}
   MPC_YAW_EXPO: {type: REAL32, default: 0.6, min: 0.0, max: 1.0, description: Yaw stick expo}
-  FLW_TGT_HT: {type: REAL32, default: 8.0, min: 8.0, unit: m, description: "Follow target height above the target (stored; AUTO.FOLLOW_TARGET is not flown: refused)"}
-  FLW_TGT_DST: {type: REAL32, default: 8.0, min: 1.0, unit: m, description: Follow target distance (stored only)}
-  FLW_TGT_FA: {type: REAL32, default: 180.0, min: -180.0, max: 180.0, unit: deg, description: "Follow angle, 0 in front of the target's course, clockwise (stored only)"}
-  FLW_TGT_ALT_M: {type: INT32, default: 0, min: 0, max: 2, description: "Follow altitude mode: 0 constant above home, 1 terrain, 2 track the target (stored only)"}
-  FLW_TGT_MAX_VEL: {type: REAL32, default: 5.0, min: 0.0, max: 20.0, unit: m/s, description: Follow orbit maximum tangential velocity (stored only)}
-  FLW_TGT_RS: {type: REAL32, default: 0.1, min: 0.0, max: 1.0, description: Follow target estimator responsiveness (stored only)}
+  FLW_TGT_HT: {type: REAL32, default: 8.0, min: 8.0, max: 1000.0, unit: m, description: "Follow height: above home (FLW_TGT_ALT_M 0, 1) or above the target (2)"}
+  FLW_TGT_DST: {type: REAL32, default: 8.0, min: 1.0, max: 1000.0, unit: m, description: Follow distance from the target}
+  FLW_TGT_FA: {type: REAL32, default: 180.0, min: -180.0, max: 180.0, unit: deg, description: "Follow angle, 0 in front of the target's course, clockwise (180 behind)"}
+  FLW_TGT_ALT_M: {type: INT32, default: 0, min: 0, max: 2, description: "Follow altitude mode: 0 constant above home, 1 terrain (flat in the SITL: as 0), 2 track the target"}
+  FLW_TGT_MAX_VEL: {type: REAL32, default: 5.0, min: 0.0, max: 20.0, unit: m/s, description: "Follow setpoint speed above the target's own (PX4: the follow orbit's tangential speed)"}
+  FLW_TGT_RS: {type: REAL32, default: 0.1, min: 0.0, max: 1.0, description: "Follow target estimator responsiveness (stored only: the SITL takes each FOLLOW_TARGET as it comes)"}
   MPC_YAWRAUTO_MAX: {type: REAL32, default: 45.0, min: 0.0, max: 360.0, unit: deg/s, description: Maximum yaw rate in auto modes}
   MC_ROLL_P: {type: REAL32, default: 6.5, min: 0.0, max: 12.0, description: Roll attitude gain}
   MC_PITCH_P: {type: REAL32, default: 6.5, min: 0.0, max: 12.0, description: Pitch attitude gain}

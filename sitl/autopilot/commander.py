@@ -19,6 +19,7 @@ from enum import Enum, IntEnum
 
 import numpy as np
 
+from sitl.autopilot.follow import TARGET_TIMEOUT_S, FollowSettings
 from sitl.autopilot.geofence import Fence, FenceItemLike, fence_from_items
 from sitl.autopilot.mission_flight import MissionFlight, MissionItemLike
 from sitl.autopilot.navigator import Navigator, NavPhase, NavSettings, yaw_from_q
@@ -44,6 +45,7 @@ class FlightMode(Enum):
     AUTO_RTL = "AUTO.RTL"
     AUTO_LAND = "AUTO.LAND"
     ORBIT = "ORBIT"  # PX4's NAVIGATION_STATE_ORBIT (reported as POSCTL, sub mode ORBIT)
+    AUTO_FOLLOW_TARGET = "AUTO.FOLLOW_TARGET"
 
 
 class LandedState(IntEnum):
@@ -134,6 +136,7 @@ class CommanderSettings:
     sticks: StickSettings = StickSettings()  # MPC_VEL_MANUAL, MPC_MAN_Y_MAX, MPC_HOLD_DZ, ...
     manual_loss_timeout_s: float = 0.5  # COM_RC_LOSS_T
     manual_loss_action: FailsafeAction = FailsafeAction.NONE  # NAV_RCL_ACT
+    follow: FollowSettings = FollowSettings()  # FLW_TGT_*
     disarm_land_s: float = 2.0  # COM_DISARM_LAND, < 0 off
     disarm_preflight_s: float = 10.0  # COM_DISARM_PRFLT, < 0 off
     land_z_vel_max_mps: float = 0.25  # LNDMC_Z_VEL_MAX
@@ -241,6 +244,9 @@ class Commander:
         self._sticks_t_s = -math.inf
         self._sticks_lost = False
         self.stick_flight = StickFlight()
+        #: the follow target (FOLLOW_TARGET): position, velocity (local NED about home), when it came (simulator s)
+        self._target: tuple[np.ndarray, np.ndarray] | None = None
+        self._target_t_s = -math.inf
 
     # --- configuration ------------------------------------------------------------------------------------
     def apply_settings(self, settings: CommanderSettings) -> None:
@@ -363,6 +369,8 @@ class Commander:
                                 "Switching to Offboard is currently not available: no setpoint stream")
         if mode == FlightMode.AUTO_TAKEOFF:
             return self.takeoff(t_s)
+        if mode == FlightMode.AUTO_FOLLOW_TARGET and not (self.armed and self.in_air):
+            return self._refuse(MavResult.TEMPORARILY_REJECTED, "Follow target denied: not flying")
         if mode == FlightMode.ORBIT and not reason:
             return self.orbit(t_s)  # PX4: the default orbit (1 m, 1 m/s) about where the vehicle is
         if self._est is None:
@@ -503,6 +511,17 @@ class Commander:
             self._text(SEV_INFO, "Manual control regained")
             self._event("manual control regained")
 
+    def follow_target(self, t_s: float, pos_ned_m: np.ndarray, vel_ned_mps: np.ndarray) -> None:
+        """A follow target's position and velocity (local NED about home; velocity NaN = unknown): flown to in
+        AUTO.FOLLOW_TARGET; a target not heard of for TARGET_TIMEOUT_S is lost (hold)."""
+        p = np.asarray(pos_ned_m, float)
+        if p.shape != (3,) or not np.isfinite(p).all() or float(np.max(np.abs(p))) > 10_000.0:
+            return
+        v = np.asarray(vel_ned_mps, float)
+        v = np.where(np.isfinite(v) & (np.abs(v) < 50.0), v, np.nan)
+        self._target = (p.copy(), v)
+        self._target_t_s = t_s
+
     def _live_sticks(self, t_s: float) -> Sticks | None:
         fresh = t_s - self._sticks_t_s <= self.settings.manual_loss_timeout_s
         return self._sticks if fresh and not self._sticks_lost else None
@@ -529,6 +548,9 @@ class Commander:
         elif mode == FlightMode.AUTO_LAND:
             if self.mode != FlightMode.AUTO_LAND:
                 self.nav.start_land(est)
+        elif mode == FlightMode.AUTO_FOLLOW_TARGET:
+            if self.mode != FlightMode.AUTO_FOLLOW_TARGET:
+                self.nav.start_follow(est)
         elif mode == FlightMode.AUTO_RTL:
             if self.mode != FlightMode.AUTO_RTL:
                 self.nav.start_rtl(est)
@@ -696,6 +718,10 @@ class Commander:
                 self.nav.finish_takeoff(est)
                 self._set_mode_value(FlightMode.AUTO_LOITER, "takeoff complete")
             return sp
+        if m == FlightMode.AUTO_FOLLOW_TARGET and not on_ground:
+            fresh = self._target is not None and t_s - self._target_t_s <= TARGET_TIMEOUT_S
+            tgt, vel = self._target if fresh else (None, np.full(3, np.nan))
+            return self.nav.follow_update(est, dt_s, tgt, vel, self.settings.follow)
         sticks = self._live_sticks(t_s) if m in _STICK_MODES else None
         if sticks is not None and (not on_ground or expo_deadzone(sticks.throttle, 0.0, self.settings.sticks.deadzone)
                                    > 0.0):  # on the ground, throttle up lifts off (PX4's stick takeoff)

@@ -14,7 +14,9 @@ Pure: the commander calls it with the estimate, the time step and its settings; 
 - orbit (PX4's ORBIT, MAV_CMD_DO_ORBIT): off the circle, a straight line at ``cruise_speed`` to its nearest point
   at the orbit's altitude, facing the centre; on it, :func:`~sitl.autopilot.orbit.circle_setpoint` (velocity and
   centripetal feed-forward) at the orbit's altitude, the heading by the yaw behaviour, slewed at ``yaw_rate_auto``
-  (``MPC_YAWRAUTO_MAX``). Drifting more than 2 m off the circle starts the approach again (PX4).
+  (``MPC_YAWRAUTO_MAX``). Drifting more than 2 m off the circle starts the approach again (PX4);
+- follow (AUTO.FOLLOW_TARGET): a position setpoint moved towards :func:`~sitl.autopilot.follow.follow_point` at
+  up to ``FLW_TGT_MAX_VEL`` plus the target's speed, facing the target; no target: hold.
 
 Straight moves (takeoff, goto, the RTL legs) follow a :class:`Segment`: a trapezoidal speed profile along the line
 that accelerates and brakes at most at the axis's limit (``acc_hor`` = ``MPC_ACC_HOR`` horizontally, ``acc_up`` =
@@ -34,6 +36,7 @@ from enum import Enum
 
 import numpy as np
 
+from sitl.autopilot.follow import FollowSettings, follow_point, step_toward, target_course
 from sitl.autopilot.orbit import (
     DEFAULT_RADIUS_M,
     DEFAULT_VELOCITY_MPS,
@@ -84,6 +87,7 @@ class NavPhase(Enum):
     RTL_LOITER = "rtl_loiter"
     GOTO = "goto"
     ORBIT = "orbit"
+    FOLLOW = "follow"
 
 
 def yaw_from_q(q_wxyz: np.ndarray) -> float:
@@ -327,6 +331,34 @@ class Navigator:
             self._orbit_approach(est)
         self._enter(NavPhase.ORBIT, est.t_s)
         return self.orbit_status()
+
+    def start_follow(self, est: EstimatedState) -> None:
+        """AUTO.FOLLOW_TARGET: from here; the first target fixes the course so that the vehicle keeps its side."""
+        self._follow_sp = np.asarray(est.pos_ned_m, float).copy()
+        self._follow_course: float | None = None
+        self._yaw = yaw_from_q(est.q_wxyz)
+        self._seg = None
+        self._enter(NavPhase.FOLLOW, est.t_s)
+
+    def follow_update(self, est: EstimatedState, dt_s: float, target_ned_m: np.ndarray | None,
+                      target_vel_ned_mps: np.ndarray, fs: FollowSettings) -> TrajectorySetpoint:
+        """The follow setpoint for a target (None: lost or not yet heard: hold)."""
+        s = self.settings
+        p = np.asarray(est.pos_ned_m, float)
+        if target_ned_m is None:
+            return TrajectorySetpoint(pos_ned_m=self._follow_sp.copy(), yaw_rad=self._yaw)
+        t = np.asarray(target_ned_m, float)
+        if self._follow_course is None:  # keep the side the vehicle is on
+            self._follow_course = math.atan2(p[1] - t[1], p[0] - t[0]) - fs.angle_rad
+        self._follow_course = target_course(target_vel_ned_mps, self._follow_course)
+        goal = follow_point(t, self._follow_course, fs)
+        v_t = float(np.hypot(*np.nan_to_num(np.asarray(target_vel_ned_mps, float)[:2])))
+        self._follow_sp, vel = step_toward(self._follow_sp, goal, fs.max_vel_mps + v_t, s.z_vel_max_up_mps,
+                                           s.z_vel_max_dn_mps, dt_s)
+        to_t = t[:2] - p[:2]
+        if float(np.hypot(*to_t)) > 1.0:  # face the target
+            self._yaw = slew_yaw(self._yaw, math.atan2(to_t[1], to_t[0]), s.yaw_rate_auto_radps, dt_s)
+        return TrajectorySetpoint(pos_ned_m=self._follow_sp.copy(), vel_ned_mps=vel, yaw_rad=self._yaw)
 
     def orbit_status(self) -> OrbitStatus | None:
         """The orbit being flown (None: not orbiting)."""

@@ -24,6 +24,7 @@ from sitl.autopilot.commander import (
     MavResult,
     Outcome,
 )
+from sitl.autopilot.follow import FollowSettings
 from sitl.autopilot.mission_flight import RELATIVE_ALT_FRAMES
 from sitl.autopilot.navigator import NavSettings
 from sitl.autopilot.orbit import MAV_CMD_DO_ORBIT, OrbitYaw
@@ -71,12 +72,12 @@ PX4_MODES: dict[FlightMode, tuple[int, int]] = {
     FlightMode.AUTO_MISSION: (4, 4),
     FlightMode.AUTO_RTL: (4, 5),
     FlightMode.AUTO_LAND: (4, 6),
+    FlightMode.AUTO_FOLLOW_TARGET: (4, 8),
     FlightMode.ACRO: (5, 0),
     FlightMode.OFFBOARD: (6, 0),
     FlightMode.STABILIZED: (7, 0),
 }
 _BY_MAIN_SUB = {v: k for k, v in PX4_MODES.items()}
-AUTO_FOLLOW_TARGET = (4, 8)  # not flown: refused at once (the FLW_TGT_* parameters are stored only)
 
 OBL_ACTIONS = {0: FailsafeAction.POSCTL, 1: FailsafeAction.ALTCTL, 2: FailsafeAction.STABILIZED,
                3: FailsafeAction.RETURN, 4: FailsafeAction.LAND, 5: FailsafeAction.HOLD,
@@ -187,8 +188,6 @@ class Px4Personality(Personality):
         if c == MAV_CMD_DO_ORBIT:
             return self._orbit(cmd, commander, t_s)
         if c == MAV_CMD_DO_SET_MODE:
-            if math.isfinite(p[1]) and math.isfinite(p[2]) and (int(p[1]), int(p[2])) == AUTO_FOLLOW_TARGET:
-                return Outcome(MavResult.UNSUPPORTED, "Follow target mode is not supported")
             mode = self.mode_from_do_set_mode(p[0], p[1], p[2])
             if mode is None:
                 return Outcome(MavResult.DENIED, f"Unknown mode {p[0]!r}/{p[1]!r}/{p[2]!r}")
@@ -329,6 +328,9 @@ class Px4Personality(Personality):
                 yaw_expo=g("MPC_YAW_EXPO"), tilt_max_rad=math.radians(g("MPC_MAN_TILT_MAX")),
                 acc_hor_mps2=g("MPC_ACC_HOR_MAX"), acc_up_mps2=g("MPC_ACC_UP_MAX"),
                 acc_down_mps2=g("MPC_ACC_DOWN_MAX")),
+            follow=FollowSettings(height_m=g("FLW_TGT_HT"), distance_m=g("FLW_TGT_DST"),
+                                  angle_rad=math.radians(g("FLW_TGT_FA")), altitude_mode=params.get_int("FLW_TGT_ALT_M"),
+                                  max_vel_mps=g("FLW_TGT_MAX_VEL")),
             manual_loss_timeout_s=g("COM_RC_LOSS_T"),
             manual_loss_action=RCL_ACTIONS.get(params.get_int("NAV_RCL_ACT"), FailsafeAction.HOLD))
 

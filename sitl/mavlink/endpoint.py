@@ -13,7 +13,7 @@ HOME_POSITION 242, HEARTBEAT 0, MISSION_CURRENT 42, any streamable message), REQ
 GET_HOME_POSITION 410 here; anything else UNSUPPORTED), SET_MODE, SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT, SET_ATTITUDE_TARGET, PARAM_REQUEST_LIST /
 PARAM_REQUEST_READ / PARAM_SET, PING (echoed to the sender), TIMESYNC (answered with the simulator clock),
 REQUEST_DATA_STREAM (personalities that have groups), MANUAL_CONTROL (virtual sticks, to the commander
-when the personality takes them), the log protocol with no logs (LOG_REQUEST_LIST / _DATA / _END, LOG_ERASE),
+when the personality takes them), FOLLOW_TARGET (the follow-me target, to the commander), the log protocol with no logs (LOG_REQUEST_LIST / _DATA / _END, LOG_ERASE),
 and the mission protocol (:mod:`sitl.mavlink.mission`:
 MISSION_COUNT / _ITEM_INT / _ITEM / _REQUEST_LIST / _REQUEST_INT / _REQUEST / _ACK / _CLEAR_ALL / _SET_CURRENT and
 MAV_CMD_DO_SET_MISSION_CURRENT 224; MISSION_CURRENT 42 is streamable and requestable; its retries run on the wall
@@ -46,6 +46,7 @@ from sitl.autopilot.personality import (
     CommandRequest,
     Personality,
 )
+from sitl.geo import NedFrame
 from sitl.mavlink import mission as ms
 from sitl.mavlink.link import LinkSpec, UdpLink, mavlink
 from sitl.mavlink.mission import MissionProtocol
@@ -296,6 +297,12 @@ class MavlinkEndpoint:
                 sticks = self.personality.decode_manual_control(msg, self.params)
                 if sticks is not None:
                     self.commander.manual_input(snap.t_s, sticks)
+        elif t == "FOLLOW_TARGET":  # a follow-me beacon (any sender): position and velocity to the commander
+            lat, lon = msg.lat * 1e-7, msg.lon * 1e-7
+            if abs(lat) <= 90.0 and abs(lon) <= 180.0 and math.isfinite(msg.alt):
+                home = NedFrame(snap.home_lat_deg, snap.home_lon_deg, snap.home_alt_amsl_m)
+                self.commander.follow_target(snap.t_s, home.geodetic_to_ned(lat, lon, msg.alt),
+                                             np.array(msg.vel[:3], float))
         elif t in ("LOG_REQUEST_LIST", "LOG_REQUEST_DATA", "LOG_REQUEST_END", "LOG_ERASE"):
             if self._for_us(msg):
                 self._log_request(ls, msg)

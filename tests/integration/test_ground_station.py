@@ -190,7 +190,7 @@ def test_param_set_and_read_back(gcs):
 def test_unknown_parameter_gets_param_error_at_once(gcs):
     """As PX4: a read or write of a parameter the autopilot does not have is answered with PARAM_ERROR
     (DOES_NOT_EXIST) to the sender, so a client does not retry until it times out; nothing is created."""
-    for name in (b"SYS_FAILURE_EN", b"FLW_TGT_HT", "N\u00e4me".encode(), b"P" * 16):  # 16: no terminator
+    for name in (b"SYS_FAILURE_EN", b"NOT_A_PARAM", "N\u00e4me".encode(), b"P" * 16):  # 16: no terminator
         gcs.mav.param_set_send(1, 1, name, 1.0, 6)
         err = recv(gcs, "PARAM_ERROR", timeout_s=1.0)
         assert err is not None and err.error == 1 and err.param_index == -1, name

@@ -2,7 +2,7 @@
 against ``python -m sitl run`` (PX4 personality): firmware version, parameters (an unknown one answered at once),
 takeoff and land, ``goto_location`` with a yaw, and the sequences of ``offboard_position_ned.py`` and
 ``offboard_velocity_body.py``, the mission and geofence upload / download / clear, ``do_orbit.py``, virtual
-sticks (``manual_control``), ``log_files`` with no logs and ``follow_me``'s configuration. The vehicle's pose is
+sticks (``manual_control``), ``log_files`` with no logs and ``follow_me``. The vehicle's pose is
 scored on the SITL's telemetry as MAVSDK reports it (the orbit and the sticks on the simulator's truth as well:
 tests/unit/test_orbit.py, tests/unit/test_sticks.py).
 
@@ -26,7 +26,7 @@ import pytest
 from mavsdk_grpc import System
 from mavsdk_grpc.action import ActionError, OrbitYawBehavior
 from mavsdk_grpc.follow_me import Config as FollowConfig
-from mavsdk_grpc.follow_me import FollowMeError
+from mavsdk_grpc.follow_me import TargetLocation
 from mavsdk_grpc.geofence import FenceType, GeofenceData, Point, Polygon
 from mavsdk_grpc.log_files import LogFilesError, LogFilesResult
 from mavsdk_grpc.mission import MissionItem, MissionPlan
@@ -513,23 +513,33 @@ def test_log_files_get_entries_empty_at_once(sitl):
     run(flown(sitl.port, flow), 60.0)
 
 
-def test_follow_me_config_accepted_and_follow_target_refused_at_once(sitl):
-    """``follow_me`` ``set_config`` writes PX4's FLW_TGT_* parameters (typed as PX4 has them: FLW_TGT_ALT_M an
-    INT32) and ``get_config`` reads them back; ``start`` (AUTO.FOLLOW_TARGET, which the SITL does not fly) is
-    refused at once with a reason, not a timeout."""
+def test_follow_me_config_and_a_static_target(sitl):
+    """``follow_me.py``'s flow: ``set_config`` writes PX4's FLW_TGT_* parameters (typed as PX4 has them:
+    FLW_TGT_ALT_M an INT32) and ``get_config`` reads them back; after take-off ``start`` switches to
+    AUTO.FOLLOW_TARGET (MAVSDK's FOLLOW_ME) and, with a target 15 m north sent by ``set_target_location``, the
+    vehicle settles 6 m from it (FLW_TGT_DST) on its own side at 10 m (FLW_TGT_HT) within 0.5 m; ``stop`` holds."""
     async def flow(drone: System):
-        cfg = FollowConfig(10.0, 6.0, 0.2, FollowConfig.FollowAltitudeMode.TERRAIN, 4.0, 90.0)
+        cfg = FollowConfig(10.0, 6.0, 0.2, FollowConfig.FollowAltitudeMode.CONSTANT, 4.0, 180.0)
         await asyncio.wait_for(drone.follow_me.set_config(cfg), 10.0)
         assert await drone.param.get_param_float("FLW_TGT_DST") == pytest.approx(6.0)
-        assert await drone.param.get_param_int("FLW_TGT_ALT_M") == 1
+        assert await drone.param.get_param_int("FLW_TGT_ALT_M") == 0
         back = await asyncio.wait_for(drone.follow_me.get_config(), 10.0)
-        assert back.follow_height_m == pytest.approx(10.0) and back.follow_angle_deg == pytest.approx(90.0)
-        async with collecting(drone, "STATUSTEXT") as got:
-            t0 = time.monotonic()
-            with pytest.raises(FollowMeError):
-                await asyncio.wait_for(drone.follow_me.start(), 10.0)
-            assert time.monotonic() - t0 < 2.0
-            await asyncio.sleep(0.5)
-        texts = [m.get("text", "") for m in got["STATUSTEXT"]]
-        assert any("Follow target mode is not supported" in t for t in texts), texts
-    run(flown(sitl.port, flow), 60.0)
+        assert back.follow_height_m == pytest.approx(10.0) and back.follow_angle_deg == pytest.approx(180.0)
+        await takeoff(drone)
+        here = await first(drone.telemetry.position(), lambda _: True, 5.0, "position")
+        home = await first(drone.telemetry.home(), lambda _: True, 5.0, "home")
+        lat = here.latitude_deg + 15.0 / 111_200.0
+        await drone.follow_me.start()  # no target yet: holds
+        await first(drone.telemetry.flight_mode(), lambda m: m == FlightMode.FOLLOW_ME, 5.0, "FOLLOW_ME")
+        await drone.follow_me.set_target_location(TargetLocation(lat, here.longitude_deg, home.absolute_altitude_m,
+                                                                 0.0, 0.0, 0.0))
+
+        def settled(p) -> bool:
+            dn = (p.latitude_deg - lat) * 111_200.0
+            de = (p.longitude_deg - here.longitude_deg) * 111_200.0 * math.cos(math.radians(lat))
+            return abs(math.hypot(dn, de) - 6.0) < 0.5 and dn < 0 and abs(p.relative_altitude_m - 10.0) < 0.5
+        await first(drone.telemetry.position(), settled, 30.0, "6 m south of the target at 10 m")
+        await drone.follow_me.stop()
+        await first(drone.telemetry.flight_mode(), lambda m: m == FlightMode.HOLD, 5.0, "HOLD after stop")
+        await land_and_disarm(drone)
+    run(flown(sitl.port, flow), 150.0)
