@@ -13,6 +13,8 @@ params:
   COM_ARM_WO_GPS: {type: INT32, default: 0, min: 0, max: 1, description: Allow arming without GPS}
   COM_RC_IN_MODE: {type: INT32, default: 3, min: 0, max: 4, description: "Manual control input: 0 RC only (the SITL has no RC: sticks ignored), 1 joystick (MAVLink MANUAL_CONTROL) only, 2 RC and joystick with fallback, 3 RC or joystick keep first, 4 stick input disabled"}
   COM_RC_LOSS_T: {type: REAL32, default: 0.5, min: 0.0, max: 35.0, unit: s, description: Manual control (MANUAL_CONTROL) loss timeout}
+  COM_RC_OVERRIDE: {type: INT32, default: 1, min: 0, max: 7, description: "Stick override: bit 0 sticks moved take AUTO modes over (POSCTL), bit 1 OFFBOARD too, bit 2 ignore the throttle stick"}
+  COM_RC_STICK_OV: {type: REAL32, default: 30.0, min: 5.0, max: 80.0, unit: "%", description: Stick override threshold (deflection from centre)}
   NAV_RCL_ACT: {type: INT32, default: 0, min: 0, max: 6, description: "Manual control loss action in POSCTL / ALTCTL: 0 disabled (warn, hold), 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm (PX4 default 2; 0 here: no RC in SITL)"}
   NAV_DLL_ACT: {type: INT32, default: 0, min: 0, max: 6, description: "GCS data link loss action: 0 disabled, 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm"}
   COM_DL_LOSS_T: {type: REAL32, default: 10.0, min: 5.0, max: 300.0, unit: s, description: GCS heartbeat loss timeout (simulator time)}

@@ -136,6 +136,10 @@ class CommanderSettings:
     sticks: StickSettings = StickSettings()  # MPC_VEL_MANUAL, MPC_MAN_Y_MAX, MPC_HOLD_DZ, ...
     manual_loss_timeout_s: float = 0.5  # COM_RC_LOSS_T
     manual_loss_action: FailsafeAction = FailsafeAction.NONE  # NAV_RCL_ACT
+    stick_override_auto: bool = True  # COM_RC_OVERRIDE bit 0: sticks moved take an AUTO.* mode over (POSCTL)
+    stick_override_offboard: bool = False  # COM_RC_OVERRIDE bit 1: ... and OFFBOARD
+    stick_override_throttle: bool = True  # COM_RC_OVERRIDE bit 2 clear: the throttle stick counts too
+    stick_override_threshold: float = 0.3  # COM_RC_STICK_OV (fraction of full deflection from centre)
     follow: FollowSettings = FollowSettings()  # FLW_TGT_*
     disarm_land_s: float = 2.0  # COM_DISARM_LAND, < 0 off
     disarm_preflight_s: float = 10.0  # COM_DISARM_PRFLT, < 0 off
@@ -501,8 +505,9 @@ class Commander:
             self._event("data link regained")
 
     def manual_input(self, t_s: float, sticks: Sticks) -> None:
-        """Stick positions (MANUAL_CONTROL, as RC): flown in POSCTL / ALTCTL only, ignored in every other mode
-        (no COM_RC_OVERRIDE: moving them never takes an auto or offboard mode over)."""
+        """Stick positions (MANUAL_CONTROL, as RC): flown in POSCTL / ALTCTL, ignored in every other mode except
+        that, as PX4's COM_RC_OVERRIDE, a stick moved more than COM_RC_STICK_OV from centre in the air takes an
+        AUTO.* mode (bit 0) or OFFBOARD (bit 1) over: POSCTL, flown from these sticks."""
         self._sticks = sticks
         self._sticks_t_s = t_s
         if self._sticks_lost:
@@ -510,6 +515,15 @@ class Commander:
             self.stick_flight.reset()  # the locks are taken afresh where the vehicle is now
             self._text(SEV_INFO, "Manual control regained")
             self._event("manual control regained")
+        s = self.settings
+        m = self.mode
+        overridable = (s.stick_override_auto and m.value.startswith("AUTO.")) or \
+            (s.stick_override_offboard and m == FlightMode.OFFBOARD)
+        if overridable and self.armed and self.in_air and self._est is not None:
+            axes = [sticks.pitch, sticks.roll, sticks.yaw] + ([sticks.throttle] if s.stick_override_throttle else [])
+            if max(abs(a) for a in axes) > s.stick_override_threshold:
+                self._text(SEV_INFO, "Pilot took over using sticks")
+                self.set_mode(t_s, FlightMode.POSCTL)
 
     def follow_target(self, t_s: float, pos_ned_m: np.ndarray, vel_ned_mps: np.ndarray) -> None:
         """A follow target's position and velocity (local NED about home; velocity NaN = unknown): flown to in

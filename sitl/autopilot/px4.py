@@ -331,6 +331,10 @@ class Px4Personality(Personality):
             follow=FollowSettings(height_m=g("FLW_TGT_HT"), distance_m=g("FLW_TGT_DST"),
                                   angle_rad=math.radians(g("FLW_TGT_FA")), altitude_mode=params.get_int("FLW_TGT_ALT_M"),
                                   max_vel_mps=g("FLW_TGT_MAX_VEL")),
+            stick_override_auto=bool(params.get_int("COM_RC_OVERRIDE") & 1),
+            stick_override_offboard=bool(params.get_int("COM_RC_OVERRIDE") & 2),
+            stick_override_throttle=not params.get_int("COM_RC_OVERRIDE") & 4,
+            stick_override_threshold=g("COM_RC_STICK_OV") / 100.0,
             manual_loss_timeout_s=g("COM_RC_LOSS_T"),
             manual_loss_action=RCL_ACTIONS.get(params.get_int("NAV_RCL_ACT"), FailsafeAction.HOLD))
 

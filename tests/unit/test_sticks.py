@@ -100,12 +100,13 @@ def test_altctl_sticks_tilt_up_to_the_limit_and_hold_altitude():
 
 # --- the commander -------------------------------------------------------------------------------------------
 def test_sticks_fly_posctl_only_and_their_loss_holds():
-    c, _, events = make()
+    c, _, events = make(COM_RC_OVERRIDE=0)
     t = airborne(c, alt=5.0)
     assert c.mode == FlightMode.AUTO_TAKEOFF or c.mode == FlightMode.AUTO_LOITER
     c.manual_input(t, sk.Sticks(pitch=1.0))
     sp = c.update(t, est(t, (0.0, 0.0, -5.0)), DT)
     assert not np.isfinite(sp.vel_ned_mps[0]) or sp.vel_ned_mps[0] == 0.0  # AUTO: sticks ignored
+    assert c.mode != FlightMode.POSCTL  # no override with COM_RC_OVERRIDE 0
     assert c.set_mode(t, FlightMode.POSCTL).ok
     for _ in range(40):
         c.manual_input(t, sk.Sticks(pitch=1.0))
@@ -118,6 +119,23 @@ def test_sticks_fly_posctl_only_and_their_loss_holds():
     assert c.mode == FlightMode.POSCTL and sp.pos_ned_m[:2] == pytest.approx([3.0, 0.0], abs=0.05)
     assert any("manual control lost" in e for e in events)
     assert any("Manual control lost" in text for _, text in c.pop_status_texts())
+
+
+def test_stick_override_takes_auto_modes_over_as_com_rc_override():
+    c, _, _ = make()  # COM_RC_OVERRIDE 1: auto modes only, COM_RC_STICK_OV 30 %
+    t = airborne(c, alt=5.0)
+    t = fly_to(c, t, (0.0, 0.0, -5.0), steps=5)
+    assert c.hold(t).ok and c.mode == FlightMode.AUTO_LOITER
+    c.manual_input(t, sk.Sticks(pitch=0.25, throttle=-0.2))  # under the threshold: still AUTO
+    assert c.mode == FlightMode.AUTO_LOITER
+    c.manual_input(t, sk.Sticks(roll=-0.4))
+    assert c.mode == FlightMode.POSCTL and any("took over" in x for _, x in c.pop_status_texts())
+    c2, _, _ = make(COM_RC_OVERRIDE=5)  # bit 2: the throttle stick does not count
+    t = airborne(c2, alt=5.0)
+    t = fly_to(c2, t, (0.0, 0.0, -5.0), steps=5)
+    assert c2.hold(t).ok
+    c2.manual_input(t, sk.Sticks(throttle=1.0))
+    assert c2.mode == FlightMode.AUTO_LOITER
 
 
 def test_stick_loss_runs_nav_rcl_act():
