@@ -240,9 +240,9 @@ class Px4Personality(Personality):
         speed (m/s; NaN keep), p3 ORBIT_YAW_BEHAVIOUR (NaN keep; values PX4 does not enumerate fly its default,
         front to the centre), x/y centre lat/lon (unset: keep, or here), z altitude AMSL whatever the frame (PX4's
         FlightTaskOrbit; MAVSDK's ``do_orbit`` sends its absolute altitude in COMMAND_INT's default frame,
-        GLOBAL_RELATIVE_ALT; NaN keep, or here). "Keep" applies while orbiting; a fresh orbit starts at 1 m and 1 m/s (PX4). Radius and
-        speed are bounded by :func:`~sitl.autopilot.orbit.sanitize_orbit` (``MC_ORBIT_RAD_MAX``, 10 m/s, 2 m/s^2
-        centripetal)."""
+        GLOBAL_RELATIVE_ALT; NaN keep, or here). "Keep" applies while orbiting; a fresh orbit starts at 1 m and
+        1 m/s (PX4). Radius and speed are bounded by :func:`~sitl.autopilot.orbit.sanitize_orbit`
+        (``MC_ORBIT_RAD_MAX``, 10 m/s, 2 m/s^2 centripetal)."""
         p = cmd.params
         got = self._command_position(cmd, commander, "Orbit", frame_alt=False)
         if isinstance(got, Outcome):
@@ -329,8 +329,8 @@ class Px4Personality(Personality):
                 acc_hor_mps2=g("MPC_ACC_HOR_MAX"), acc_up_mps2=g("MPC_ACC_UP_MAX"),
                 acc_down_mps2=g("MPC_ACC_DOWN_MAX")),
             follow=FollowSettings(height_m=g("FLW_TGT_HT"), distance_m=g("FLW_TGT_DST"),
-                                  angle_rad=math.radians(g("FLW_TGT_FA")), altitude_mode=params.get_int("FLW_TGT_ALT_M"),
-                                  max_vel_mps=g("FLW_TGT_MAX_VEL")),
+                                  angle_rad=math.radians(g("FLW_TGT_FA")),
+                                  altitude_mode=params.get_int("FLW_TGT_ALT_M"), max_vel_mps=g("FLW_TGT_MAX_VEL")),
             stick_override_auto=bool(params.get_int("COM_RC_OVERRIDE") & 1),
             stick_override_offboard=bool(params.get_int("COM_RC_OVERRIDE") & 2),
             stick_override_throttle=not params.get_int("COM_RC_OVERRIDE") & 4,

@@ -13,8 +13,8 @@ HOME_POSITION 242, HEARTBEAT 0, MISSION_CURRENT 42, any streamable message), REQ
 GET_HOME_POSITION 410 here; anything else UNSUPPORTED), SET_MODE, SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT, SET_ATTITUDE_TARGET, PARAM_REQUEST_LIST /
 PARAM_REQUEST_READ / PARAM_SET, PING (echoed to the sender), TIMESYNC (answered with the simulator clock),
 REQUEST_DATA_STREAM (personalities that have groups), MANUAL_CONTROL (virtual sticks, to the commander
-when the personality takes them), FOLLOW_TARGET (the follow-me target, to the commander), the log protocol with no logs (LOG_REQUEST_LIST / _DATA / _END, LOG_ERASE),
-and the mission protocol (:mod:`sitl.mavlink.mission`:
+when the personality takes them), FOLLOW_TARGET (the follow-me target, to the commander), the log protocol
+with no logs (LOG_REQUEST_LIST / _DATA / _END, LOG_ERASE), and the mission protocol (:mod:`sitl.mavlink.mission`:
 MISSION_COUNT / _ITEM_INT / _ITEM / _REQUEST_LIST / _REQUEST_INT / _REQUEST / _ACK / _CLEAR_ALL / _SET_CURRENT and
 MAV_CMD_DO_SET_MISSION_CURRENT 224; MISSION_CURRENT 42 is streamable and requestable; its retries run on the wall
 clock, the partner's own timeouts' clock; an accepted mission goes to the commander, whose AUTO.MISSION progress
