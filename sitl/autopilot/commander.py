@@ -19,11 +19,14 @@ from enum import Enum, IntEnum
 
 import numpy as np
 
+from sitl.autopilot.follow import TARGET_TIMEOUT_S, FollowSettings
 from sitl.autopilot.geofence import Fence, FenceItemLike, fence_from_items
 from sitl.autopilot.mission_flight import (NAV_TAKEOFF, PX4_RULES, MissionFlight, MissionItemLike, MissionRules,
                                            first_nav_item)
 from sitl.autopilot.navigator import Navigator, NavPhase, NavSettings, yaw_from_q
 from sitl.autopilot.offboard import OffboardStream
+from sitl.autopilot.orbit import OrbitStatus, OrbitYaw
+from sitl.autopilot.sticks import StickFlight, Sticks, StickSettings, expo_deadzone
 from sitl.autopilot.types import AttitudeSetpoint, EstimatedState, Setpoint, TrajectorySetpoint
 from sitl.geo import NedFrame
 
@@ -42,6 +45,8 @@ class FlightMode(Enum):
     AUTO_MISSION = "AUTO.MISSION"
     AUTO_RTL = "AUTO.RTL"
     AUTO_LAND = "AUTO.LAND"
+    ORBIT = "ORBIT"  # PX4's NAVIGATION_STATE_ORBIT (reported as POSCTL, sub mode ORBIT)
+    AUTO_FOLLOW_TARGET = "AUTO.FOLLOW_TARGET"
 
 
 class LandedState(IntEnum):
@@ -130,6 +135,14 @@ class CommanderSettings:
     geofence_max_ver_m: float = 0.0  # GF_MAX_VER_DIST, 0 = off
     geofence_uploaded: bool = True  # the uploaded fence (polygons, circles) is enforced too
     geofence_inclusion_union: bool = True  # inside any inclusion area (PX4); False: inside all (ArduPilot)
+    sticks: StickSettings = StickSettings()  # MPC_VEL_MANUAL, MPC_MAN_Y_MAX, MPC_HOLD_DZ, ...
+    manual_loss_timeout_s: float = 0.5  # COM_RC_LOSS_T
+    manual_loss_action: FailsafeAction = FailsafeAction.NONE  # NAV_RCL_ACT
+    stick_override_auto: bool = True  # COM_RC_OVERRIDE bit 0: sticks moved take an AUTO.* mode over (POSCTL)
+    stick_override_offboard: bool = False  # COM_RC_OVERRIDE bit 1: ... and OFFBOARD
+    stick_override_throttle: bool = True  # COM_RC_OVERRIDE bit 2 clear: the throttle stick counts too
+    stick_override_threshold: float = 0.3  # COM_RC_STICK_OV (fraction of full deflection from centre)
+    follow: FollowSettings = FollowSettings()  # FLW_TGT_*
     disarm_land_s: float = 2.0  # COM_DISARM_LAND, < 0 off
     disarm_preflight_s: float = 10.0  # COM_DISARM_PRFLT, < 0 off
     land_z_vel_max_mps: float = 0.25  # LNDMC_Z_VEL_MAX
@@ -151,6 +164,7 @@ class CommanderSettings:
 
 
 _NEEDS_STICKS = {FlightMode.MANUAL, FlightMode.STABILIZED, FlightMode.ACRO}
+_STICK_MODES = (FlightMode.POSCTL, FlightMode.ALTCTL)  # flown from MANUAL_CONTROL sticks when they come
 _PREVENTS_ARMING = {FlightMode.AUTO_RTL, FlightMode.AUTO_LAND, FlightMode.AUTO_MISSION}
 
 
@@ -233,6 +247,14 @@ class Commander:
         #: the stored fence list and its areas on home's tangent plane (built when home is known)
         self.fence_items: list[FenceItemLike] = []
         self._fence: tuple[tuple[float, float, float], Fence] | None = None  # (the home it was projected about, areas)
+        #: virtual sticks (MANUAL_CONTROL): the latest, when they came (simulator s), whether the stream is lost
+        self._sticks: Sticks | None = None
+        self._sticks_t_s = -math.inf
+        self._sticks_lost = False
+        self.stick_flight = StickFlight()
+        #: the follow target (FOLLOW_TARGET): position, velocity (local NED about home), when it came (simulator s)
+        self._target: tuple[np.ndarray, np.ndarray] | None = None
+        self._target_t_s = -math.inf
 
     # --- configuration ------------------------------------------------------------------------------------
     def apply_settings(self, settings: CommanderSettings) -> None:
@@ -363,6 +385,10 @@ class Commander:
                                 "Switching to Offboard is currently not available: no setpoint stream")
         if mode == FlightMode.AUTO_TAKEOFF:
             return self.takeoff(t_s)
+        if mode == FlightMode.AUTO_FOLLOW_TARGET and not (self.armed and self.in_air):
+            return self._refuse(MavResult.TEMPORARILY_REJECTED, "Follow target denied: not flying")
+        if mode == FlightMode.ORBIT and not reason:
+            return self.orbit(t_s)  # PX4: the default orbit (1 m, 1 m/s) about where the vehicle is
         if self._est is None:
             return self._refuse(MavResult.TEMPORARILY_REJECTED, "No position estimate yet")
         if not reason:
@@ -412,6 +438,31 @@ class Commander:
         self.nav.start_goto(self._est, t, yaw_rad, speed_mps)
         self._set_mode_value(FlightMode.AUTO_LOITER, "reposition")
         return ACCEPTED
+
+    def orbit(self, t_s: float, center_xy_m: np.ndarray | None = None, center_z_m: float | None = None,
+              radius_m: float | None = None, velocity_mps: float | None = None,
+              yaw_behaviour: OrbitYaw | None = None) -> Outcome:
+        """Orbit a point (PX4 MAV_CMD_DO_ORBIT; local NED about home, m; ``None`` keeps the orbit's value or its
+        default, :meth:`Navigator.start_orbit`). Refused on the ground, and outside the geofence as a reposition."""
+        if not self.armed or not self.in_air or self._est is None:
+            return self._refuse(MavResult.TEMPORARILY_REJECTED, "Orbit denied: not flying")
+        vals = [v for v in (center_z_m, radius_m, velocity_mps) if v is not None]
+        if center_xy_m is not None:
+            vals += [float(x) for x in np.asarray(center_xy_m, float)[:2]]
+        if not all(math.isfinite(v) and abs(v) <= 10_000.0 for v in vals):
+            return self._refuse(MavResult.DENIED, "Orbit denied: invalid centre, radius or speed")
+        if self.settings.geofence_action not in (FailsafeAction.NONE, FailsafeAction.WARN) and center_xy_m is not None \
+                and self.outside_geofence(np.array([center_xy_m[0], center_xy_m[1], self._est.pos_ned_m[2]])):
+            return self._refuse(MavResult.DENIED, "Orbit denied: centre outside the geofence")
+        self.failsafe = None
+        st = self.nav.start_orbit(self._est, center_xy_m, center_z_m, radius_m, velocity_mps, yaw_behaviour,
+                                  keep=self.mode == FlightMode.ORBIT)
+        self._set_mode_value(FlightMode.ORBIT, f"orbit r {st.radius_m:+.1f} m")
+        return ACCEPTED
+
+    def orbit_status(self) -> OrbitStatus | None:
+        """The orbit being flown (None unless in ORBIT)."""
+        return self.nav.orbit_status() if self.mode == FlightMode.ORBIT else None
 
     def set_mission(self, items: list[MissionItemLike]) -> None:
         """A new mission list (accepted upload or clear): current item 0; a mission being flown stops (hold)."""
@@ -485,6 +536,42 @@ class Commander:
             self._datalink_lost = False
             self._event("data link regained")
 
+    def manual_input(self, t_s: float, sticks: Sticks) -> None:
+        """Stick positions (MANUAL_CONTROL, as RC): flown in POSCTL / ALTCTL, ignored in every other mode except
+        that, as PX4's COM_RC_OVERRIDE, a stick moved more than COM_RC_STICK_OV from centre in the air takes an
+        AUTO.* mode (bit 0) or OFFBOARD (bit 1) over: POSCTL, flown from these sticks."""
+        self._sticks = sticks
+        self._sticks_t_s = t_s
+        if self._sticks_lost:
+            self._sticks_lost = False
+            self.stick_flight.reset()  # the locks are taken afresh where the vehicle is now
+            self._text(SEV_INFO, "Manual control regained")
+            self._event("manual control regained")
+        s = self.settings
+        m = self.mode
+        overridable = (s.stick_override_auto and m.value.startswith("AUTO.")) or \
+            (s.stick_override_offboard and m == FlightMode.OFFBOARD)
+        if overridable and self.armed and self.in_air and self._est is not None:
+            axes = [sticks.pitch, sticks.roll, sticks.yaw] + ([sticks.throttle] if s.stick_override_throttle else [])
+            if max(abs(a) for a in axes) > s.stick_override_threshold:
+                self._text(SEV_INFO, "Pilot took over using sticks")
+                self.set_mode(t_s, FlightMode.POSCTL)
+
+    def follow_target(self, t_s: float, pos_ned_m: np.ndarray, vel_ned_mps: np.ndarray) -> None:
+        """A follow target's position and velocity (local NED about home; velocity NaN = unknown): flown to in
+        AUTO.FOLLOW_TARGET; a target not heard of for TARGET_TIMEOUT_S is lost (hold)."""
+        p = np.asarray(pos_ned_m, float)
+        if p.shape != (3,) or not np.isfinite(p).all() or float(np.max(np.abs(p))) > 10_000.0:
+            return
+        v = np.asarray(vel_ned_mps, float)
+        v = np.where(np.isfinite(v) & (np.abs(v) < 50.0), v, np.nan)
+        self._target = (p.copy(), v)
+        self._target_t_s = t_s
+
+    def _live_sticks(self, t_s: float) -> Sticks | None:
+        fresh = t_s - self._sticks_t_s <= self.settings.manual_loss_timeout_s
+        return self._sticks if fresh and not self._sticks_lost else None
+
     def external_setpoint(self, t_s: float, setpoint: Setpoint) -> None:
         """An accepted offboard setpoint: proof of life in any mode, applied only in OFFBOARD."""
         self.stream.on_setpoint(t_s, setpoint)
@@ -502,9 +589,14 @@ class Commander:
         if mode in (FlightMode.AUTO_LOITER, FlightMode.POSCTL, FlightMode.ALTCTL):
             if mode != self.mode or self.nav.phase != NavPhase.HOLD:
                 self.nav.start_hold(est)
+            if mode != self.mode:
+                self.stick_flight.reset()
         elif mode == FlightMode.AUTO_LAND:
             if self.mode != FlightMode.AUTO_LAND:
                 self.nav.start_land(est)
+        elif mode == FlightMode.AUTO_FOLLOW_TARGET:
+            if self.mode != FlightMode.AUTO_FOLLOW_TARGET:
+                self.nav.start_follow(est)
         elif mode == FlightMode.AUTO_RTL:
             if self.mode != FlightMode.AUTO_RTL:
                 self.nav.start_rtl(est)
@@ -532,6 +624,16 @@ class Commander:
 
     def _check_failsafes(self, t_s: float, est: EstimatedState) -> None:
         s = self.settings
+        if self._sticks is not None and not self._sticks_lost and t_s - self._sticks_t_s > s.manual_loss_timeout_s:
+            self._sticks_lost = True  # until sticks come again
+            if self.mode in _STICK_MODES:
+                self.nav.start_hold(est)  # centred sticks: hold here
+            if s.manual_loss_action != FailsafeAction.NONE and self.armed and self.in_air \
+                    and self.mode in _STICK_MODES:
+                self._failsafe(t_s, "manual control lost", s.manual_loss_action)
+            else:
+                self._text(SEV_WARNING, "Manual control lost")
+                self._event("manual control lost")
         if self.mode == FlightMode.OFFBOARD and not self.stream.alive(t_s, s.offboard_loss_timeout_s):
             self._failsafe(t_s, "offboard signal lost", s.offboard_loss_action)
         if (s.datalink_loss_action != FailsafeAction.NONE and self._gcs_hb_t_s is not None
@@ -665,6 +767,15 @@ class Commander:
                 self.nav.finish_takeoff(est)
                 self._set_mode_value(FlightMode.AUTO_LOITER, "takeoff complete")
             return sp
+        if m == FlightMode.AUTO_FOLLOW_TARGET and not on_ground:
+            fresh = self._target is not None and t_s - self._target_t_s <= TARGET_TIMEOUT_S
+            tgt, vel = self._target if fresh else (None, np.full(3, np.nan))
+            return self.nav.follow_update(est, dt_s, tgt, vel, self.settings.follow)
+        sticks = self._live_sticks(t_s) if m in _STICK_MODES else None
+        if sticks is not None and (not on_ground or expo_deadzone(sticks.throttle, 0.0, self.settings.sticks.deadzone)
+                                   > 0.0):  # on the ground, throttle up lifts off (PX4's stick takeoff)
+            return self.stick_flight.update(est, sticks, yaw_from_q(est.q_wxyz), self.settings.sticks, dt_s,
+                                            altitude_only=m == FlightMode.ALTCTL)
         if on_ground:
             self._hold_on_ground(est)
             return None  # idle on the ground until a takeoff (PX4: auto modes do not lift off by themselves)
