@@ -471,9 +471,19 @@ class Commander:
         if self.mode == FlightMode.AUTO_MISSION and self._est is not None:
             self._enter(self._t_s, FlightMode.AUTO_LOITER, "mission changed")
 
+    def outside_fence_of(self, items: list[FenceItemLike]) -> bool:
+        """Would the vehicle (its estimate now) be outside the uploaded fence ``items`` make (home known, a
+        position estimate; the personality's inclusion rule)? The mission protocol refuses such a fence."""
+        if self.home_lla is None or self._est is None or not self.settings.geofence_uploaded:
+            return False
+        fence = fence_from_items(list(items), NedFrame(*self.home_lla))
+        p = np.asarray(self._est.pos_ned_m, float)
+        return not fence.empty and not fence.contains(float(p[0]), float(p[1]),
+                                                      self.settings.geofence_inclusion_union)
+
     def set_fence(self, items: list[FenceItemLike]) -> None:
-        """A new fence list (accepted upload or clear). Taken as it is even if the vehicle is outside it (PX4):
-        a vehicle in the air then breaches it at once."""
+        """A new fence list (accepted upload or clear); the protocol has refused one the vehicle is outside of
+        (:meth:`outside_fence_of`)."""
         self.fence_items = list(items)
         self._fence = None
 

@@ -414,6 +414,8 @@ class MavlinkEndpoint:
         now = time.monotonic()
         mp = self.missions
         mp.home_lla = self.commander.home_lla if self._snap is not None and self._snap.health.global_position else None
+        mp.fence_check = lambda items: ("the vehicle is outside it" if self.commander.outside_fence_of(items)
+                                        else None)
         if t == "MISSION_COUNT":
             out = mp.on_count(partner, int(msg.count), mtype, now)
         elif t == "MISSION_ITEM_INT":

@@ -26,6 +26,8 @@ frames, z in m (AMSL in MAV_FRAME_GLOBAL(_INT), above home in MAV_FRAME_GLOBAL_R
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import math
 from collections.abc import Hashable
 from dataclasses import dataclass, field
@@ -288,6 +290,8 @@ class MissionProtocol:
         self.home_first = bool(home_first)
         #: home (lat deg, lon deg, alt AMSL m) once known: item 0 of a download when ``home_first``
         self.home_lla: tuple[float, float, float] | None = None
+        #: why a complete fence upload cannot be taken now (the vehicle is outside it), or None: set by the caller
+        self.fence_check: Callable[[list[MissionItem]], str | None] | None = None
         self.max_items = dict(DEFAULT_MAX_ITEMS if max_items is None else max_items)
         self.retry_s = float(retry_s)
         self.max_retries = int(max_retries)
@@ -345,6 +349,9 @@ class MissionProtocol:
             result, why = validate_polygons(up.items)
             if result != ACCEPTED:
                 return self._fail(result, f"fence: {why}")
+            why = self.fence_check(up.items) if self.fence_check is not None else None
+            if why is not None:  # taken, it would breach at once: refused, the fence in force kept
+                return self._fail(ERROR, f"fence refused: {why}")
         self._upload = None
         self.store.replace(up.mission_type, up.items)
         out: list[Out] = [SendAck(partner, ACCEPTED, up.mission_type),

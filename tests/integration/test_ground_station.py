@@ -541,6 +541,15 @@ def test_mission_upload_refusals_keep_the_previous_list(gcs):
                                                   1) for i in fence_items()]
     assert upload(gcs, wrong, mtype=1)[0].type == 5
     assert download(gcs, 1) == []
+    # a fence the vehicle is outside of (an inclusion square 1 km north): MAV_MISSION_ERROR, the fence in force kept
+    assert upload(gcs, fence_items(), mtype=1)[0].type == 0
+    drain(gcs)
+    far = [mav.MAVLink_mission_item_int_message(1, 1, i.seq, i.frame, i.command, 0, 1, 4, 0, 0, 0, i.x + 90_000, i.y,
+                                                0.0, 1) for i in fence_items()]
+    assert upload(gcs, far, mtype=1)[0].type == 1
+    assert recv(gcs, "STATUSTEXT", lambda s: "fence refused: the vehicle is outside it" in s.text) is not None
+    assert [i.x for i in download(gcs, 1)] == [i.x for i in fence_items()]
+    clear(gcs, 1)
     # an upload from a second ground station while one is running: DENIED; the first completes
     drain(gcs)
     gcs.mav.mission_count_send(1, 1, 2, 0)

@@ -232,6 +232,22 @@ def test_fence_polygon_of_two_vertices_and_circle_of_zero_radius_refused():
     assert acks(upload(p, circle, m.FENCE))[0].result == m.INVALID_PARAM1
 
 
+def test_a_fence_the_vehicle_is_outside_of_is_refused_and_the_old_one_kept():
+    """The caller's ``fence_check`` says why a complete fence cannot be taken (the vehicle outside it): MISSION_ACK
+    ERROR with the reason in a STATUSTEXT, the fence in force kept; a fence it passes is taken."""
+    p = MissionProtocol()
+    old = square(m.FENCE_POLYGON_EXCLUSION, 3)
+    upload(p, old, m.FENCE)
+    p.fence_check = lambda items: "the vehicle is outside it" if items[0].command == m.FENCE_POLYGON_INCLUSION \
+        else None
+    out = upload(p, square(m.FENCE_POLYGON_INCLUSION), m.FENCE)
+    assert acks(out) == [SendAck(GCS, m.ERROR, m.FENCE)]
+    assert any(isinstance(o, SayText) and "fence refused: the vehicle is outside it" in o.text for o in out)
+    assert p.store.items(m.FENCE) == old and not p.uploading
+    new = square(m.FENCE_POLYGON_EXCLUSION, 4)
+    assert acks(upload(p, new, m.FENCE)) == [SendAck(GCS, m.ACCEPTED, m.FENCE)] and p.store.items(m.FENCE) == new
+
+
 def test_count_zero_clears_and_set_current_within_range():
     p = MissionProtocol()
     upload(p, [wp(0), wp(1, 1e-4), wp(2, 2e-4)])
