@@ -130,6 +130,7 @@ class MavlinkEndpoint:
         self._next_due_t = -math.inf  # simulator time at which the next stream or heartbeat is due
         self._next_wall_hb = -math.inf  # wall time at which a heartbeat is due on some link
         self.missions = MissionProtocol(home_first=personality.mission_home_first)
+        self.missions.fence_check = self._fence_refusal
         # the lists the commander has (its mission and its fence)
         self._given: dict[int, list[ms.MissionItem]] = {t: self.missions.store.items(t) for t in (ms.MISSION, ms.FENCE)}
         # telemetry's builders plus those of state kept here (the mission store)
@@ -414,8 +415,6 @@ class MavlinkEndpoint:
         now = time.monotonic()
         mp = self.missions
         mp.home_lla = self.commander.home_lla if self._snap is not None and self._snap.health.global_position else None
-        mp.fence_check = lambda items: ("the vehicle is outside it" if self.commander.outside_fence_of(items)
-                                        else None)
         if t == "MISSION_COUNT":
             out = mp.on_count(partner, int(msg.count), mtype, now)
         elif t == "MISSION_ITEM_INT":
@@ -439,6 +438,10 @@ class MavlinkEndpoint:
         else:
             return
         self._mission_send(out)
+
+    def _fence_refusal(self, items: list[ms.MissionItem]) -> str | None:
+        """Why an uploaded fence cannot be taken now: the vehicle is outside it (the protocol's ``fence_check``)."""
+        return "the vehicle is outside it" if self.commander.outside_fence_of(items) else None
 
     def _set_mission_current(self, seq: int) -> tuple[bool, list[ms.Out]]:
         """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: checked by the protocol, kept by the commander."""
