@@ -21,7 +21,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from harness.ports import free_udp_port  # noqa: E402
-from harness.sitl_process import connect_to_sitl, start_sitl, stop_sitl  # noqa: E402
+from harness.sitl_process import connect_to_sitl, start_sitl, stop_process  # noqa: E402
 from mavlink_bridge import PositionTarget  # noqa: E402
 from mavlink_bridge.connection import mavutil  # noqa: E402
 from mavlink_bridge.fake_autopilot import wait_until  # noqa: E402
@@ -70,7 +70,7 @@ def main() -> int:
             gcs.close()
         if v is not None:
             v.close()
-        stop_sitl(proc)
+        stop_process(proc)
 
     def row(name: str, xs: list[float]) -> str:
         a = np.array(xs) * 1e3

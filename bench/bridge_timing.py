@@ -29,7 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from harness.ports import free_udp_port  # noqa: E402
-from harness.sitl_process import start_sitl, stop_sitl  # noqa: E402
+from harness.sitl_process import start_sitl, stop_process  # noqa: E402
 from mavlink_bridge import LinkError, PositionTarget, Vehicle  # noqa: E402
 
 PEER = """
@@ -142,7 +142,7 @@ def main() -> int:
     finally:
         if v is not None:
             v.close()
-        stop_sitl(peer)  # SIGTERM, then SIGKILL after 6 s: the scripted peer stops the same way
+        stop_process(peer)  # SIGTERM, then SIGKILL after 6 s: the scripted peer stops the same way
     who = "PX4 SITL" if args.sitl else "scripted peer"
     print(f"\nsetpoint stream at {args.rate:g} Hz (period {1e3 / args.rate:.1f} ms), {args.seconds:g} s per load, "
           f"peer: {who}, switch interval {sys.getswitchinterval() * 1e3:.1f} ms")

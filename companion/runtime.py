@@ -100,9 +100,35 @@ class ClockMap:
         with self._lock:
             self._d.append(stamp_s - t_mono)
 
+    def reset(self) -> None:
+        """Forget the offsets (the autopilot's clock stood still or jumped: the old ones are wrong)."""
+        with self._lock:
+            self._d.clear()
+
     def __call__(self, t_mono: float) -> float:
         with self._lock:
             return t_mono + max(self._d) if self._d else math.nan
+
+
+@dataclass
+class _Pause:
+    """A pause for lost telemetry: the last sample's stamp and the wall time it began; the state counts as read
+    again once a position newer than the pause has come and then a heartbeat (mode, arming) after it."""
+
+    stamp_s: float
+    t_wall: float
+    t_back: float = math.nan  # wall time of the first sample after the pause
+
+    def sample_back(self, stamp_s: float, now: float) -> None:
+        if stamp_s > self.stamp_s and not math.isfinite(self.t_back):
+            self.t_back = now
+
+    def reread(self, last_heartbeat_s: float) -> bool:
+        return math.isfinite(self.t_back) and last_heartbeat_s > self.t_back
+
+    def gap_s(self, stamp_s: float) -> float:
+        """How far the autopilot's clock advanced over the pause (s)."""
+        return max(0.0, stamp_s - self.stamp_s)
 
 
 class Runtime:
@@ -526,7 +552,7 @@ class Runtime:
         consumed_seq = -1
         out: MissionOutput | None = None
         t_last_sample = time.monotonic()
-        silent = False
+        pause: _Pause | None = None  # telemetry lost: the mission paused
         vs: VehicleSnapshot | None = None
         sent = None  # the last setpoint handed to the bridge
         while not self._stop.is_set():
@@ -534,25 +560,46 @@ class Runtime:
             fresh = s.pos_stamp_s != last_stamp and bool(np.isfinite(s.pos_stamp_s))
             # a perception result steps the mission at once with the newest sample (it need not wait up to a
             # telemetry period for the next one: that wait was 10 ms of the frame -> setpoint latency on average)
-            mail = self._mailbox is not None and vs is not None and time.monotonic() - t_last_sample < STALE_SAMPLE_S
+            mail = (self._mailbox is not None and vs is not None and pause is None
+                    and time.monotonic() - t_last_sample < STALE_SAMPLE_S)
             if not fresh and not mail:
-                # no telemetry: nothing new to decide on; the bridge's stream keeps the last (bounded) setpoint and
-                # the autopilot's offboard-loss failsafe acts if the link is really gone
+                # no telemetry: nothing new to decide on. After link_lost_hold_s the mission pauses: the stream
+                # holds the last known position (the autopilot's offboard-loss failsafe acts if nothing arrives)
                 quiet = time.monotonic() - t_last_sample
-                if quiet > self.cfg.safety.link_lost_hold_s and not silent:
-                    silent = True
-                    self._event("fault", "warning", f"no telemetry for {quiet:.1f} s (link ok: {v.link_ok})",
-                                "telemetry", persistent=True)
+                if quiet > self.cfg.safety.link_lost_hold_s and pause is None and vs is not None:
+                    pause = self._pause(vs, quiet)
                 if quiet > self.cfg.safety.link_abort_s:
                     self._event("abort", "error", f"no telemetry for {quiet:.0f} s: the companion stops")
                     self._safe_stop()
                     return 1
                 time.sleep(0.002)
                 continue
+            if fresh and pause is not None:
+                # back: no motion setpoint until the state is read again (a position newer than the pause and a
+                # heartbeat after it: mode and arming as they are now), then resume or abort as configured
+                pause.sample_back(s.pos_stamp_s, time.monotonic())
+                t_last_sample = time.monotonic()
+                last_stamp = s.pos_stamp_s
+                self._feed()
+                if not pause.reread(v.health.last_heartbeat_s):
+                    if time.monotonic() - pause.t_wall > self.cfg.safety.link_abort_s:
+                        self._event("abort", "error", "the vehicle's state could not be read again for "
+                                    f"{self.cfg.safety.link_abort_s:.0f} s after telemetry was lost: the companion stops")
+                        self._safe_stop()
+                        return 1
+                    continue
+                vs = self._snapshot(s)
+                gap = pause.gap_s(vs.pose.stamp_s)
+                self._clock.reset()  # a stopped autopilot's clock stood still: the old offset is wrong
+                self._event("fault_cleared", "notice", f"telemetry back after {time.monotonic() - pause.t_wall:.1f} s"
+                            f" ({gap:.1f} s of autopilot time); state read again: {vs.mode}, "
+                            f"{'armed' if vs.armed else 'disarmed'}, at {np.round(vs.pose.pos_ned_m, 1).tolist()}; "
+                            f"{self.cfg.safety.on_link_restored}", "telemetry")
+                mission.link_restored(vs, gap)
+                pause = None
+                with self._mail_lock:
+                    self._mailbox = None  # computed for a request of before the pause
             if fresh:
-                if silent:
-                    silent = False
-                    self._event("fault_cleared", "notice", "telemetry is back", "telemetry")
                 t_last_sample = time.monotonic()
                 last_stamp = s.pos_stamp_s
                 n_tel += 1
@@ -614,6 +661,26 @@ class Runtime:
             return self._stopped()
         return 0 if (self.report is not None and self.report.get("success")) else 1
 
+    def _pause(self, vs: VehicleSnapshot, quiet_s: float) -> "_Pause":
+        """Telemetry silent for ``quiet_s``: stream a hold of the last known position (if we fly it) and raise the
+        ``telemetry`` fault; the mission is not stepped until the state has been read again."""
+        from companion.mission.safety import hold_output
+
+        v = self.vehicle
+        p = vs.pose
+        held = ""
+        if v.streaming and vs.offboard:
+            target = bridge_target(hold_output(p.pos_ned_m, p.yaw_rad))
+            try:
+                v.set_setpoint(target)
+                self.out.publish("setpoint", p.stamp_s, step=self._step_name, **setpoint_fields(target))
+                held = f", holding at {np.round(p.pos_ned_m, 1).tolist()}"
+            except Exception as exc:
+                held = f", hold refused by the bridge: {exc}"
+        self._event("fault", "warning", f"no telemetry for {quiet_s:.1f} s (link ok: {v.link_ok}): mission paused"
+                    + held, "telemetry", persistent=True)
+        return _Pause(p.stamp_s, time.monotonic())
+
     def _first_camera(self):
         """The intrinsics of the newest decoded frame: the mission's camera model."""
         t_end = time.monotonic() + 5.0
@@ -646,7 +713,6 @@ class Runtime:
     def _publish_status(self, vs: VehicleSnapshot, step: str, rates: dict) -> None:
         self._check_output()
         rec, dropped, bad = self.camera.counters
-        bad += self._stale_frames
         bad += self._stale_frames
         lat = list(self._latency_ms)
         self.out.publish("status", vs.pose.stamp_s, state=step, step=step,

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from harness.ports import free_udp_port
-from harness.sitl_process import connect_to_sitl, start_sitl, stop_sitl
+from harness.sitl_process import connect_to_sitl, start_sitl, stop_process
 from mavlink_bridge import (AttitudeTarget, BridgeError, PositionTarget, SetpointError, Vehicle)
 from mavlink_bridge.state import LandedState, quat_from_euler
 
@@ -255,7 +255,7 @@ def run_demo(world: str = "configs/worlds/empty.yaml", autopilot: str = "px4", p
     finally:
         if v is not None:
             v.close()
-        rc = stop_sitl(proc)
+        rc = stop_process(proc)
         log(f"sitl stopped (exit {rc})")
     out = asdict(sm)
     out["sitl_log"] = sitl_log

@@ -23,7 +23,12 @@ class SafetyConfig(Strict):
     max_altitude_m: float = Field(120.0, gt=2.0, le=500.0, description="above home")
     min_altitude_m: float = Field(2.0, ge=0.5, le=50.0, description="above home, outside take-off and landing")
     max_speed_mps: float = Field(4.0, gt=0.1, le=15.0, description="horizontal and vertical setpoint speed")
-    link_lost_hold_s: float = Field(3.0, gt=0.0, le=60.0, description="telemetry silent this long: fault, hold")
+    link_lost_hold_s: float = Field(0.5, gt=0.0, le=60.0,
+                                    description="telemetry silent this long: the mission pauses (fault, a hold of the "
+                                                "last known position streamed) until the state is read again")
+    on_link_restored: Literal["resume", "abort"] = Field(
+        "resume", description="after a pause for lost telemetry, once the vehicle's state is read again: resume the "
+                              "step from where the vehicle is, or abort (on_abort)")
     link_abort_s: float = Field(60.0, gt=0.0, le=3600.0,
                                 description="telemetry silent this long: the companion stops (the autopilot's own "
                                             "offboard-loss failsafe has long acted)")

@@ -25,6 +25,7 @@ import socket
 import threading
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 MAX_DATAGRAM = 65535
 MAX_QUEUED = 10000  # datagrams held for their delay, per relay; beyond that new ones are dropped (counted)
@@ -85,11 +86,14 @@ class RelayCounters:
 
 class LossyRelay:
     """The relay's thread (``start``/``close``, or a ``with`` block). ``down``: the impairment on datagrams from
-    the listening side to ``to_port``; ``up``: on the way back. Both sockets on ``host`` (loopback by default)."""
+    the listening side to ``to_port``; ``up``: on the way back. Both sockets on ``host`` (loopback by default).
+    ``tap``: sees every datagram as it arrives, before the impairment (a test's record of what was sent on the
+    wire: ``Impairment()`` both ways makes the relay a plain tap)."""
 
     def __init__(self, listen_port: int, to_port: int, down: Impairment, up: Impairment,
-                 host: str = "127.0.0.1") -> None:
+                 host: str = "127.0.0.1", tap: Callable[[str, float, bytes], None] | None = None) -> None:
         self.down, self.up = down, up
+        self._tap = tap  # called with (direction, monotonic time, datagram) for each datagram received
         self.counters = RelayCounters()
         self._to = (host, int(to_port))
         self._a = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # faces the listening side (the SITL)
@@ -127,6 +131,8 @@ class LossyRelay:
             return
         c = self.counters
         c.received[direction] += 1
+        if self._tap is not None:
+            self._tap(direction, now, data)
         if direction == "down":
             self._peer_a = addr
         due = imp.decide(now)

@@ -39,7 +39,7 @@ from configs.world import ElectricTower, Turbine, World, load_world
 from harness.intruder import start_intruder
 from harness.lossy_link import Impairment, LossyRelay
 from harness.ports import free_tcp_port, free_udp_port
-from harness.sitl_process import REPO, start_sitl, stop_sitl
+from harness.sitl_process import REPO, start_sitl, stop_process
 
 
 @dataclass
@@ -108,7 +108,7 @@ def true_height_m(t: ElectricTower | Turbine) -> float:
     return t.height_m if isinstance(t, ElectricTower) else t.hub_height_m + t.blade_length_m
 
 
-class _Listener:
+class Listener:
     """The demo's Zenoh subscriptions: the companion's report and events, the SITL's truth (vehicle pose)."""
 
     def __init__(self, session, vehicle_id: str) -> None:
@@ -169,7 +169,7 @@ class _Listener:
             return self.truth[i][1], self.truth[i][2]
 
 
-def measurement_errors(rep: dict, top_ned_m: np.ndarray, lst: _Listener, fx_px: float) -> list[dict[str, Any]]:
+def measurement_errors(rep: dict, top_ned_m: np.ndarray, lst: Listener, fx_px: float) -> list[dict[str, Any]]:
     """Each of the report's height measurements against the truth: its height and depth errors, and for each of
     its two sightings the autopilot's altitude error (estimate - truth, m), its pitch error (deg, the companion's
     telemetry sample nearest the sighting; 1 deg moves a levelled row by ``fx tan(1 deg)``) and the top's row
@@ -205,7 +205,7 @@ def measurement_errors(rep: dict, top_ned_m: np.ndarray, lst: _Listener, fx_px: 
     return out
 
 
-def _write_truth(path: Path, world: World, opts: DemoOptions, rep: dict, lst: _Listener) -> None:
+def _write_truth(path: Path, world: World, opts: DemoOptions, rep: dict, lst: Listener) -> None:
     """The truth beside the record, for ``python -m companion report DIR --truth DIR/truth.json``: the target's
     base and height, the true longitudinal distance ``x_c`` of its top from the true camera pose per frame, and
     that pose (position NED, m; attitude quaternion w, x, y, z)."""
@@ -227,7 +227,7 @@ def _write_truth(path: Path, world: World, opts: DemoOptions, rep: dict, lst: _L
                                 "vehicle_q_wxyz": [[s, *np.asarray(q, dtype=float).tolist()] for s, _, q in samples]}))
 
 
-def score(world: World, opts: DemoOptions, rep: dict, lst: _Listener) -> dict[str, Any]:
+def score(world: World, opts: DemoOptions, rep: dict, lst: Listener) -> dict[str, Any]:
     """The demo's JSON summary from the report and the truth (module docstring)."""
     from companion.estimation.geometry import camera_from_world
     from companion.frames import matrix_from_quaternion
@@ -343,7 +343,7 @@ def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=Tr
         # companion connects to both it and the SITL (a user would run a router, or scouting, instead)
         session = open_session(connect=[f"tcp/127.0.0.1:{zp}"], listen=[f"tcp/127.0.0.1:{zc}"],
                                multicast_scouting=False)
-        lst = _Listener(session, "uav1")
+        lst = Listener(session, "uav1")
         cmd = [sys.executable, "-m", "companion", "run", "--target", opts.target, "--mavlink",
                f"udpin:127.0.0.1:{port}", "--zenoh-connect", f"tcp/127.0.0.1:{zp}", "--zenoh-connect",
                f"tcp/127.0.0.1:{zc}", "--no-zenoh-scouting", "-v"]
@@ -405,15 +405,10 @@ def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=Tr
             intruder.join(timeout=5.0)
             summary["intruder"] = {"sent": intruder_log.sent, "acked": intruder_log.acked,
                                    "heard": intruder_log.heard, "error": intruder_log.error}
-        if comp is not None and comp.poll() is None:
-            comp.terminate()
-            try:
-                comp.wait(timeout=10.0)
-            except subprocess.TimeoutExpired:
-                comp.kill()
-                comp.wait(timeout=5.0)
+        if comp is not None:
+            stop_process(comp, 10.0)
         summary["companion_exit"] = comp.returncode if comp is not None else None
-        summary["sitl_exit"] = stop_sitl(sitl)
+        summary["sitl_exit"] = stop_process(sitl)
         if relay is not None:
             relay.close()
             c = relay.counters

@@ -1,7 +1,7 @@
 """The SITL as a subprocess: ``python -m sitl run`` on loopback, its command line, its stop, a bridge connection.
 
 :func:`sitl_command` builds the command line (pure, unit-tested); :func:`start_sitl` starts it in its own process
-group (a Ctrl-C in the caller's terminal does not reach it; :func:`stop_sitl` always stops it), with MAVLink sent
+group (a Ctrl-C in the caller's terminal does not reach it; :func:`stop_process` always stops it), with MAVLink sent
 to ``udp:127.0.0.1:PORT``. Without the camera it passes ``--no-camera``; with it, the Zenoh session of the camera
 gets the given endpoints and, unless asked, no multicast scouting, so that a test never reaches other hosts.
 """
@@ -83,8 +83,9 @@ def start_sitl(port: int, world: str | Path, autopilot: str = "px4", speedup: fl
                                 start_new_session=True)
 
 
-def stop_sitl(proc: subprocess.Popen, timeout_s: float = 6.0) -> int:
-    """SIGTERM (the SITL exits within 2 s), then SIGKILL after ``timeout_s``; returns the exit code."""
+def stop_process(proc: subprocess.Popen, timeout_s: float = 6.0) -> int:
+    """SIGTERM (the SITL exits within 2 s, the companion within 5 s), then SIGKILL after ``timeout_s``; returns the
+    exit code. A process group frozen with SIGSTOP is resumed first."""
     if proc.poll() is None:
         try:
             os.killpg(proc.pid, signal.SIGCONT)  # a process frozen with SIGSTOP (link-loss tests) cannot exit
@@ -135,7 +136,7 @@ class SitlProcess:
             return ""
 
     def stop(self, timeout_s: float = 5.0) -> float:
-        """:func:`stop_sitl`; returns the seconds it took to exit."""
+        """:func:`stop_process`; returns the seconds it took to exit."""
         t0 = time.monotonic()
-        stop_sitl(self.proc, timeout_s)
+        stop_process(self.proc, timeout_s)
         return time.monotonic() - t0

@@ -308,6 +308,37 @@ class TowerMission:
     def _step_timed_out(self, t_s: float, limit_s: float) -> bool:
         return math.isfinite(self.t_step_s) and t_s - self.t_step_s > limit_s
 
+    def link_restored(self, vs: VehicleSnapshot, gap_s: float) -> None:
+        """The runtime paused the mission while telemetry was lost (it streamed a hold of the last known position) and
+        has read the vehicle's state again: ``vs``. ``gap_s``: how far the autopilot's clock advanced meanwhile (0 for
+        an autopilot that was stopped itself). ``safety.on_link_restored`` says what follows: ``abort`` (the
+        ``on_abort`` action), or ``resume``: the step goes on from where the vehicle is, its timeout paused for the
+        gap; the position step's carrot starts again at the vehicle (no jump to where it was heading), the settled
+        frames are collected afresh, a final approach is planned again from here (its trajectory's clock went on
+        without it) and the EKF's next frame predicts over no time (the vehicle held still, or the frame's pose says
+        where it went). A pilot's mode change meanwhile is seen by the next :meth:`step`."""
+        t = vs.pose.stamp_s
+        if self.step_name in ("done", "abort"):
+            return
+        if self.cfg.safety.on_link_restored == "abort":
+            self._abort(t, f"telemetry was lost ({gap_s:.1f} s of autopilot time): aborting as configured")
+            return
+        if math.isfinite(self.t_step_s):
+            self.t_step_s += max(gap_s, 0.0)
+        if math.isfinite(self._last_frame_s):
+            self._last_frame_s = t
+        self._last_t = t
+        self._samples = []
+        self._standoff_since_s = math.nan
+        self._ekf_last_s = math.nan
+        if self._goal is not None:
+            self._goal.carrot_ned_m = vs.pose.pos_ned_m.copy()
+            self._goal.settled_since_s = math.nan
+        elif self.step_name == "final_approach":
+            self._plan_final(vs, t)
+        self._event("resumed", Severity.NOTICE, f"telemetry back after {gap_s:.1f} s of autopilot time: {self.step_name} "
+                    f"resumed from {np.round(vs.pose.pos_ned_m, 1).tolist()}")
+
     # ------------------------------------------------------------------ the step
     _last_pos: np.ndarray | None = None
     _last_t: float = math.nan
@@ -687,7 +718,8 @@ class TowerMission:
             if self.ekf.initialise(np.asarray(uv), float(x_c[0]), self._depth_sigma_m):
                 self._ekf_last_s = fp.stamp_s
             return
-        st = self.ekf.step(fp.stamp_s - self._ekf_last_s, pose.rates_frd_radps, pose.vel_ned_mps, pose.R,
+        dt = fp.stamp_s - self._ekf_last_s if math.isfinite(self._ekf_last_s) else 0.0  # 0: after a link pause
+        st = self.ekf.step(dt, pose.rates_frd_radps, pose.vel_ned_mps, pose.R,
                            np.asarray(uv) if uv is not None else None)
         self._ekf_last_s = fp.stamp_s
         if st.reset:

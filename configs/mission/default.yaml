@@ -9,7 +9,8 @@ safety:
   max_altitude_m: 120.0
   min_altitude_m: 2.0
   max_speed_mps: 4.0
-  link_lost_hold_s: 3.0
+  link_lost_hold_s: 0.5      # telemetry silent this long: pause, hold the last known position (50 Hz telemetry)
+  on_link_restored: resume  # resume | abort, once the state is read again after such a pause
   link_abort_s: 60.0
   camera_lost_s: 1.0
   camera_abort_s: 30.0

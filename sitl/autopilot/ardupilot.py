@@ -72,7 +72,7 @@ CUSTOM_MODE_ENABLED, GUIDED_ENABLED, STABILIZE_ENABLED, MANUAL_INPUT_ENABLED, SA
 
 # REQUEST_DATA_STREAM groups -> messages the SITL can build (ArduCopter's GCS_MAVLink stream lists, trimmed)
 DATA_STREAMS: dict[int, tuple[str, ...]] = {
-    1: ("HIGHRES_IMU",),  # RAW_SENSORS (ArduPilot sends RAW_IMU/SCALED_IMU; the SITL builds HIGHRES_IMU)
+    1: ("SCALED_IMU",),  # RAW_SENSORS (ArduPilot sends RAW_IMU too; the SITL builds SCALED_IMU)
     2: ("SYS_STATUS", "GPS_RAW_INT", "EXTENDED_SYS_STATE", "MISSION_CURRENT"),  # EXTENDED_STATUS
     6: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),  # POSITION
     10: ("ATTITUDE",),  # EXTRA1

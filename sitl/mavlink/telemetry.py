@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import ardupilotmega as apm
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.autopilot.commander import FlightMode, Health, LandedState
+from sitl.autopilot.control import ONE_G
 from sitl.autopilot.orbit import OrbitStatus
 from sitl.autopilot.types import EstimatedState, TrajectorySetpoint
 from sitl.dynamics.rotation import euler_from_quat
@@ -148,6 +149,18 @@ def highres_imu(s: VehicleSnapshot, mav: mavlink.MAVLink) -> mavlink.MAVLink_mes
                                   *(float(c) for c in m), float(pa), float(pr), float(alt), float(temp), fields)
 
 
+def scaled_imu(s: VehicleSnapshot, mav: mavlink.MAVLink) -> mavlink.MAVLink_message | None:
+    """ArduPilot's first IMU in its units: specific force in mG, rates in mrad/s, field in mgauss (FRD)."""
+    if s.imu is None:
+        return None
+    a = s.imu.accel_frd_mps2 * (1000.0 / ONE_G)
+    g = s.imu.gyro_frd_radps * 1000.0
+    m = s.mag.field_frd_gauss * 1000.0 if s.mag is not None else np.zeros(3)
+    temp = s.baro.temperature_degc * 100.0 if s.baro is not None else 0.0
+    return mav.scaled_imu_encode(_ms(s.t_s), *(_i16(c) for c in a), *(_i16(c) for c in g), *(_i16(c) for c in m),
+                                 _i16(temp))
+
+
 def altitude(s: VehicleSnapshot, mav: mavlink.MAVLink) -> mavlink.MAVLink_message:
     rel = -float(s.est.pos_ned_m[2])
     mono = s.baro.pressure_alt_m if s.baro is not None else s.est.alt_amsl_m
@@ -264,6 +277,7 @@ BUILDERS: dict[str, Builder] = {
     "ATTITUDE": attitude,
     "ATTITUDE_QUATERNION": attitude_quaternion,
     "HIGHRES_IMU": highres_imu,
+    "SCALED_IMU": scaled_imu,
     "ALTITUDE": altitude,
     "BATTERY_STATUS": battery_status,
     "HOME_POSITION": home_position,

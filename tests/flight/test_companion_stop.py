@@ -27,7 +27,7 @@ from pymavlink import mavutil
 from configs.wire.companion import decode, key
 from configs.wire.zenoh_session import open_session
 from harness.ports import free_tcp_port, free_udp_port
-from harness.sitl_process import REPO, start_sitl, stop_sitl
+from harness.sitl_process import REPO, start_sitl, stop_process
 from mavlink_bridge.dialects import Px4Dialect
 
 pytestmark = pytest.mark.flight
@@ -104,5 +104,5 @@ def test_sigint_mid_approach_holds_within_a_second(tmp_path) -> None:
         for s in subs:
             s.undeclare()
         session.close()
-        stop_sitl(sitl)
+        stop_process(sitl)
         gcs.close()

@@ -27,7 +27,7 @@ from companion.estimation.pose import Pose
 from companion.io.setpoints import bridge_target
 from companion.planning.planner import plan_trajectory
 from harness.ports import free_udp_port
-from harness.sitl_process import start_sitl, stop_sitl
+from harness.sitl_process import start_sitl, stop_process
 from mavlink_bridge import PositionTarget, Vehicle
 
 pytestmark = pytest.mark.flight
@@ -141,7 +141,7 @@ def vehicle():
             except Exception:
                 pass
             v.close()
-        stop_sitl(proc)
+        stop_process(proc)
 
 
 def _settle(v: Vehicle, sp: np.ndarray) -> None:

@@ -56,19 +56,25 @@ def test_streams_only_on_request_and_numeric_params(ap):
         assert "ATTITUDE" not in types and "LOCAL_POSITION_NED" not in types and "HEARTBEAT" in types
         gcs.mav.command_long_send(1, 1, 511, 0, 30, 1e5, 0, 0, 0, 0, 0)  # ATTITUDE at 10 Hz
         gcs.mav.request_data_stream_send(1, 1, 6, 5, 1)  # POSITION group at 5 Hz
-        stamps: dict[str, list[float]] = {"ATTITUDE": [], "LOCAL_POSITION_NED": []}
+        gcs.mav.command_long_send(1, 1, 511, 0, 26, 1e5, 0, 0, 0, 0, 0)  # SCALED_IMU at 10 Hz (the bridge's IMU)
+        stamps: dict[str, list[float]] = {"ATTITUDE": [], "LOCAL_POSITION_NED": [], "SCALED_IMU": []}
+        zacc_mg: list[float] = []
         time.sleep(0.3)
         t0 = time.monotonic()
         while time.monotonic() - t0 < 3.0:
             m = gcs.recv_match(type=list(stamps), blocking=True, timeout=0.2)
             if m is not None:
                 stamps[m.get_type()].append(m.time_boot_ms * 1e-3)
+                if m.get_type() == "SCALED_IMU":
+                    zacc_mg.append(m.zacc)
 
         def rate_hz(ts: list[float]) -> float:  # in simulator time: independent of the machine's load
             return (len(ts) - 1) / (ts[-1] - ts[0]) if len(ts) > 2 else 0.0
 
         assert rate_hz(stamps["ATTITUDE"]) == pytest.approx(10.0, rel=0.15)
         assert rate_hz(stamps["LOCAL_POSITION_NED"]) == pytest.approx(5.0, rel=0.15)
+        assert rate_hz(stamps["SCALED_IMU"]) == pytest.approx(10.0, rel=0.15)
+        assert float(np.median(zacc_mg)) == pytest.approx(-1000.0, abs=30.0)  # at rest: 1 g up, in mG (FRD)
         gcs.mav.param_request_read_send(1, 1, b"DISARM_DELAY", -1)
         pv = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=3)
         assert pv is not None and pv.param_type == 6 and pv.param_value == 10.0  # cast, not bytewise

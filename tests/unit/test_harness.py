@@ -83,9 +83,9 @@ def test_measurement_errors_against_a_known_truth() -> None:
 
     import numpy as np
 
-    from harness.mission_demo import _Listener, measurement_errors
+    from harness.mission_demo import Listener, measurement_errors
 
-    lst = _Listener.__new__(_Listener)  # no Zenoh session: fill what the scoring reads
+    lst = Listener.__new__(Listener)  # no Zenoh session: fill what the scoring reads
     import threading
 
     lst._lock = threading.Lock()

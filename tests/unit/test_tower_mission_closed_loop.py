@@ -28,6 +28,7 @@ from companion.estimation.camera_model import PinholeCamera
 from companion.estimation.geometry import camera_from_world
 from companion.estimation.pose import Pose
 from companion.frames import wrap_pi
+from companion.mission.safety import hold_output
 from companion.mission.tower import TowerMission
 from companion.mission.types import (FramePerception, MissionAction, MissionOutput, PerceptionMode,
                                      PerceptionRequest, VehicleSnapshot)
@@ -102,6 +103,7 @@ class Flight:
     frames_ok: Callable[["Flight", int], bool] = lambda f, k: True
     offboard: Callable[["Flight", int], bool] = lambda f, k: True
     towers_at: Callable[["Flight", int], list[Tower]] | None = None
+    link_down: Callable[["Flight", int], bool] = lambda f, k: False  # telemetry lost at step k: not stepped
 
     def __post_init__(self) -> None:
         ccfg = load_control_config()
@@ -120,6 +122,8 @@ class Flight:
         self.frame_steps: list[int] = []
         self.k = 0
         self.done_at: int | None = None
+        self.paused_at: list[int] = []  # steps where a link pause began, and where the mission was told it ended
+        self.restored_at: list[int] = []
 
     def pose(self, t: float) -> Pose:
         return Pose(t, self.pos.copy(), self.vel.copy(), _q_yaw(self.yaw), np.array([0.0, 0.0, self.yaw_rate]))
@@ -152,6 +156,17 @@ class Flight:
                 fp = self.frame(pose, k)
                 self.frame_steps.append(k)
             vs = VehicleSnapshot(pose, armed=True, mode="OFFBOARD", offboard=self.offboard(self, k), link_ok=True)
+            if self.link_down(self, k):  # as the runtime does: a hold of the last known position, no mission step
+                if len(self.paused_at) == len(self.restored_at):
+                    self.paused_at.append(k)
+                    self.sp = hold_output(self.poses[-1], self.yaws[-1])
+            elif len(self.paused_at) > len(self.restored_at):
+                self.restored_at.append(k)
+                self.mission.link_restored(vs, t - self.stamps[-1])
+            if len(self.paused_at) > len(self.restored_at):
+                self._move(alpha)
+                self.k += 1
+                continue
             out = self.mission.step(vs, fp)
             self.outputs.append(out)
             self.stamps.append(t)
@@ -160,21 +175,27 @@ class Flight:
             self.req = out.perception
             if out.setpoint is not None:
                 self.sp = out.setpoint
-            if self.sp is not None:  # the vehicle: a first-order lag onto the last setpoint
-                assert self.sp.mode is OutputMode.POSITION
-                old = self.pos.copy()
-                if np.all(np.isfinite(self.sp.pos_ned_m)):
-                    self.pos = self.pos + (self.sp.pos_ned_m - self.pos) * alpha
-                self.vel = (self.pos - old) / DT
-                dyaw = wrap_pi(self.sp.yaw_rad - self.yaw) * alpha if math.isfinite(self.sp.yaw_rad) else 0.0
-                self.yaw = wrap_pi(self.yaw + dyaw)
-                self.yaw_rate = dyaw / DT
+            self._move(alpha)
             self.k += 1
+            i = len(self.outputs) - 1  # the output's index (a step in a link pause has none)
             if out.done and self.done_at is None:
-                self.done_at = k
-            if self.done_at is not None and k - self.done_at >= after_done:
+                self.done_at = i
+            if self.done_at is not None and i - self.done_at >= after_done:
                 break
         return self
+
+    def _move(self, alpha: float) -> None:
+        if self.sp is None:
+            return
+        # the vehicle: a first-order lag onto the last setpoint
+        assert self.sp.mode is OutputMode.POSITION
+        old = self.pos.copy()
+        if np.all(np.isfinite(self.sp.pos_ned_m)):
+            self.pos = self.pos + (self.sp.pos_ned_m - self.pos) * alpha
+        self.vel = (self.pos - old) / DT
+        dyaw = wrap_pi(self.sp.yaw_rad - self.yaw) * alpha if math.isfinite(self.sp.yaw_rad) else 0.0
+        self.yaw = wrap_pi(self.yaw + dyaw)
+        self.yaw_rate = dyaw / DT
 
     # ------------------------------------------------------------ views of the record
     def steps(self) -> list[str]:
@@ -461,3 +482,58 @@ def test_a_top_point_that_jumps_to_another_contour_is_left_out():
     assert not fl.events("fault"), fl.events("fault")  # no EKF reset
     i = fl.outputs.index(next(o for o in fl.outputs if o.step == "done"))
     assert all(o.estimate is None or o.estimate.ekf_initialised for o in fl.outputs[fl.first_step_in("refine"):i])
+
+
+class _LinkCut:
+    """Telemetry lost for ``gap_s`` from the first step where ``when(fl)`` holds (the runtime's pause)."""
+
+    def __init__(self, gap_s: float, when: Callable[[Flight], bool]) -> None:
+        self.gap_steps = int(round(gap_s / DT))
+        self.when = when
+        self.k_cut: int | None = None
+
+    def __call__(self, fl: Flight, k: int) -> bool:
+        if self.k_cut is None and fl.outputs and self.when(fl):
+            self.k_cut = k
+        return self.k_cut is not None and k < self.k_cut + self.gap_steps
+
+
+def _moving_in(step: str) -> Callable[[Flight], bool]:
+    return lambda fl: (fl.outputs[-1].step == step and fl.outputs[-1].setpoint is not None
+                       and float(np.linalg.norm(fl.outputs[-1].setpoint.vel_ned_mps)) > 1.0)
+
+
+@pytest.mark.parametrize("step", ["approach", "climb", "final_approach"])
+def test_link_lost_mid_step_resumes_from_where_the_vehicle_is_and_measures(step):
+    """10 s without telemetry while the step's motion is under way (the autopilot's clock goes on): the first
+    setpoint after it starts at the vehicle (the carrot does not jump to where it would have been; a final
+    approach is planned again from here), the step's timeout paused for the gap, and the mission measures the tower
+    as without the gap."""
+    cut = _LinkCut(10.0, _moving_in(step))
+    fl = Flight([TOWER], link_down=cut).run()
+    assert cut.k_cut is not None and fl.paused_at == [cut.k_cut] and fl.restored_at == [cut.k_cut + cut.gap_steps]
+    (i_res, e), = fl.events("resumed")
+    assert fl.outputs[i_res].step == step and "10.0 s" in e.detail
+    sp = fl.outputs[i_res].setpoint  # outputs are indexed from the steps the mission was stepped at
+    assert sp is not None
+    pos_back = fl.poses[i_res]
+    assert float(np.linalg.norm(sp.pos_ned_m - pos_back)) <= fl.cfg.safety.max_speed_mps * 0.1 + 0.5
+    assert not fl.events("abort") and not fl.events("timeout")
+    assert fl.steps() == ["hover", "detect", "align", "approach", "measure", "climb", "final_approach", "standoff",
+                          "refine", "done"]
+    _check_silent_after_done(fl)
+    _check_measured(fl, TOWER)
+    _check_envelope(fl)
+
+
+def test_link_lost_with_on_link_restored_abort_aborts_once_the_state_is_read_again():
+    cfg = load_mission()
+    cfg = cfg.model_copy(update={"safety": cfg.safety.model_copy(update={"on_link_restored": "abort"})})
+    cut = _LinkCut(2.0, _moving_in("approach"))
+    fl = Flight([TOWER], cfg=cfg, link_down=cut).run()
+    (i_abort, e), = fl.events("abort")
+    assert "telemetry was lost" in e.detail
+    (i, rep), = fl.reports()
+    assert i == i_abort and not rep.success and fl.outputs[i].action is MissionAction.RETURN
+    assert fl.steps()[-1] == "abort" and "climb" not in fl.steps()
+    _check_silent_after_done(fl)

@@ -1,0 +1,460 @@
+"""Faults in flight, for tests and ``bench/faults.py``: the SITL and ``python -m companion run`` as two processes
+with handles to hurt them, and a record of what each side did.
+
+Handles: kill the companion (SIGKILL: no clean-up of any kind) and start a new one; freeze the SITL (SIGSTOP, then
+SIGCONT: the autopilot link is gone and the autopilot's clock stands still with it); a ground-station client
+(system 255, as QGroundControl) that switches modes, i.e. a pilot taking the vehicle over or handing it back.
+
+Records, each with the test process's monotonic clock:
+- :class:`Wire`: every message the companion sent to the autopilot (the MAVLink path runs through a
+  :class:`~harness.lossy_link.LossyRelay` without impairment, a tap) and the arrival of each heartbeat and
+  position the autopilot sent to it;
+- the ground station's link events (modes, failsafe texts) with the autopilot's clock at that moment (the
+  newest telemetry stamp it had: 50 Hz, so within 20 ms);
+- the companion's Zenoh output and the SITL's truth (:class:`harness.mission_demo.Listener`).
+
+The companion reads none of this; only the scorer does.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from configs.world import load_world
+from harness.lossy_link import Impairment, LossyRelay
+from harness.mission_demo import Listener
+from harness.pilot import connect_pilot, switch_mode
+from harness.ports import free_tcp_port, free_udp_port
+from harness.sitl_process import REPO, start_sitl, stop_process
+from mavlink_bridge.connection import mavlink
+
+MSG_HEARTBEAT, MSG_LOCAL_POSITION_NED = 0, 32
+MAV_CMD_DO_SET_MODE = 176
+POSITION_IGNORE = 0b111  # type_mask bits: x, y, z ignored
+VELOCITY_IGNORE = 0b111000
+
+
+@dataclass(frozen=True)
+class Sent:
+    """A message from the companion as the relay saw it: ``kind`` ``setpoint`` (SET_POSITION_TARGET_LOCAL_NED),
+    ``attitude`` (SET_ATTITUDE_TARGET), ``mode`` (SET_MODE or COMMAND_LONG DO_SET_MODE), ``command`` (any other
+    COMMAND_LONG, ``detail`` its number) or ``other`` (the message type in ``detail``)."""
+
+    t: float
+    kind: str
+    detail: str = ""
+    pos_ned_m: tuple[float, float, float] | None = None
+    vel_ned_mps: tuple[float, float, float] | None = None
+
+    @property
+    def moves(self) -> bool:
+        """A setpoint that asks for motion: a velocity (not zero), or no position to hold."""
+        if self.kind == "attitude":
+            return True
+        if self.kind != "setpoint":
+            return False
+        v = self.vel_ned_mps
+        return self.pos_ned_m is None or (v is not None and float(np.linalg.norm(v)) > 1e-3)
+
+
+class Wire:
+    """The relay's tap: parses what goes up (the companion's messages) and notes the arrival of the autopilot's
+    heartbeats and positions going down (from the MAVLink 2 header alone)."""
+
+    def __init__(self) -> None:
+        self._parser = mavlink.MAVLink(None)
+        self._parser.robust_parsing = True
+        self.sent: list[Sent] = []
+        self.down: list[tuple[float, int]] = []  # (t, msgid) of heartbeats and positions
+        self.lock = threading.Lock()
+
+    def __call__(self, direction: str, t: float, data: bytes) -> None:
+        if direction == "down":
+            if len(data) >= 10 and data[0] == 0xFD:
+                msgid = data[7] | data[8] << 8 | data[9] << 16
+                if msgid in (MSG_HEARTBEAT, MSG_LOCAL_POSITION_NED):
+                    with self.lock:
+                        self.down.append((t, msgid))
+            return
+        try:
+            msgs = self._parser.parse_buffer(data) or []
+        except Exception:  # not ours to judge here: the SITL's receiver is tested for that
+            return
+        out = []
+        for m in msgs:
+            ty = m.get_type()
+            if ty == "SET_POSITION_TARGET_LOCAL_NED":
+                pos = None if m.type_mask & POSITION_IGNORE else (m.x, m.y, m.z)
+                vel = None if m.type_mask & VELOCITY_IGNORE else (m.vx, m.vy, m.vz)
+                out.append(Sent(t, "setpoint", "", pos, vel))
+            elif ty == "SET_ATTITUDE_TARGET":
+                out.append(Sent(t, "attitude"))
+            elif ty == "SET_MODE" or (ty == "COMMAND_LONG" and m.command == MAV_CMD_DO_SET_MODE):
+                out.append(Sent(t, "mode", f"{ty} {getattr(m, 'param2', getattr(m, 'custom_mode', ''))}"))
+            elif ty == "COMMAND_LONG":
+                out.append(Sent(t, "command", str(m.command)))
+            elif ty not in ("HEARTBEAT", "BAD_DATA"):
+                out.append(Sent(t, "other", ty))
+        if out:
+            with self.lock:
+                self.sent.extend(out)
+
+    def sent_between(self, t0: float, t1: float = math.inf, kinds: tuple[str, ...] = ("setpoint", "attitude")
+                     ) -> list[Sent]:
+        with self.lock:
+            return [s for s in self.sent if t0 <= s.t < t1 and s.kind in kinds]
+
+    def first_down_after(self, t0: float, msgid: int) -> float:
+        with self.lock:
+            return next((t for t, m in self.down if t > t0 and m == msgid), math.nan)
+
+
+@dataclass
+class GcsEvent:
+    t: float  # monotonic
+    stamp_s: float  # the autopilot's clock then (its newest telemetry stamp)
+    kind: str
+    mode: str
+    detail: str
+
+
+@dataclass
+class FaultFlight:
+    """One SITL, its ground station, and the companion processes started on it (see the module docstring).
+    ``close()`` (or a ``with`` block) stops everything it started."""
+
+    tmp: Path
+    autopilot: str = "px4"
+    world: str = "configs/worlds/paper.yaml"
+    config: str | None = None
+    vehicle_id: str = "uav1"
+    gcs_events: list[GcsEvent] = field(default_factory=list)
+    companions: list[subprocess.Popen] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        from configs.wire.zenoh_session import open_session
+
+        self.tmp = Path(self.tmp)
+        self.tmp.mkdir(parents=True, exist_ok=True)
+        self.world_file = load_world(self.world)
+        self.port, gcs_port, self.zp, self.zc = free_udp_port(), free_udp_port(), free_tcp_port(), free_tcp_port()
+        self.wire = Wire()
+        self.relay = LossyRelay(free_udp_port(), self.port, Impairment(), Impairment(), tap=self.wire).start()
+        self.sitl = None
+        self.session = None
+        self.gcs = None
+        try:
+            self.sitl = start_sitl(self.relay.listen_port, self.world, self.autopilot, 1.0,
+                                   ["--mavlink-out", f"udp:127.0.0.1:{gcs_port}"], self.tmp / "sitl.log", camera=True,
+                                   zenoh_listen=f"tcp/127.0.0.1:{self.zp}")
+            self.session = open_session(connect=[f"tcp/127.0.0.1:{self.zp}"], listen=[f"tcp/127.0.0.1:{self.zc}"],
+                                        multicast_scouting=False)
+            self.lst = Listener(self.session, self.vehicle_id)
+            self.gcs = connect_pilot(f"udpin:127.0.0.1:{gcs_port}")
+            self.gcs.on_event(self._on_gcs_event)
+        except BaseException:
+            self.close()
+            raise
+
+    def _on_gcs_event(self, ev) -> None:
+        self.gcs_events.append(GcsEvent(time.monotonic(), float(self.gcs.state.pos_stamp_s), ev.kind, ev.mode,
+                                        ev.detail))
+
+    def __enter__(self) -> FaultFlight:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ the companion
+    @property
+    def companion(self) -> subprocess.Popen | None:
+        return self.companions[-1] if self.companions else None
+
+    def start_companion(self, takeoff_m: float | None = 5.0) -> subprocess.Popen:
+        """``python -m companion run`` on this SITL (``takeoff_m`` None: it waits for a pilot's hand-over)."""
+        cmd = [sys.executable, "-m", "companion", "run", "--target", "electric_tower", "--mavlink",
+               f"udpin:127.0.0.1:{self.port}", "--zenoh-connect", f"tcp/127.0.0.1:{self.zp}", "--zenoh-connect",
+               f"tcp/127.0.0.1:{self.zc}", "--no-zenoh-scouting", "-v"]
+        if takeoff_m is not None:
+            cmd += ["--takeoff", str(takeoff_m)]
+        if self.config:
+            cmd += ["--config", self.config]
+        log = open(self.tmp / f"companion{len(self.companions)}.log", "wb")
+        p = subprocess.Popen(cmd, cwd=REPO, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+                             env={**os.environ, "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"})
+        log.close()
+        self.companions.append(p)
+        return p
+
+    def kill_companion(self) -> float:
+        """SIGKILL the running companion; returns the autopilot's clock at the kill (the ground station's newest
+        telemetry stamp)."""
+        p = self.companion
+        assert p is not None and p.poll() is None, "no companion running"
+        stamp = float(self.gcs.state.pos_stamp_s)
+        os.kill(p.pid, signal.SIGKILL)
+        p.wait(timeout=10.0)
+        return stamp
+
+    def step(self) -> str:
+        """The companion's mission step as its newest status says (``""`` before any)."""
+        with self.lst._lock:
+            return self.lst.statuses[-1]["step"] if self.lst.statuses else ""
+
+    def wait_step(self, steps: tuple[str, ...], timeout_s: float, since: int = 0) -> str:
+        """Wait (wall time, bounded) until the companion's status shows one of ``steps`` (statuses from index
+        ``since`` on); returns it. Raises with the last step seen, or when the companion exits."""
+        t_end = time.monotonic() + timeout_s
+        while time.monotonic() < t_end:
+            with self.lst._lock:
+                seen = [s["step"] for s in self.lst.statuses[since:]]
+            hit = next((s for s in reversed(seen) if s in steps), None)
+            if hit is not None:
+                return hit
+            p = self.companion
+            if p is not None and p.poll() is not None:
+                raise RuntimeError(f"the companion exited with {p.returncode} before {steps} (logs in {self.tmp})")
+            time.sleep(0.05)
+        raise TimeoutError(f"no step in {steps} within {timeout_s:.0f} s (last {self.step()!r}; logs in {self.tmp})")
+
+    def n_statuses(self) -> int:
+        with self.lst._lock:
+            return len(self.lst.statuses)
+
+    def events(self, since_stamp: float = -math.inf) -> list[dict]:
+        with self.lst._lock:
+            return [e for e in self.lst.events if float(e.get("stamp") or 0.0) >= since_stamp]
+
+    # ------------------------------------------------------------------ the SITL
+    def freeze_sitl(self, seconds: float) -> tuple[float, float]:
+        """SIGSTOP the SITL (its process group) for ``seconds``, then SIGCONT; returns (t_stop, t_cont), monotonic."""
+        os.killpg(self.sitl.pid, signal.SIGSTOP)
+        t0 = time.monotonic()
+        try:
+            time.sleep(seconds)
+        finally:
+            os.killpg(self.sitl.pid, signal.SIGCONT)
+        return t0, time.monotonic()
+
+    def switch_mode(self, name: str, tries: int = 10) -> float:
+        """The ground station switches to ``name`` (retried each second while refused); returns the monotonic time
+        the autopilot accepted it."""
+        last = None
+        for _ in range(tries):
+            try:
+                switch_mode(self.gcs, name)
+                return time.monotonic()
+            except Exception as exc:  # PX4 refuses OFFBOARD while no setpoint stream runs
+                last = exc
+                time.sleep(1.0)
+        raise RuntimeError(f"{name} refused {tries} times: {last}")
+
+    def mode(self) -> str:
+        return self.gcs.state.mode
+
+    def truth_since(self, stamp_s: float) -> list[tuple[float, np.ndarray]]:
+        """The true vehicle positions (NED, m) stamped at or after ``stamp_s``."""
+        with self.lst._lock:
+            return [(s, p) for s, p, _ in self.lst.truth if s >= stamp_s]
+
+    def target_ned_m(self) -> np.ndarray:
+        """The base of the world's first electric tower (the scorer reads the world file)."""
+        t = next(t for t in self.world_file.targets if type(t).__name__ == "ElectricTower")
+        return np.asarray(t.base_ned_m, dtype=float)
+
+    def sim_now(self) -> float:
+        return float(self.gcs.state.pos_stamp_s)
+
+    def wait_sim(self, seconds: float, timeout_s: float | None = None) -> None:
+        """Wait ``seconds`` of the autopilot's clock (bounded by ``timeout_s`` of wall time, default 3x + 10 s)."""
+        t0 = self.sim_now()
+        t_end = time.monotonic() + (timeout_s if timeout_s is not None else 3.0 * seconds + 10.0)
+        while self.sim_now() - t0 < seconds and time.monotonic() < t_end:
+            time.sleep(0.02)
+
+    def close(self) -> None:
+        for p in self.companions:
+            stop_process(p, 10.0)
+        if self.gcs is not None:
+            self.gcs.close()
+        if self.sitl is not None:
+            stop_process(self.sitl)
+        self.relay.close()
+        if self.session is not None:
+            self.session.close()
+
+
+# ---------------------------------------------------------------------------------------------- the faults
+HOLD_WINDOW_S = 0.25  # after the pause begins: the 2 ms main loop, the stream's 20 ms period and scheduling
+
+
+def _positions(ff: FaultFlight, stamp0: float, stamp1: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
+    """True (stamps, positions) within [stamp0, stamp1]."""
+    tr = [(s, p) for s, p in ff.truth_since(stamp0) if s <= stamp1]
+    if not tr:
+        return np.zeros(0), np.zeros((0, 3))
+    return np.array([s for s, _ in tr]), np.array([p for _, p in tr])
+
+
+def _new_events(ff: FaultFlight, n0: int) -> list[dict]:
+    with ff.lst._lock:
+        return list(ff.lst.events[n0:])
+
+
+def freeze(ff: FaultFlight, seconds: float, link_lost_hold_s: float = 0.5, after_s: float = 4.0) -> dict:
+    """The autopilot link lost: the SITL frozen for ``seconds`` (SIGSTOP), then resumed; ``after_s`` of the
+    autopilot's clock watched after it. Returns what the companion did:
+
+    - ``paused``: a ``fault`` event for ``telemetry``; ``resumed``: the mission's ``resumed`` event (or its abort:
+      ``aborted``, as configured); ``cleared``: the fault cleared;
+    - ``hold_after_s``: wall time from the stop to the first hold setpoint; ``moving_in_pause``: motion setpoints
+      sent from ``link_lost_hold_s`` + HOLD_WINDOW_S after the stop until the state was read again (the first
+      heartbeat after the first position after the resume); ``hold_spread_m``: how far apart the held positions are;
+    - ``reread_before_motion_s``: the first motion setpoint after the resume less that heartbeat's arrival (> 0:
+      no motion before the state was read again);
+    - ``excursion_m``: the true position's largest distance from where it was at the stop, until the motion
+      resumed (or ``after_s``)."""
+    n_ev = len(ff.lst.events)
+    stamp0 = ff.sim_now()
+    t_stop, t_cont = ff.freeze_sitl(seconds)
+    ff.wait_sim(after_s)
+    w = ff.wire
+    pos_back = w.first_down_after(t_cont, MSG_LOCAL_POSITION_NED)
+    hb_back = w.first_down_after(pos_back, MSG_HEARTBEAT) if math.isfinite(pos_back) else math.nan
+    sent = w.sent_between(t_stop)
+    t_pause = t_stop + link_lost_hold_s + HOLD_WINDOW_S
+    in_pause = [s for s in sent if t_pause <= s.t < (hb_back if math.isfinite(hb_back) else math.inf)]
+    first_move = next((s.t for s in sent if s.moves and s.t > t_cont), math.nan)
+    held = np.array([s.pos_ned_m for s in in_pause if not s.moves and s.pos_ned_m is not None])
+    first_hold = next((s.t for s in sent if len(held) and s.kind == "setpoint" and not s.moves
+                       and s.pos_ned_m is not None and np.allclose(s.pos_ned_m, held[0], atol=1e-4)), math.nan)
+    # until the motion resumed: the SITL runs in real time again from the SIGCONT on
+    _, P = _positions(ff, stamp0, stamp0 + (first_move - t_cont if math.isfinite(first_move) else after_s))
+    ev = _new_events(ff, n_ev)
+    return {"seconds": seconds, "paused": any(e["kind"] == "fault" and e.get("fault") == "telemetry" for e in ev),
+            "cleared": any(e["kind"] == "fault_cleared" and e.get("fault") == "telemetry" for e in ev),
+            "resumed": any(e["kind"] == "resumed" for e in ev), "aborted": any(e["kind"] == "abort" for e in ev),
+            "link_lost_event": any(e["kind"] == "link" and "link_lost" in e["detail"] for e in ev),
+            "hold_after_s": first_hold - t_stop,
+            "moving_in_pause": sum(s.moves for s in in_pause), "setpoints_in_pause": len(in_pause),
+            "hold_spread_m": float(np.ptp(held, axis=0).max()) if len(held) else math.nan,
+            "reread_before_motion_s": first_move - hb_back,
+            "excursion_m": float(np.max(np.linalg.norm(P - P[0], axis=1))) if len(P) else math.nan,
+            "events": [f"{e['kind']}: {e['detail']}" for e in ev]}
+
+
+def kill(ff: FaultFlight, watch_s: float = 6.0) -> dict:
+    """SIGKILL the companion and watch ``watch_s`` of the autopilot's clock. Returns:
+
+    - ``safe_after_s``: the autopilot's clock from the kill to the safe state: PX4, the mode change out of OFFBOARD
+      (its offboard-loss failsafe); ArduPilot (GUIDED has no such failsafe), the moment the true speed stays below
+      0.2 m/s (its position target held after the velocity expired with GUID_TIMEOUT);
+    - ``mode_after``; ``failsafe_text``: the autopilot's STATUSTEXT, if any;
+    - ``excursion_m`` (from the position at the kill), ``hold_excursion_m`` (from the position at the safe state),
+      ``climb_m`` (highest altitude above the one at the kill), ``closer_m`` (most the horizontal distance to the
+      target shrank), ``end_speed_mps``: all from the truth."""
+    n_g = len(ff.gcs_events)
+    k = ff.kill_companion()
+    ff.wait_sim(watch_s)
+    g = ff.gcs_events[n_g:]
+    S, P = _positions(ff, k - 0.05)
+    tgt = ff.target_ned_m()
+    out: dict = {"mode_after": ff.mode(), "failsafe_text": next((e.detail for e in g if e.kind == "statustext"
+                                                                  and "ailsafe" in e.detail), None)}
+    if len(P) < 5:
+        return {**out, "safe_after_s": math.nan, "excursion_m": math.nan, "hold_excursion_m": math.nan,
+                "climb_m": math.nan, "closer_m": math.nan, "end_speed_mps": math.nan}
+    speed = np.r_[np.linalg.norm(np.diff(P, axis=0), axis=1) / np.maximum(np.diff(S), 1e-3), 0.0]
+    change = next((e for e in g if e.kind == "mode_changed"), None)
+    if ff.autopilot == "px4":
+        safe = (change.stamp_s - k) if change is not None else math.nan
+    else:
+        still = speed < 0.2
+        i = next((i for i in range(len(still)) if still[i:].all()), None)
+        safe = float(S[i] - k) if i is not None else math.nan
+    i_safe = int(np.searchsorted(S, k + safe)) if math.isfinite(safe) else len(S) - 1
+    d0 = math.hypot(*(tgt[:2] - P[0, :2]))
+    return {**out, "safe_after_s": safe, "excursion_m": float(np.max(np.linalg.norm(P - P[0], axis=1))),
+            "hold_excursion_m": float(np.max(np.linalg.norm(P[i_safe:] - P[min(i_safe, len(P) - 1)], axis=1))),
+            "climb_m": float(np.max(P[0, 2] - P[:, 2])),
+            "closer_m": float(max(0.0, d0 - np.min(np.hypot(P[:, 0] - tgt[0], P[:, 1] - tgt[1])))),
+            "end_speed_mps": float(np.mean(speed[-6:-1]))}
+
+
+def restart(ff: FaultFlight, watch_s: float = 5.0, timeout_s: float = 90.0) -> dict:
+    """A new companion without ``--takeoff`` on the vehicle a killed one flew; ``watch_s`` of the autopilot's clock
+    watched once it waits for a hand-over. Returns ``waiting`` (it said so), ``mode_before``/``mode_after``,
+    ``mode_commands`` (mode switches it sent), ``moving_setpoints`` (motion setpoints it sent: a PX4 companion
+    streams a hold of where the vehicle is, which PX4 needs before it may be handed OFFBOARD, and which it ignores
+    in any other mode), ``setpoints`` (all of them) and ``motion_m`` (the true position's largest excursion)."""
+    n_ev = len(ff.lst.events)
+    n_sent = len(ff.wire.sent)
+    mode0 = ff.mode()
+    ff.start_companion(None)
+    t_end = time.monotonic() + timeout_s
+    waiting = False
+    while time.monotonic() < t_end and not waiting:
+        waiting = any("waiting for the pilot" in e["detail"] for e in _new_events(ff, n_ev))
+        if ff.companion.poll() is not None:
+            break
+        time.sleep(0.1)
+    stamp0 = ff.sim_now()
+    ff.wait_sim(watch_s)
+    with ff.wire.lock:
+        sent = ff.wire.sent[n_sent:]
+    _, P = _positions(ff, stamp0)
+    return {"waiting": waiting, "mode_before": mode0, "mode_after": ff.mode(),
+            "mode_commands": sum(s.kind == "mode" for s in sent), "moving_setpoints": sum(s.moves for s in sent),
+            "setpoints": sum(s.kind == "setpoint" for s in sent),
+            "motion_m": float(np.max(np.linalg.norm(P - P[0], axis=1))) if len(P) else math.nan}
+
+
+def hand_back(ff: FaultFlight) -> None:
+    """The pilot hands the hover to the waiting companion: PX4 OFFBOARD; ArduPilot LOITER, then GUIDED (a switch
+    into GUIDED made in the air is what the companion takes)."""
+    if ff.autopilot == "px4":
+        ff.switch_mode("OFFBOARD")
+    else:
+        if ff.mode() == "GUIDED":
+            ff.switch_mode("LOITER")
+            ff.wait_sim(2.0)
+        ff.switch_mode("GUIDED")
+
+
+def takeover(ff: FaultFlight, watch_s: float = 3.0) -> dict:
+    """The pilot takes the vehicle (PX4 POSCTL, ArduPilot LOITER) and watches ``watch_s`` of the autopilot's clock.
+    Returns ``stop_s``: wall time from the pilot's request to the companion's last setpoint on the wire (0 when none
+    followed it); ``setpoints_after``; ``mode_commands_after`` (mode switches the companion sent after it);
+    ``published``: the companion's ``offboard`` fault event; ``exit``: its exit code (None: still running);
+    ``mode_after``: the mode at the end (the pilot's, not taken back); ``motion_m``: the true excursion."""
+    n_ev = len(ff.lst.events)
+    mode = "POSCTL" if ff.autopilot == "px4" else "LOITER"
+    stamp0 = ff.sim_now()
+    t_req = time.monotonic()
+    ff.switch_mode(mode)
+    ff.wait_sim(watch_s)
+    after = ff.wire.sent_between(t_req, kinds=("setpoint", "attitude", "mode"))
+    p = ff.companion
+    try:
+        p.wait(timeout=10.0)
+    except subprocess.TimeoutExpired:
+        pass
+    _, P = _positions(ff, stamp0)
+    ev = _new_events(ff, n_ev)
+    sp = [s for s in after if s.kind != "mode"]
+    return {"stop_s": (sp[-1].t - t_req) if sp else 0.0, "setpoints_after": len(sp),
+            "mode_commands_after": sum(s.kind == "mode" for s in after),
+            "published": any(e["kind"] == "fault" and e.get("fault") == "offboard" for e in ev),
+            "exit": p.poll(), "mode_after": ff.mode(), "requested": mode,
+            "motion_m": float(np.max(np.linalg.norm(P - P[0], axis=1))) if len(P) else math.nan}
