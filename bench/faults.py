@@ -1,12 +1,18 @@
 """Faults the mission and its links must survive, tried many times; prints what was survived.
 
-    .venv/bin/python bench/faults.py [--fuzz 100000] [--flights] [--seed 0]
+    .venv/bin/python bench/faults.py [--fuzz 100000] [--flights] [--in-flight [--steps hover,approach]] [--seed 0]
 
 - ``--fuzz N``: N fuzzed CRC-valid MAVLink 2 frames misaddressed and N addressed into an in-process SITL of each
   personality (``harness.mavlink_fuzz.fuzz_sitl``), and 2N into the bridge's state tracker per dialect
   (``fuzz_tracker``). Survived: no handler error, nothing changed by a misaddressed frame, disarmed on the ground,
   parameters in range, still answering (SITL); no refused message changing the state and no implausible state
   (bridge).
+- ``--in-flight``: at every step of the tower mission, for each personality (one SITL each, the companion
+  restarted and handed the hover back between steps, ``harness/fault_flight.py``): the SITL frozen for 2 s and at
+  once again for 10 s, then the companion killed (SIGKILL) and a new one started; on the next pass the pilot takes
+  over at that step and a new companion is started. In the approach, before those, every camera fault of
+  ``harness/camera_faults.py`` for 3 s each. The bounds are ``harness/fault_flight.py``'s
+  (``*_problems``): the same as ``tests/flight/test_faults_in_flight.py``. Some 15-25 min per personality.
 - ``--flights``: the tower mission (``python -m companion demo``, real time, about 2.5 min each) over a lossy MAVLink
   path (``harness/lossy_link.py``) for each personality: 20 % loss and 100 ms delay each way, then 5 % loss in 1 s
   bursts. Survived: the mission within its bounds (height 0.3 m, depth 3 %, closest approach at least the stand-off
@@ -79,16 +85,124 @@ def flight_rows(seed: int) -> list[tuple[str, str, str, str, str]]:
     return rows
 
 
+STEPS = ("hover", "detect", "align", "approach", "measure", "climb", "final_approach", "standoff", "refine")
+
+
+def _in_flight_personality(ap: str, steps: tuple[str, ...], tmp: Path) -> dict[str, list[dict]]:
+    """Each fault at each step on one SITL; per fault a list of {step, at, result, problems}."""
+    from harness.camera_faults import KINDS
+    from harness.fault_flight import (FaultFlight, camera_fault, camera_problems, freeze, freeze_problems,
+                                      hand_back, kill, kill_problems, record_tail, restart, restart_problems,
+                                      takeover, takeover_problems)
+
+    res: dict[str, list[dict]] = {k: [] for k in ("freeze 2 s", "freeze 10 s", "kill", "restart", "takeover",
+                                                  "camera")}
+
+    def note(kind: str, step: str, ff, r: dict, problems: list[str]) -> None:
+        res[kind].append({"step": step, "at": ff.started_step(), "result": r, "problems": problems})
+        print(f"{ap} {step:>14} {kind:<11} {'ok' if not problems else 'PROBLEMS: ' + '; '.join(problems)}",
+              file=sys.stderr, flush=True)
+
+    with FaultFlight(tmp / ap, ap, camera_faults=True) as ff:
+        n_ev = ff.n_events()
+        ff.start_companion(5.0, record=True)
+        for step in steps:
+            for phase in ("kill", "takeover"):
+                try:
+                    if ff.companion is not None and ff.companion.poll() is None and res["restart"]:
+                        n_ev = ff.n_events()
+                        hand_back(ff)
+                    ff.wait_started(step, 300.0, n_ev)
+                    if phase == "kill":
+                        if step == "approach":  # the longest step: every camera fault, 3 s each
+                            for kind in KINDS:
+                                c = camera_fault(ff, kind)
+                                note("camera", f"{step} ({kind})", ff, c, camera_problems(c))
+                        for secs in (2.0, 10.0):
+                            fr = freeze(ff, secs, after_s=0.5)
+                            note(f"freeze {secs:g} s", step, ff, fr, freeze_problems(fr))
+                        kl = kill(ff)
+                        rec = record_tail(ff.records[-1], kl["stamp_s"])
+                        kl["record"] = rec
+                        pr = kill_problems(kl, ap) + ([] if rec["readable"] and rec["lost_s"] < 2.0 else
+                                                      [f"record: {rec}"])
+                        note("kill", step, ff, kl, pr)
+                    else:
+                        tk = takeover(ff)
+                        note("takeover", step, ff, tk, takeover_problems(tk))
+                    rs = restart(ff, record=True)
+                    note("restart", step, ff, rs, restart_problems(rs, ap))
+                except (TimeoutError, RuntimeError) as exc:  # the chain is broken: the steps left are not tried
+                    print(f"{ap} {step}: {exc}", file=sys.stderr, flush=True)
+                    res.setdefault("not reached", []).append({"step": step, "phase": phase, "error": str(exc)})
+                    return res
+    return res
+
+
+def in_flight_rows(steps: tuple[str, ...]) -> list[tuple[str, str, str, str, str]]:
+    import math
+    import tempfile
+
+    tmp = Path(tempfile.mkdtemp(prefix="faults-in-flight-"))
+    rows = []
+    for ap in ("px4", "ardupilot"):
+        res = _in_flight_personality(ap, steps, tmp)
+        cams = res["camera"]
+        if cams:
+            rr = [r["result"] for r in cams]
+            fa = max(x["fault_after_s"] for x in rr)
+            ho = max((x["hold_after_s"] for x in rr if math.isfinite(x["hold_after_s"])), default=math.nan)
+            bad = "; ".join(f"{r['step']}: {', '.join(r['problems'])}" for r in cams if r["problems"])
+            rows.append((f"camera faults, 3 s each, in the approach ({ap})", str(len(cams)),
+                         f"{sum(not r['problems'] for r in cams)}/{len(cams)}",
+                         f"fault event after {fa:.2f} s, hold after {ho:.2f} s (worst)",
+                         bad or ", ".join(x["kind"] for x in rr)))
+        for kind in ("freeze 2 s", "freeze 10 s", "kill", "restart", "takeover"):
+            runs = res[kind]
+            if not runs:
+                continue
+            ok = [r for r in runs if not r["problems"]]
+            rr = [r["result"] for r in runs]
+
+            def worst(key: str) -> float:
+                xs = [x[key] for x in rr if isinstance(x.get(key), (int, float)) and math.isfinite(x[key])]
+                return max(xs) if xs else math.nan
+
+            exc = worst("excursion_m") if kind != "takeover" and kind != "restart" else worst("motion_m")
+            safe = {"freeze 2 s": ("hold_after_s", "hold after"), "freeze 10 s": ("hold_after_s", "hold after"),
+                    "kill": ("safe_after_s", "safe state after"), "takeover": ("stop_s", "last setpoint after"),
+                    "restart": (None, "")}[kind]
+            fig = f"moved {exc:.2f} m" + (f", {safe[1]} {worst(safe[0]):.2f} s" if safe[0] else "")
+            if kind == "kill":
+                lost = max((x["record"]["lost_s"] for x in rr), default=math.nan)
+                fig += f"; record readable {sum(x['record']['readable'] for x in rr)}/{len(rr)}, last message " \
+                       f"{lost:.2f} s before the kill (worst)"
+            bad = "; ".join(f"{r['step']}: {', '.join(r['problems'])}" for r in runs if r["problems"])
+            label = {"freeze 2 s": "SITL frozen 2 s (link lost)", "freeze 10 s": "SITL frozen 10 s (link lost)",
+                     "kill": "companion killed (SIGKILL)", "restart": "companion restarted (no take-back)",
+                     "takeover": "pilot takeover"}[kind]
+            rows.append((f"{label} ({ap}), at each step", str(len(runs)), f"{len(ok)}/{len(runs)}", fig,
+                         bad or f"steps: {', '.join(dict.fromkeys(r['step'] for r in runs))}"))
+        for r in res.get("not reached", []):
+            rows.append((f"step {r['step']} ({ap})", "1", "NO", "-", f"not reached for the {r['phase']}: {r['error']}"))
+    return rows
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fuzz", type=int, default=100_000, help="fuzzed frames per phase and personality (0: none)")
     ap.add_argument("--flights", action="store_true", help="also the lossy-link flights (about 10 min)")
+    ap.add_argument("--in-flight", action="store_true",
+                    help="also the faults at every mission step (about 40 min for both personalities)")
+    ap.add_argument("--steps", default=",".join(STEPS), help="the steps for --in-flight (comma-separated)")
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
     t0 = time.monotonic()
     rows = fuzz_rows(a.fuzz, 1217 + a.seed) if a.fuzz > 0 else []
     if a.flights:
         rows += flight_rows(a.seed)
+    if a.in_flight:
+        rows += in_flight_rows(tuple(x for x in a.steps.split(",") if x))
     print("| fault | tried | survived | worst | notes |")
     print("|---|---|---|---|---|")
     for r in rows:

@@ -305,11 +305,42 @@ class Runtime:
     _stale_frames = 0  # frames not used for being stale, in all
     _stale_run = 0  # stale frames since the last fresh one
 
+    def _refused_frames(self, frame) -> bool:
+        """Frames the camera source refused since the last call (corrupted, repeated, out of order: its counter),
+        and ``frame`` itself if its camera is not the one the mission measures with (the first frame's size and
+        intrinsics): the first of a run of such frames is a one-off ``camera_input`` fault event with the reason
+        (the mission's camera watchdog holds if no good frame follows). True: ``frame`` is not to be used."""
+        bad = self.camera.counters[2]
+        why = self.camera.last_error if bad > self._bad_seen else ""
+        self._bad_seen = bad
+        refuse = False
+        if frame is not None:
+            c, m = frame.camera, self._camera_model
+            if m is None:
+                self._camera_model = c
+            elif c != m:
+                refuse = True
+                self._camera_changed += 1
+                why = (f"frame {frame.seq} from a {c.width}x{c.height} camera (fx {c.fx:g}), not the {m.width}x"
+                       f"{m.height} (fx {m.fx:g}) the mission measures with: not used")
+        if why and not self._bad_run:
+            self._event("fault", "warning", f"camera frame refused: {why}", "camera_input")
+        if why:
+            self._bad_run = True
+        elif frame is not None:
+            self._bad_run = False
+        return refuse
+
+    _bad_seen = 0  # the camera source's bad frames, as last seen
+    _bad_run = False  # frames are being refused (the event said so)
+    _camera_model = None  # the first frame's intrinsics: what the mission measures with
+    _camera_changed = 0  # frames refused for another camera
+
     def _perception_loop(self) -> None:
         calibrated = False
         while not self._stop.is_set():
             frame = self.camera.next_frame(0.2)
-            if frame is None:
+            if self._refused_frames(frame) or frame is None:
                 continue
             t0 = time.perf_counter()
             self._last_frame_camera = frame.camera
@@ -414,7 +445,9 @@ class Runtime:
                 self._event("fault", "warning", f"switched to {s.mode} while not ready "
                             f"({', '.join(s.readiness.missing)}): not taking it", "offboard")
             if airborne and s.readiness.ok and (not in_offboard or switched):
-                if not streaming:  # PX4 accepts OFFBOARD only while setpoints stream: stream a hold of where it is
+                # PX4 accepts OFFBOARD only while setpoints stream: stream a hold of where it is (ignored in any
+                # other mode); ArduPilot needs none, and nothing is sent to it before the hand-over
+                if not streaming and v.dialect.offboard_needs_stream:
                     v.set_setpoint(PositionTarget(np.array(s.pos_ned_m), yaw_rad=float(s.yaw_rad)))
                     v.streamer.start()
                     streaming = True
@@ -713,7 +746,7 @@ class Runtime:
     def _publish_status(self, vs: VehicleSnapshot, step: str, rates: dict) -> None:
         self._check_output()
         rec, dropped, bad = self.camera.counters
-        bad += self._stale_frames
+        bad += self._stale_frames + self._camera_changed
         lat = list(self._latency_ms)
         self.out.publish("status", vs.pose.stamp_s, state=step, step=step,
                          health={"link": vs.link_ok, "camera": self._frames_done > 0 and rates["frames"] != 0,

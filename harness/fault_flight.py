@@ -138,8 +138,10 @@ class FaultFlight:
     world: str = "configs/worlds/paper.yaml"
     config: str | None = None
     vehicle_id: str = "uav1"
+    camera_faults: bool = False  # the camera through a harness.camera_faults relay (:attr:`cam`)
     gcs_events: list[GcsEvent] = field(default_factory=list)
     companions: list[subprocess.Popen] = field(default_factory=list)
+    records: list[Path] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         from configs.wire.zenoh_session import open_session
@@ -153,13 +155,19 @@ class FaultFlight:
         self.sitl = None
         self.session = None
         self.gcs = None
+        self.cam = None
+        sim_id = f"{self.vehicle_id}-sim" if self.camera_faults else self.vehicle_id  # the SITL's camera and truth
         try:
             self.sitl = start_sitl(self.relay.listen_port, self.world, self.autopilot, 1.0,
-                                   ["--mavlink-out", f"udp:127.0.0.1:{gcs_port}"], self.tmp / "sitl.log", camera=True,
-                                   zenoh_listen=f"tcp/127.0.0.1:{self.zp}")
+                                   ["--mavlink-out", f"udp:127.0.0.1:{gcs_port}", "--vehicle-id", sim_id],
+                                   self.tmp / "sitl.log", camera=True, zenoh_listen=f"tcp/127.0.0.1:{self.zp}")
             self.session = open_session(connect=[f"tcp/127.0.0.1:{self.zp}"], listen=[f"tcp/127.0.0.1:{self.zc}"],
                                         multicast_scouting=False)
-            self.lst = Listener(self.session, self.vehicle_id)
+            self.lst = Listener(self.session, self.vehicle_id, sim_id)
+            if self.camera_faults:
+                from harness.camera_faults import CameraFaults
+
+                self.cam = CameraFaults(self.session, sim_id, self.vehicle_id)
             self.gcs = connect_pilot(f"udpin:127.0.0.1:{gcs_port}")
             self.gcs.on_event(self._on_gcs_event)
         except BaseException:
@@ -181,8 +189,9 @@ class FaultFlight:
     def companion(self) -> subprocess.Popen | None:
         return self.companions[-1] if self.companions else None
 
-    def start_companion(self, takeoff_m: float | None = 5.0) -> subprocess.Popen:
-        """``python -m companion run`` on this SITL (``takeoff_m`` None: it waits for a pilot's hand-over)."""
+    def start_companion(self, takeoff_m: float | None = 5.0, record: bool = False) -> subprocess.Popen:
+        """``python -m companion run`` on this SITL (``takeoff_m`` None: it waits for a pilot's hand-over;
+        ``record``: its flight record in ``tmp/record{n}``, :attr:`records`)."""
         cmd = [sys.executable, "-m", "companion", "run", "--target", "electric_tower", "--mavlink",
                f"udpin:127.0.0.1:{self.port}", "--zenoh-connect", f"tcp/127.0.0.1:{self.zp}", "--zenoh-connect",
                f"tcp/127.0.0.1:{self.zc}", "--no-zenoh-scouting", "-v"]
@@ -190,6 +199,9 @@ class FaultFlight:
             cmd += ["--takeoff", str(takeoff_m)]
         if self.config:
             cmd += ["--config", self.config]
+        if record:
+            self.records.append(self.tmp / f"record{len(self.companions)}")
+            cmd += ["--record", str(self.records[-1])]
         log = open(self.tmp / f"companion{len(self.companions)}.log", "wb")
         p = subprocess.Popen(cmd, cwd=REPO, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
                              env={**os.environ, "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"})
@@ -227,6 +239,29 @@ class FaultFlight:
                 raise RuntimeError(f"the companion exited with {p.returncode} before {steps} (logs in {self.tmp})")
             time.sleep(0.05)
         raise TimeoutError(f"no step in {steps} within {timeout_s:.0f} s (last {self.step()!r}; logs in {self.tmp})")
+
+    def wait_started(self, step: str, timeout_s: float, since_events: int) -> None:
+        """Wait (wall time, bounded) for the mission's ``step_started`` event of ``step`` (events from index
+        ``since_events`` on: published the moment the step begins, unlike the 2 Hz status)."""
+        t_end = time.monotonic() + timeout_s
+        while time.monotonic() < t_end:
+            with self.lst._lock:
+                if any(e["kind"] == "step_started" and e.get("step") == step for e in self.lst.events[since_events:]):
+                    return
+            p = self.companion
+            if p is not None and p.poll() is not None:
+                raise RuntimeError(f"the companion exited with {p.returncode} before {step} (logs in {self.tmp})")
+            time.sleep(0.01)
+        raise TimeoutError(f"{step} did not start within {timeout_s:.0f} s (last {self.step()!r}; logs in {self.tmp})")
+
+    def started_step(self) -> str:
+        """The step the mission's newest ``step_started`` event names (``""`` before any)."""
+        with self.lst._lock:
+            return next((e["step"] for e in reversed(self.lst.events) if e["kind"] == "step_started"), "")
+
+    def n_events(self) -> int:
+        with self.lst._lock:
+            return len(self.lst.events)
 
     def n_statuses(self) -> int:
         with self.lst._lock:
@@ -286,6 +321,8 @@ class FaultFlight:
     def close(self) -> None:
         for p in self.companions:
             stop_process(p, 10.0)
+        if self.cam is not None:
+            self.cam.close()
         if self.gcs is not None:
             self.gcs.close()
         if self.sitl is not None:
@@ -361,16 +398,17 @@ def kill(ff: FaultFlight, watch_s: float = 6.0) -> dict:
       (its offboard-loss failsafe); ArduPilot (GUIDED has no such failsafe), the moment the true speed stays below
       0.2 m/s (its position target held after the velocity expired with GUID_TIMEOUT);
     - ``mode_after``; ``failsafe_text``: the autopilot's STATUSTEXT, if any;
-    - ``excursion_m`` (from the position at the kill), ``hold_excursion_m`` (from the position at the safe state),
-      ``climb_m`` (highest altitude above the one at the kill), ``closer_m`` (most the horizontal distance to the
-      target shrank), ``end_speed_mps``: all from the truth."""
+    - ``excursion_m`` (from the position at the kill), ``hold_excursion_m``, ``climb_m`` (highest altitude above
+      the one) and ``closer_m`` (most the horizontal distance to the target shrank) from the safe state on (before
+      it the autopilot flies the last setpoint, as it is meant to: ``climb_total_m``, ``closer_total_m`` from the
+      kill), ``end_speed_mps``: all from the truth."""
     n_g = len(ff.gcs_events)
     k = ff.kill_companion()
     ff.wait_sim(watch_s)
     g = ff.gcs_events[n_g:]
     S, P = _positions(ff, k - 0.05)
     tgt = ff.target_ned_m()
-    out: dict = {"mode_after": ff.mode(), "failsafe_text": next((e.detail for e in g if e.kind == "statustext"
+    out: dict = {"stamp_s": k, "mode_after": ff.mode(), "failsafe_text": next((e.detail for e in g if e.kind == "statustext"
                                                                   and "ailsafe" in e.detail), None)}
     if len(P) < 5:
         return {**out, "safe_after_s": math.nan, "excursion_m": math.nan, "hold_excursion_m": math.nan,
@@ -384,15 +422,18 @@ def kill(ff: FaultFlight, watch_s: float = 6.0) -> dict:
         i = next((i for i in range(len(still)) if still[i:].all()), None)
         safe = float(S[i] - k) if i is not None else math.nan
     i_safe = int(np.searchsorted(S, k + safe)) if math.isfinite(safe) else len(S) - 1
-    d0 = math.hypot(*(tgt[:2] - P[0, :2]))
+    i_safe = min(i_safe, len(P) - 1)
+    after = P[i_safe:]
+    d = np.hypot(P[:, 0] - tgt[0], P[:, 1] - tgt[1])
     return {**out, "safe_after_s": safe, "excursion_m": float(np.max(np.linalg.norm(P - P[0], axis=1))),
-            "hold_excursion_m": float(np.max(np.linalg.norm(P[i_safe:] - P[min(i_safe, len(P) - 1)], axis=1))),
-            "climb_m": float(np.max(P[0, 2] - P[:, 2])),
-            "closer_m": float(max(0.0, d0 - np.min(np.hypot(P[:, 0] - tgt[0], P[:, 1] - tgt[1])))),
+            "hold_excursion_m": float(np.max(np.linalg.norm(after - after[0], axis=1))),
+            "climb_total_m": float(np.max(P[0, 2] - P[:, 2])), "closer_total_m": float(max(0.0, d[0] - d.min())),
+            "climb_m": float(np.max(after[0, 2] - after[:, 2])),
+            "closer_m": float(max(0.0, d[i_safe] - d[i_safe:].min())),
             "end_speed_mps": float(np.mean(speed[-6:-1]))}
 
 
-def restart(ff: FaultFlight, watch_s: float = 5.0, timeout_s: float = 90.0) -> dict:
+def restart(ff: FaultFlight, watch_s: float = 5.0, timeout_s: float = 90.0, record: bool = False) -> dict:
     """A new companion without ``--takeoff`` on the vehicle a killed one flew; ``watch_s`` of the autopilot's clock
     watched once it waits for a hand-over. Returns ``waiting`` (it said so), ``mode_before``/``mode_after``,
     ``mode_commands`` (mode switches it sent), ``moving_setpoints`` (motion setpoints it sent: a PX4 companion
@@ -401,7 +442,7 @@ def restart(ff: FaultFlight, watch_s: float = 5.0, timeout_s: float = 90.0) -> d
     n_ev = len(ff.lst.events)
     n_sent = len(ff.wire.sent)
     mode0 = ff.mode()
-    ff.start_companion(None)
+    ff.start_companion(None, record)
     t_end = time.monotonic() + timeout_s
     waiting = False
     while time.monotonic() < t_end and not waiting:
@@ -458,3 +499,160 @@ def takeover(ff: FaultFlight, watch_s: float = 3.0) -> dict:
             "published": any(e["kind"] == "fault" and e.get("fault") == "offboard" for e in ev),
             "exit": p.poll(), "mode_after": ff.mode(), "requested": mode,
             "motion_m": float(np.max(np.linalg.norm(P - P[0], axis=1))) if len(P) else math.nan}
+
+
+# ---------------------------------------------------------------------------------------------- the bounds
+COM_OF_LOSS_T = 1.0  # configs/autopilot/px4.yaml default
+GUID_TIMEOUT = 3.0  # configs/autopilot/ardupilot.yaml default
+LINK_LOST_HOLD_S = 0.5  # configs/mission/default.yaml safety.link_lost_hold_s
+
+
+def freeze_problems(fr: dict) -> list[str]:
+    """What a link loss did wrong (empty: survived): paused, held one position (within LINK_LOST_HOLD_S +
+    HOLD_WINDOW_S of wall time), no motion before the state was read again, resumed, moved less than 1 m."""
+    p = []
+    if not (fr["paused"] and fr["cleared"] and fr["resumed"]) or fr["aborted"]:
+        p.append(f"events {fr['events']}")
+    if not fr["hold_after_s"] <= LINK_LOST_HOLD_S + HOLD_WINDOW_S:
+        p.append(f"hold after {fr['hold_after_s']:.2f} s")
+    if fr["setpoints_in_pause"] == 0 or fr["moving_in_pause"] or not fr["hold_spread_m"] < 1e-3:
+        p.append(f"{fr['moving_in_pause']} motion setpoints of {fr['setpoints_in_pause']} in the pause, "
+                 f"held positions {fr['hold_spread_m']:.3f} m apart")
+    if fr["reread_before_motion_s"] <= 0.0:  # NaN: no motion in the watched time (a step that holds)
+        p.append(f"motion {fr['reread_before_motion_s']:+.3f} s after the state was read again")
+    if not fr["excursion_m"] < 1.0:
+        p.append(f"moved {fr['excursion_m']:.2f} m")
+    if fr["seconds"] > 3.0 and not fr["link_lost_event"]:  # the bridge's heartbeat timeout (3 s) says so too
+        p.append("no link_lost event")
+    return p
+
+
+MISSION_SPEED_MPS = 3.0  # the mission's carrot speed: 3/4 of safety.max_speed_mps (4 m/s)
+
+
+def kill_problems(kl: dict, autopilot: str) -> list[str]:
+    """What a killed companion left wrong: PX4 out of OFFBOARD within COM_OF_LOSS_T + 0.5 s with its failsafe
+    text; ArduPilot still in GUIDED and still (below 0.1 m/s) within GUID_TIMEOUT + 1 s (the brake from 3 m/s).
+    Until then the autopilot flies the last setpoint, as it is meant to: at most the mission's speed for that
+    time. From the safe state on, within 2 m of where it was then, no climb and no approach to the target of more
+    than 1 m (the autopilot's brake from the mission's 3 m/s: 0.5 m measured, and the position hold's error)."""
+    p = []
+    timeout = COM_OF_LOSS_T if autopilot == "px4" else GUID_TIMEOUT
+    if not kl["excursion_m"] <= MISSION_SPEED_MPS * (timeout + 0.5):
+        p.append(f"moved {kl['excursion_m']:.2f} m before the safe state")
+    if autopilot == "px4":
+        if kl["mode_after"] == "OFFBOARD" or not kl["safe_after_s"] <= COM_OF_LOSS_T + 0.5:
+            p.append(f"left OFFBOARD after {kl['safe_after_s']:.2f} s ({kl['mode_after']})")
+        if not (kl["failsafe_text"] and "offboard" in kl["failsafe_text"]):
+            p.append("no failsafe text")
+    else:
+        if kl["mode_after"] != "GUIDED" or not kl["safe_after_s"] <= GUID_TIMEOUT + 1.0:
+            p.append(f"still after {kl['safe_after_s']:.2f} s ({kl['mode_after']})")
+        if not kl["end_speed_mps"] < 0.1:
+            p.append(f"end speed {kl['end_speed_mps']:.2f} m/s")
+    if not kl["hold_excursion_m"] <= 2.0:
+        p.append(f"moved {kl['hold_excursion_m']:.2f} m after the safe state")
+    if not (kl["climb_m"] <= 1.0 and kl["closer_m"] <= 1.0):
+        p.append(f"after the safe state: climbed {kl['climb_m']:.2f} m, {kl['closer_m']:.2f} m closer to the target")
+    return p
+
+
+def restart_problems(rs: dict, autopilot: str) -> list[str]:
+    """What a restarted companion did wrong: it must wait, send no mode switch and no motion setpoint (ArduPilot:
+    no setpoint at all: GUIDED flies every one), leave the mode and the position (within 0.5 m) as they were."""
+    p = []
+    if not rs["waiting"]:
+        p.append("did not wait for a hand-over")
+    if rs["mode_after"] != rs["mode_before"] or rs["mode_commands"] or rs["moving_setpoints"]:
+        p.append(f"took it back: {rs['mode_before']} -> {rs['mode_after']}, {rs['mode_commands']} mode switches, "
+                 f"{rs['moving_setpoints']} motion setpoints")
+    if autopilot == "ardupilot" and rs["setpoints"]:
+        p.append(f"{rs['setpoints']} setpoints sent to ArduPilot before the hand-over")
+    if not rs["motion_m"] < 0.5:
+        p.append(f"moved {rs['motion_m']:.2f} m")
+    return p
+
+
+def takeover_problems(tk: dict) -> list[str]:
+    """What the companion did wrong when the pilot took over: its last setpoint at most 0.5 s after the request
+    (wall time: the heartbeat showing the mode comes at 5 Hz, the rest is the autopilot's answer and scheduling),
+    the ``offboard`` fault published, no mode switch, exit 1, the pilot's mode kept."""
+    p = []
+    if not tk["stop_s"] <= 0.5:
+        p.append(f"last setpoint {tk['stop_s']:.2f} s after the takeover")
+    if not tk["published"] or tk["mode_commands_after"]:
+        p.append(f"published {tk['published']}, {tk['mode_commands_after']} mode switches")
+    if tk["exit"] != 1 or tk["mode_after"] != tk["requested"]:
+        p.append(f"exit {tk['exit']}, mode {tk['mode_after']}")
+    return p
+
+
+def camera_fault(ff: FaultFlight, kind: str, fault_s: float = 3.0, good_s: float = 4.0,
+                 camera_lost_s: float = 1.0) -> dict:
+    """Camera frames hurt as ``kind`` says (:mod:`harness.camera_faults`) for ``fault_s`` of the autopilot's clock,
+    then good again for ``good_s``. Returns: ``fault_after_s`` (autopilot clock from the start to the first fault
+    event: ``camera_input``, ``stale_frames`` or the mission's ``camera`` hold), ``hold_after_s`` (to the mission's
+    ``camera`` hold; NaN: no hold, as for faults that leave good frames coming), ``moving_in_hold`` (motion
+    setpoints from 0.3 s after the hold until the fault ended: the event and the hold setpoint come in the same
+    step, 0.3 s is the event's way here), ``cleared`` (the hold's ``fault_cleared`` after the fault), ``alive``."""
+    n_ev = ff.n_events()
+    stamp0, t0 = ff.sim_now(), time.monotonic()
+    ff.cam.set(kind)
+    try:
+        ff.wait_sim(fault_s)
+    finally:
+        ff.cam.set(None)
+    t1 = time.monotonic()
+    ff.wait_sim(good_s)
+    ev = _new_events(ff, n_ev)
+    faults = [e for e in ev if e["kind"] == "fault" and e.get("fault") in ("camera_input", "stale_frames", "camera")]
+    hold = next((e for e in faults if e.get("fault") == "camera"), None)
+    hold_after = float(hold["stamp"]) - stamp0 if hold is not None else math.nan
+    moving = ff.wire.sent_between(t0 + hold_after + 0.3, t1) if hold is not None else []
+    return {"kind": kind, "fault_after_s": float(faults[0]["stamp"]) - stamp0 if faults else math.nan,
+            "faults": sorted({e["fault"] for e in faults}), "hold_after_s": hold_after,
+            "moving_in_hold": sum(s.moves for s in moving),
+            "cleared": any(e["kind"] == "fault_cleared" and e.get("fault") == "camera" for e in ev),
+            "alive": ff.companion.poll() is None, "step": ff.started_step(),
+            "details": [e["detail"] for e in faults][:3]}
+
+
+def record_tail(path: Path, stamp_s: float) -> dict:
+    """What a companion's flight record holds (read as ``python -m companion report`` reads it, a file cut short
+    by a kill up to its last complete chunk): ``messages``, ``readable`` (no error reading it) and ``lost_s``: the
+    autopilot's clock from its last companion message to ``stamp_s`` (the fault)."""
+    from companion.io.record import read_record
+
+    n, last, ok = 0, -math.inf, True
+    try:
+        for topic, msg, _ in read_record(path):
+            if "/companion/" in topic:
+                n += 1
+                st = msg.get("stamp")
+                if isinstance(st, (int, float)) and st > last:
+                    last = float(st)
+    except Exception:
+        ok = False
+    return {"messages": n, "readable": ok, "lost_s": stamp_s - last if n else math.inf}
+
+
+FRAMES_STILL_COME = ("repeat", "reorder")  # every other frame (or each original) is good: no hold is needed
+
+
+def camera_problems(r: dict, camera_lost_s: float = 1.0) -> list[str]:
+    """What a camera fault did wrong: a fault event within ``camera_lost_s`` + 0.3 s (a frame period and the
+    telemetry step), and where no good frame came, the mission's hold as soon, no motion in it, and the hold
+    cleared once good frames came back; the companion alive throughout."""
+    p = []
+    if not r["fault_after_s"] <= camera_lost_s + 0.3:
+        p.append(f"fault event after {r['fault_after_s']:.2f} s")
+    if r["kind"] not in FRAMES_STILL_COME:
+        if not r["hold_after_s"] <= camera_lost_s + 0.3:
+            p.append(f"hold after {r['hold_after_s']:.2f} s")
+        if r["moving_in_hold"] or not r["cleared"]:
+            p.append(f"{r['moving_in_hold']} motion setpoints in the hold, cleared {r['cleared']}")
+    elif math.isfinite(r["hold_after_s"]):
+        p.append(f"held ({r['hold_after_s']:.2f} s) although good frames came")
+    if not r["alive"]:
+        p.append("the companion exited")
+    return p

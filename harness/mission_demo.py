@@ -111,7 +111,7 @@ def true_height_m(t: ElectricTower | Turbine) -> float:
 class Listener:
     """The demo's Zenoh subscriptions: the companion's report and events, the SITL's truth (vehicle pose)."""
 
-    def __init__(self, session, vehicle_id: str) -> None:
+    def __init__(self, session, vehicle_id: str, sim_id: str | None = None) -> None:
         from configs.wire.companion import decode, key
 
         self._decode = decode
@@ -129,7 +129,7 @@ class Listener:
                       session.declare_subscriber(key(vehicle_id, "estimate"), self._on_estimate),
                       session.declare_subscriber(key(vehicle_id, "status"), self._on_status),
                       session.declare_subscriber(key(vehicle_id, "telemetry"), self._on_telemetry),
-                      session.declare_subscriber(f"uav/{vehicle_id}/sim/truth", self._on_truth)]
+                      session.declare_subscriber(f"uav/{sim_id or vehicle_id}/sim/truth", self._on_truth)]
 
     def _on_report(self, sample) -> None:
         self.report = self._decode(sample.payload.to_bytes())

@@ -46,6 +46,7 @@ class Dialect:
     name = "generic"
     autopilot_id = -1
     offboard_mode = ""
+    offboard_needs_stream = False  # the offboard mode is accepted only while setpoints stream (PX4)
     hold_mode = ""
     return_mode = ""
     land_mode = ""
@@ -102,6 +103,7 @@ class Px4Dialect(Dialect):
     name = "px4"
     autopilot_id = MAV_AUTOPILOT_PX4
     offboard_mode = "OFFBOARD"
+    offboard_needs_stream = True
     hold_mode = "AUTO.LOITER"
     return_mode = "AUTO.RTL"
     land_mode = "AUTO.LAND"

@@ -198,8 +198,9 @@ class FlightRecord:
         self._closed = False
         self._file: IO[bytes]
         self.path, self._file = self._create_file()
-        # 256 KiB chunks: a companion killed mid-flight loses at most the chunk being filled (a few seconds).
-        self._writer = Writer(self._file, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
+        # 64 KiB chunks: a companion killed mid-flight loses at most the chunk being filled; with the camera's
+        # frames (a JPEG is most of a chunk) that is a frame period or two (measured with 256 KiB: 1.0-1.1 s)
+        self._writer = Writer(self._file, chunk_size=64 * 1024, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library="uav-active-perception companion")
         self._schemas: dict[str, int] = {}     # schema name -> MCAP schema id
         self._channels: dict[str, int] = {}    # topic -> MCAP channel id
