@@ -1,6 +1,7 @@
 """Faults the mission and its links must survive, tried many times; prints what was survived.
 
-    .venv/bin/python bench/faults.py [--fuzz 100000] [--flights] [--in-flight [--steps hover,approach]] [--seed 0]
+    .venv/bin/python bench/faults.py [--fuzz 100000] [--flights] [--in-flight [--steps hover,approach]] [--load]
+                                     [--seed 0]
 
 - ``--fuzz N``: N fuzzed CRC-valid MAVLink 2 frames misaddressed and N addressed into an in-process SITL of each
   personality (``harness.mavlink_fuzz.fuzz_sitl``), and 2N into the bridge's state tracker per dialect
@@ -8,11 +9,15 @@
   parameters in range, still answering (SITL); no refused message changing the state and no implausible state
   (bridge).
 - ``--in-flight``: at every step of the tower mission, for each personality (one SITL each, the companion
-  restarted and handed the hover back between steps, ``harness/fault_flight.py``): the SITL frozen for 2 s and at
+  restarted and handed the hover back between steps; where the vehicle is near the tower, the pilot brings it home
+  and a new companion takes off: ``harness/fault_flight.py``): the SITL frozen for 2 s and at
   once again for 10 s, then the companion killed (SIGKILL) and a new one started; on the next pass the pilot takes
   over at that step and a new companion is started. In the approach, before those, every camera fault of
   ``harness/camera_faults.py`` for 3 s each. The bounds are ``harness/fault_flight.py``'s
   (``*_problems``): the same as ``tests/flight/test_faults_in_flight.py``. Some 15-25 min per personality.
+- ``--load``: the tower mission from start to end with both cores busy (``harness/cpu_hog.py``, one spinning
+  process per core, ended by their ids), each personality: within its bounds, or the companion said it could not
+  keep up (stale frames, no usable frame) and held.
 - ``--flights``: the tower mission (``python -m companion demo``, real time, about 2.5 min each) over a lossy MAVLink
   path (``harness/lossy_link.py``) for each personality: 20 % loss and 100 ms delay each way, then 5 % loss in 1 s
   bursts. Survived: the mission within its bounds (height 0.3 m, depth 3 %, closest approach at least the stand-off
@@ -91,9 +96,9 @@ STEPS = ("hover", "detect", "align", "approach", "measure", "climb", "final_appr
 def _in_flight_personality(ap: str, steps: tuple[str, ...], tmp: Path) -> dict[str, list[dict]]:
     """Each fault at each step on one SITL; per fault a list of {step, at, result, problems}."""
     from harness.camera_faults import KINDS
-    from harness.fault_flight import (FaultFlight, camera_fault, camera_problems, freeze, freeze_problems,
-                                      hand_back, kill, kill_problems, record_tail, restart, restart_problems,
-                                      takeover, takeover_problems)
+    from harness.fault_flight import (FaultFlight, camera_fault, camera_problems, far_from_start, freeze,
+                                      freeze_problems, hand_back, kill, kill_problems, record_tail, restart,
+                                      restart_problems, start_over, takeover, takeover_problems)
 
     res: dict[str, list[dict]] = {k: [] for k in ("freeze 2 s", "freeze 10 s", "kill", "restart", "takeover",
                                                   "camera")}
@@ -111,7 +116,10 @@ def _in_flight_personality(ap: str, steps: tuple[str, ...], tmp: Path) -> dict[s
                 try:
                     if ff.companion is not None and ff.companion.poll() is None and res["restart"]:
                         n_ev = ff.n_events()
-                        hand_back(ff)
+                        if far_from_start(ff):  # near the tower: home, land, and a new take-off
+                            start_over(ff, record=True)
+                        else:
+                            hand_back(ff)
                     ff.wait_started(step, 300.0, n_ev)
                     if phase == "kill":
                         if step == "approach":  # the longest step: every camera fault, 3 s each
@@ -188,6 +196,41 @@ def in_flight_rows(steps: tuple[str, ...]) -> list[tuple[str, str, str, str, str
     return rows
 
 
+def load_rows(seed: int) -> list[tuple[str, str, str, str, str]]:
+    """The tower mission with both cores busy (harness/cpu_hog.py: one spinning process per core) from start to
+    end, each personality: within the mission's bounds, or the companion said it could not keep up and held."""
+    from harness.cpu_hog import CpuHog
+
+    rows = []
+    for p in ("px4", "ardupilot"):
+        t0 = time.monotonic()
+        with CpuHog() as hog:
+            s = run_demo(DemoOptions(autopilot=p, seed=seed, timeout_s=600.0), keep_statuses=True)
+            pids = hog.pids
+        wall = time.monotonic() - t0
+        print(readable(s), file=sys.stderr, flush=True)
+        within = (s.get("mission_success") and abs(s["height_error_m"]) <= 0.3
+                  and abs(s["depth_error_m"]) <= 0.03 * s["depth_true_m"] and s["closest_approach_m"] >= 19.0)
+        said = [e for e in s.get("events", []) if "stale" in e or "no camera frame" in e]
+        sts = s.get("statuses") or []
+        perc = [x["rates_hz"]["perception"] for x in sts if isinstance((x.get("rates_hz") or {}).get("perception"),
+                                                                      (int, float))]
+        lat = [x["latency_ms"]["frame_to_setpoint_median"] for x in sts
+               if isinstance((x.get("latency_ms") or {}).get("frame_to_setpoint_median"), (int, float))]
+        total = (s.get("times_s") or {}).get("total")
+        fig = (f"height {s.get('height_error_m', float('nan')):+.2f} m, depth {s.get('depth_error_m', float('nan')):+.2f}"
+               f" m, closest {s.get('closest_approach_m') or float('nan'):.1f} m; mission {total or float('nan'):.0f} s"
+               f" of autopilot time in {wall:.0f} s")
+        notes = (f"{'within bounds' if within else 'FAILED: ' + str(s.get('reason') or s.get('error'))}; "
+                 f"perception {min(perc, default=float('nan')):.1f}-{max(perc, default=float('nan')):.1f} Hz, "
+                 f"frame -> setpoint median {max(lat, default=float('nan')):.0f} ms (worst status); "
+                 f"hog pids {pids}" + (f"; said: {said[0]}" if said else ""))
+        rows.append((f"tower mission, both cores busy ({p})", "1", "yes" if within or (said and not
+                                                                                     s.get("mission_success"))
+                     else "NO", fig, notes))
+    return rows
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fuzz", type=int, default=100_000, help="fuzzed frames per phase and personality (0: none)")
@@ -195,6 +238,7 @@ def main() -> int:
     ap.add_argument("--in-flight", action="store_true",
                     help="also the faults at every mission step (about 40 min for both personalities)")
     ap.add_argument("--steps", default=",".join(STEPS), help="the steps for --in-flight (comma-separated)")
+    ap.add_argument("--load", action="store_true", help="also the tower mission with both cores busy (about 10 min)")
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
     t0 = time.monotonic()
@@ -203,6 +247,8 @@ def main() -> int:
         rows += flight_rows(a.seed)
     if a.in_flight:
         rows += in_flight_rows(tuple(x for x in a.steps.split(",") if x))
+    if a.load:
+        rows += load_rows(a.seed)
     print("| fault | tried | survived | worst | notes |")
     print("|---|---|---|---|---|")
     for r in rows:

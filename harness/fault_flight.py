@@ -159,8 +159,8 @@ class FaultFlight:
         sim_id = f"{self.vehicle_id}-sim" if self.camera_faults else self.vehicle_id  # the SITL's camera and truth
         try:
             self.sitl = start_sitl(self.relay.listen_port, self.world, self.autopilot, 1.0,
-                                   ["--mavlink-out", f"udp:127.0.0.1:{gcs_port}", "--vehicle-id", sim_id],
-                                   self.tmp / "sitl.log", camera=True, zenoh_listen=f"tcp/127.0.0.1:{self.zp}")
+                                   ["--mavlink-out", f"udp:127.0.0.1:{gcs_port}"], self.tmp / "sitl.log",
+                                   camera=True, vehicle_id=sim_id, zenoh_listen=f"tcp/127.0.0.1:{self.zp}")
             self.session = open_session(connect=[f"tcp/127.0.0.1:{self.zp}"], listen=[f"tcp/127.0.0.1:{self.zc}"],
                                         multicast_scouting=False)
             self.lst = Listener(self.session, self.vehicle_id, sim_id)
@@ -461,6 +461,23 @@ def restart(ff: FaultFlight, watch_s: float = 5.0, timeout_s: float = 90.0, reco
             "motion_m": float(np.max(np.linalg.norm(P - P[0], axis=1))) if len(P) else math.nan}
 
 
+def far_from_start(ff: FaultFlight, radius_m: float = 15.0, altitude_m: float = 8.0) -> bool:
+    """Whether the vehicle is more than ``radius_m`` from home or above ``altitude_m`` (a mission started there
+    would start close to the tower, where it is not meant to start)."""
+    p = ff.gcs.state.pos_ned_m
+    return math.hypot(p[0], p[1]) > radius_m or -p[2] > altitude_m
+
+
+def start_over(ff: FaultFlight, timeout_s: float = 180.0, record: bool = False) -> None:
+    """The pilot brings the vehicle home (return to launch, landed and disarmed), the waiting companion is stopped,
+    and a new one takes off (``--takeoff 5``): the mission starts from the start again."""
+    if ff.companion is not None:
+        stop_process(ff.companion, 10.0)
+    ff.gcs.return_to_launch()
+    ff.gcs.wait_for(lambda s: not s.armed, timeout_s)
+    ff.start_companion(5.0, record)
+
+
 def hand_back(ff: FaultFlight) -> None:
     """The pilot hands the hover to the waiting companion: PX4 OFFBOARD; ArduPilot LOITER, then GUIDED (a switch
     into GUIDED made in the air is what the companion takes)."""
@@ -532,7 +549,8 @@ MISSION_SPEED_MPS = 3.0  # the mission's carrot speed: 3/4 of safety.max_speed_m
 
 def kill_problems(kl: dict, autopilot: str) -> list[str]:
     """What a killed companion left wrong: PX4 out of OFFBOARD within COM_OF_LOSS_T + 0.5 s with its failsafe
-    text; ArduPilot still in GUIDED and still (below 0.1 m/s) within GUID_TIMEOUT + 1 s (the brake from 3 m/s).
+    text; ArduPilot still in GUIDED and still (below 0.1 m/s) within GUID_TIMEOUT + 3 s (after the velocity
+    expired its position loop settles on the held target from up to 3 m/s: measured up to 2.5 s).
     Until then the autopilot flies the last setpoint, as it is meant to: at most the mission's speed for that
     time. From the safe state on, within 2 m of where it was then, no climb and no approach to the target of more
     than 1 m (the autopilot's brake from the mission's 3 m/s: 0.5 m measured, and the position hold's error)."""
@@ -546,7 +564,7 @@ def kill_problems(kl: dict, autopilot: str) -> list[str]:
         if not (kl["failsafe_text"] and "offboard" in kl["failsafe_text"]):
             p.append("no failsafe text")
     else:
-        if kl["mode_after"] != "GUIDED" or not kl["safe_after_s"] <= GUID_TIMEOUT + 1.0:
+        if kl["mode_after"] != "GUIDED" or not kl["safe_after_s"] <= GUID_TIMEOUT + 3.0:
             p.append(f"still after {kl['safe_after_s']:.2f} s ({kl['mode_after']})")
         if not kl["end_speed_mps"] < 0.1:
             p.append(f"end speed {kl['end_speed_mps']:.2f} m/s")
@@ -620,16 +638,18 @@ def camera_fault(ff: FaultFlight, kind: str, fault_s: float = 3.0, good_s: float
 def record_tail(path: Path, stamp_s: float) -> dict:
     """What a companion's flight record holds (read as ``python -m companion report`` reads it, a file cut short
     by a kill up to its last complete chunk): ``messages``, ``readable`` (no error reading it) and ``lost_s``: the
-    autopilot's clock from its last companion message to ``stamp_s`` (the fault)."""
+    autopilot's clock from its last companion message to ``stamp_s`` (the fault). The last message written, not
+    the largest stamp: events during a link pause carry the companion's extrapolation of the autopilot's clock,
+    which runs on while a frozen SITL's stands still."""
     from companion.io.record import read_record
 
     n, last, ok = 0, -math.inf, True
     try:
-        for topic, msg, _ in read_record(path):
+        for topic, msg, _ in read_record(path):  # in the order written: the last one is the newest
             if "/companion/" in topic:
                 n += 1
                 st = msg.get("stamp")
-                if isinstance(st, (int, float)) and st > last:
+                if isinstance(st, (int, float)):
                     last = float(st)
     except Exception:
         ok = False
@@ -655,4 +675,52 @@ def camera_problems(r: dict, camera_lost_s: float = 1.0) -> list[str]:
         p.append(f"held ({r['hold_after_s']:.2f} s) although good frames came")
     if not r["alive"]:
         p.append("the companion exited")
+    return p
+
+
+def load(ff: FaultFlight, seconds: float) -> dict:
+    """Both cores busy (:class:`harness.cpu_hog.CpuHog`, one spinning process per core, ended by their ids) for
+    ``seconds`` of the autopilot's clock (bounded by 4x + 20 s of wall time: the SITL falls behind real time).
+    Returns ``sim_rate`` (autopilot seconds per wall second meanwhile), ``steps`` (the mission's steps begun),
+    ``faults`` (fault names published), ``max_gap_s`` (the longest wall time between two setpoints on the wire),
+    ``speed_max_mps`` (of the setpoints' velocities), ``perception_hz`` (lowest status rate), ``alive``."""
+    from harness.cpu_hog import CpuHog
+
+    n_ev, n_st = ff.n_events(), ff.n_statuses()
+    stamp0, t0 = ff.sim_now(), time.monotonic()
+    with CpuHog():
+        ff.wait_sim(seconds, timeout_s=4.0 * seconds + 20.0)
+        stamp1, t1 = ff.sim_now(), time.monotonic()
+    ev = _new_events(ff, n_ev)
+    with ff.lst._lock:
+        st = list(ff.lst.statuses[n_st:])
+    sent = [s.t for s in ff.wire.sent_between(t0, t1, kinds=("setpoint",))]
+    vel = [float(np.linalg.norm(s.vel_ned_mps)) for s in ff.wire.sent_between(t0, t1, kinds=("setpoint",))
+           if s.vel_ned_mps is not None]
+    rates = [s["rates_hz"]["perception"] for s in st if isinstance((s.get("rates_hz") or {}).get("perception"),
+                                                                   (int, float))]
+    return {"seconds": seconds, "sim_rate": (stamp1 - stamp0) / max(t1 - t0, 1e-6),
+            "steps": [e["step"] for e in ev if e["kind"] == "step_started"],
+            "faults": sorted({e["fault"] for e in ev if e["kind"] == "fault" and e.get("fault")}),
+            "max_gap_s": float(np.max(np.diff(sent))) if len(sent) > 1 else math.inf,
+            "speed_max_mps": max(vel, default=0.0),
+            "perception_hz": min((r for r in rates if math.isfinite(r)), default=math.nan),
+            "alive": ff.companion.poll() is None, "step": ff.started_step()}
+
+
+def load_problems(r: dict, autopilot: str, max_speed_mps: float = 4.0) -> list[str]:
+    """What the companion did wrong under load: it must stay alive, keep its setpoints within the speed limit,
+    keep the stream going where the autopilot needs one (PX4: no gap of COM_OF_LOSS_T / 2; ArduPilot's position
+    targets are sent on change and re-sent at 1 Hz: no gap over 1.5 s), and either go on with the mission (a step
+    begun) or say why it cannot (a camera, stale-frame or telemetry fault: it holds)."""
+    p = []
+    if not r["alive"]:
+        p.append("the companion exited")
+    if not r["speed_max_mps"] <= max_speed_mps + 1e-6:
+        p.append(f"setpoint speed {r['speed_max_mps']:.2f} m/s")
+    gap = COM_OF_LOSS_T / 2 if autopilot == "px4" else 1.5
+    if not r["max_gap_s"] <= gap:
+        p.append(f"setpoint stream gap {r['max_gap_s']:.2f} s")
+    if not r["steps"] and not set(r["faults"]) & {"camera", "stale_frames", "telemetry"}:
+        p.append(f"no progress and no fault said why (faults {r['faults']})")
     return p

@@ -23,6 +23,10 @@ kill and takeover faults at every step of the mission.
    within 1.3 s (the camera rule's 1 s, a frame period and the telemetry step); where no good frame comes the
    mission holds as soon, sends no motion, and clears the hold when good frames are back; repeated and reordered
    frames leave every other frame good: refused with the event, and no hold. The companion never exits.
+6. (PX4, after the hand-back) Load: both cores busy with a hog of the test's own for 10 s of the autopilot's
+   clock while the mission starts again: the companion stays alive, the stream has no gap of half COM_OF_LOSS_T,
+   setpoints within the speed limit, and the mission goes on or says why it holds (the mission under load from
+   start to end, with its accuracy: ``bench/faults.py --load``).
 """
 
 from __future__ import annotations
@@ -31,7 +35,8 @@ import pytest
 
 from harness.camera_faults import KINDS
 from harness.fault_flight import (FaultFlight, camera_fault, camera_problems, freeze, freeze_problems, hand_back,
-                                  kill, kill_problems, restart, restart_problems, takeover, takeover_problems)
+                                  kill, kill_problems, load, load_problems, restart, restart_problems, takeover,
+                                  takeover_problems)
 
 pytestmark = pytest.mark.flight
 
@@ -57,6 +62,8 @@ def _flight(tmp_path, autopilot: str, freeze_s: float, freeze_step: str, kill_st
         print("restart", rs)
         n = ff.n_statuses()
         hand_back(ff)
+        ld = load(ff, 10.0) if camera else None  # the PX4 flight: both cores busy while the mission starts again
+        print("load", ld)
         ff.wait_step((takeover_step,), 120.0, since=n)
         ff.wait_sim(1.0)
         tk = takeover(ff)
@@ -68,6 +75,8 @@ def _flight(tmp_path, autopilot: str, freeze_s: float, freeze_step: str, kill_st
     assert not takeover_problems(tk), tk
     for c in cams:
         assert not camera_problems(c), c
+    if ld is not None:
+        assert not load_problems(ld, autopilot), ld
     return fr, kl, rs, tk, cams
 
 
