@@ -254,7 +254,11 @@ def main() -> int:
     for r in rows:
         print("| " + " | ".join(r) + " |")
     print(f"\n{time.monotonic() - t0:.0f} s")
-    return 0 if all(r[2] == "yes" for r in rows) else 1
+    def survived(r: tuple[str, ...]) -> bool:  # "yes", or "k/n" with every run survived
+        k, _, n = r[2].partition("/")
+        return r[2] == "yes" or (bool(n) and k == n)
+
+    return 0 if all(survived(r) for r in rows) else 1
 
 
 if __name__ == "__main__":
