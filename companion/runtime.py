@@ -343,7 +343,6 @@ class Runtime:
             if self._refused_frames(frame) or frame is None:
                 continue
             t0 = time.perf_counter()
-            self._last_frame_camera = frame.camera
             pose = self._pose_at(frame.stamp_s)
             if self._stale(frame.stamp_s):
                 continue
@@ -715,15 +714,13 @@ class Runtime:
         return _Pause(p.stamp_s, time.monotonic())
 
     def _first_camera(self):
-        """The intrinsics of the newest decoded frame: the mission's camera model."""
+        """The first decoded frame's intrinsics: the mission's camera model (frames of another are refused)."""
         t_end = time.monotonic() + 5.0
-        while self._last_frame_camera is None and time.monotonic() < t_end:
+        while self._camera_model is None and time.monotonic() < t_end:
             time.sleep(0.05)
-        if self._last_frame_camera is None:
+        if self._camera_model is None:
             raise SetupError("no camera intrinsics: no frame decoded")
-        return self._last_frame_camera
-
-    _last_frame_camera = None
+        return self._camera_model
 
     # ------------------------------------------------------------------ publishing
     def _publish_estimate(self, stamp: float, step: str, e) -> None:
