@@ -27,6 +27,11 @@ class InferenceCfg(Strict):
     iou_thres: float = Field(0.5, gt=0.0, lt=1.0)
     max_det: int = Field(50, ge=1, le=1000)
     min_std: float = Field(2.0, ge=0.0, le=50.0, description="frames whose grey-level std is below this are blank")
+    resize: Literal["area", "linear"] = Field(
+        "area",
+        description="letterbox interpolation where the frame shrinks: area (averaging, what the shipped weights were "
+        "trained on) or linear (bilinear: 3-4x faster at a 0.6 scale, 0.2-0.4 points of mAP lower on fresh worlds)",
+    )
     backend: Literal["onnxruntime", "torch"] = Field(
         "onnxruntime",
         description="what runs the network: onnxruntime (the ONNX export beside the weights, checked against their "

@@ -26,9 +26,10 @@ def read_image_rgb(path: Path, expect_wh: tuple[int, int] | None = None) -> np.n
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
-def load_split(root: str | Path, split: str, in_w: int, in_h: int, nc: int | None = None):
-    """Load a split: letterboxed images (N, in_h, in_w, 3) uint8, per image (classes, xyxy in input px),
-    and per image (original image, classes, xyxy in image px) is not kept (memory); returns also the spec."""
+def load_split(root: str | Path, split: str, in_w: int, in_h: int, nc: int | None = None, resize: str = "area"):
+    """Load a split: letterboxed images (N, in_h, in_w, 3) uint8 (``resize``: the detector's ``inference.resize``),
+    per image (classes, xyxy in input px), and per image (original image, classes, xyxy in image px) is not kept
+    (memory); returns also the spec."""
     spec = read_data_yaml(root)
     import yaml
 
@@ -40,7 +41,7 @@ def load_split(root: str | Path, split: str, in_w: int, in_h: int, nc: int | Non
         rgb = read_image_rgb(ip, expect)
         h, w = rgb.shape[:2]
         cls, xyxy = parse_labels(lp.read_text(), w, h, nc, lp)
-        lb, m = letterbox(rgb, in_w, in_h)
+        lb, m = letterbox(rgb, in_w, in_h, resize)
         imgs.append(lb)
         labels.append((cls, m.to_input(xyxy)))
         paths.append(ip)

@@ -117,10 +117,10 @@ def train_detector(
         raise RuntimeError("--device cuda asked but torch.cuda.is_available() is False")
     dev = torch.device(device)
     t_load = time.time()
-    tr_imgs, tr_labels, _, spec_data = load_split(data, "train", in_w, in_h)
+    tr_imgs, tr_labels, _, spec_data = load_split(data, "train", in_w, in_h, resize=cfg.inference.resize)
     classes = spec_data.classes
     try:
-        va_imgs, va_labels, _, _ = load_split(data, "val", in_w, in_h, len(classes))
+        va_imgs, va_labels, _, _ = load_split(data, "val", in_w, in_h, len(classes), resize=cfg.inference.resize)
     except ValueError:
         va_imgs, va_labels = None, None
     log(f"loaded {len(tr_imgs)} train / {0 if va_imgs is None else len(va_imgs)} val images in {time.time() - t_load:.1f} s")

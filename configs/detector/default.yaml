@@ -14,6 +14,7 @@ inference:
   iou_thres: 0.5
   max_det: 50
   min_std: 2.0
+  resize: area          # letterbox interpolation: area (mAP 0.935 / 0.729 on 1500 fresh images) or linear (0.933 / 0.725, 1.3-2 ms faster a frame)
   backend: onnxruntime  # or torch; runs detector.onnx (python -m companion.perception.detector.export): measured faster on 1 thread; torch if it cannot load
 train:
   epochs: 42            # from scratch on the whole 384x288 input: 43 min on 2 CPU cores (model card step 9; not the shipped weights)

@@ -1,13 +1,14 @@
 """Detector parts with known answers: CIoU, DFL, task-aligned assignment, NMS, letterbox, decode, metrics,
 weights checks and bad frames."""
 
+import cv2
 import numpy as np
 import pytest
 import torch
 
 from companion.perception.detector.boxes import box_iou, ciou
-from companion.perception.detector.infer import Detector, WeightsError, load_weights, save_weights
-from companion.perception.detector.letterbox import letterbox
+from companion.perception.detector.infer import Detector, WeightsError, grey_std, load_weights, save_weights
+from companion.perception.detector.letterbox import interpolation, letterbox
 from companion.perception.detector.loss import DetectionLoss, assign_task_aligned, dfl_loss
 from companion.perception.detector.model import ModelSpec, YoloDetector, decode, dfl_expect, make_anchors
 from companion.perception.detector.nms import batched_nms, nms
@@ -85,6 +86,29 @@ def test_letterbox_round_trip():
     b = np.array([[100.0, 50, 300, 400]])
     assert np.allclose(m.to_image(m.to_input(b)), b)
     assert np.allclose(m.to_input(b), [[50, 33, 150, 208]])
+
+
+def test_letterbox_resizes_by_name():
+    """'area' averages blocks where the image shrinks, 'linear' samples bilinearly: on a 1-px stripe pattern halved,
+    area gives the stripes' mean everywhere, bilinear at the pixel centres does too; at 0.6 bilinear aliases."""
+    img = np.zeros((480, 640, 3), np.uint8)
+    img[:, ::2] = 200  # vertical 1-px stripes, mean 100
+    area, _ = letterbox(img, 384, 288, "area")
+    lin, _ = letterbox(img, 384, 288, "linear")
+    assert abs(float(area.mean()) - 100) < 1 and float(area.std()) < 45  # averaged: 2/3 of a stripe or more each
+    assert float(lin.std()) > float(area.std())  # bilinear keeps more of the stripes (aliased)
+    assert interpolation(0.6, "area") == cv2.INTER_AREA and interpolation(1.5, "area") == cv2.INTER_LINEAR
+    assert interpolation(0.6, "linear") == cv2.INTER_LINEAR
+    with pytest.raises(ValueError, match="nearest"):
+        letterbox(img, 384, 288, "nearest")
+
+
+def test_grey_std_is_numpys():
+    rng = np.random.default_rng(3)
+    for shape in [(480, 640, 3), (9, 8, 3)]:
+        img = (rng.random(shape) * rng.uniform(1, 255)).astype(np.uint8)
+        assert grey_std(img[::4, ::4]) == pytest.approx(float(img[::4, ::4].std()), rel=1e-9, abs=1e-9)
+    assert grey_std(np.full((20, 20, 3), 7, np.uint8)) == 0.0
 
 
 def test_decode_shapes_and_loss_backward():

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import cv2
 import numpy as np
 import torch
 from torch import nn
@@ -104,6 +105,13 @@ def load_weights(path: str | Path) -> tuple[YoloDetector, list[str], tuple[int, 
     return model, classes, input_wh, dict(ck.get("meta", {}))
 
 
+def grey_std(image: np.ndarray) -> float:
+    """The standard deviation of all of an (H, W, 3) image's values (``image.std()``), by OpenCV's per-channel
+    means and deviations on a contiguous copy: a quarter of NumPy's time on a strided view."""
+    mean, sd = cv2.meanStdDev(np.ascontiguousarray(image))
+    return float(np.sqrt(np.mean(sd**2 + (mean - mean.mean()) ** 2)))
+
+
 class Detector:
     """The shipped detector. ``detect`` takes an (H, W, 3) uint8 image, RGB by default (``bgr=True`` for OpenCV).
     ``onnx``: an ONNX Runtime network for the same (fused) model; None runs the torch model."""
@@ -117,6 +125,7 @@ class Detector:
         iou_thres: float = 0.5,
         max_det: int = 50,
         min_std: float = 2.0,
+        resize: str = "area",
         meta: dict[str, Any] | None = None,
         onnx: "OnnxNetwork | None" = None,
     ) -> None:
@@ -131,7 +140,7 @@ class Detector:
         self.meta = meta or {}
         self.onnx = onnx
         self._anchors = make_anchors(input_wh[1], input_wh[0], self.spec.strides)
-        self._pre = Preprocessor(*input_wh)
+        self._pre = Preprocessor(*input_wh, resize=resize)
         self._lock = threading.Lock()  # the pre-processing buffers are shared between calls
 
     @property
@@ -165,7 +174,8 @@ class Detector:
             raise ValueError(f"unknown detector backend {backend!r}; one of {BACKENDS}")
         model, classes, input_wh, meta = load_weights(path)
         inf = cfg.inference
-        kw = dict(conf_thres=inf.conf_thres, iou_thres=inf.iou_thres, max_det=inf.max_det, min_std=inf.min_std)
+        kw = dict(conf_thres=inf.conf_thres, iou_thres=inf.iou_thres, max_det=inf.max_det, min_std=inf.min_std,
+                  resize=inf.resize)
         kw.update(overrides)
         det = cls(model, classes, input_wh, meta=meta, **kw)
         if backend == "onnxruntime":
@@ -177,7 +187,7 @@ class Detector:
             return False
         if image.shape[0] < 8 or image.shape[1] < 8 or image.dtype != np.uint8:
             return False
-        return float(image[::4, ::4].std()) >= self.min_std
+        return grey_std(image[::4, ::4]) >= self.min_std
 
     def network(self, x: np.ndarray) -> np.ndarray:
         """The network alone, by the backend in use: input (B, 3, H, W) float32 in [0, 1] -> raw head outputs

@@ -68,6 +68,9 @@ class OnnxNetwork:
         so.intra_op_num_threads = max(1, int(threads))
         so.inter_op_num_threads = 1
         so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        # the pool's threads sleep between runs instead of spinning: a frame comes every 80 ms and the cores are
+        # shared (the SITL, torch, the other process of bench/detector_speed.py)
+        so.add_session_config_entry("session.intra_op.allow_spinning", "0")
         so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         so.log_severity_level = 3  # errors only: a refusal is reported once, by the caller
         try:

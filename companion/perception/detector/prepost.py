@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 import torch
 
-from companion.perception.detector.letterbox import PAD_VALUE, LetterboxMap
+from companion.perception.detector.letterbox import PAD_VALUE, LetterboxMap, interpolation
 from companion.perception.detector.model import dfl_expect, dist2bbox
 
 # logit margin of the pre-selection: sigmoid's slope is at most 1/4, so 0.01 in logit is at most 0.0025 in score;
@@ -30,8 +30,10 @@ class Preprocessor:
     """Letterbox frames into reused buffers: ``boxed`` (in_h, in_w, 3) uint8 and ``batch(n)`` (n, 3, in_h, in_w)
     float32 in [0, 1]. One instance per detector; not thread-safe (the buffers are shared between calls)."""
 
-    def __init__(self, in_w: int, in_h: int) -> None:
+    def __init__(self, in_w: int, in_h: int, resize: str = "area") -> None:
         self.in_w, self.in_h = in_w, in_h
+        self.resize = resize
+        interpolation(1.0, resize)  # an unknown name fails here, not at the first frame
         self.boxed = np.full((in_h, in_w, 3), PAD_VALUE, np.uint8)
         self._input = np.empty((1, 3, in_h, in_w), np.float32)
         self._geometry: dict[tuple[int, int], tuple[int, int, int, int, LetterboxMap]] = {}
@@ -55,7 +57,7 @@ class Preprocessor:
         """Letterbox ``img`` (H, W, 3) uint8 into ``self.boxed``; same pixels as :func:`letterbox.letterbox`."""
         h, w = img.shape[:2]
         nw, nh, px, py, m = self._geom(w, h)
-        interp = cv2.INTER_AREA if m.scale < 1 else cv2.INTER_LINEAR
+        interp = interpolation(m.scale, self.resize)
         if (nw, nh) == (self.in_w, self.in_h):  # no bands: resize straight into the buffer
             if (nw, nh) != (w, h):
                 cv2.resize(img, (nw, nh), dst=self.boxed, interpolation=interp)
