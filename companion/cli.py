@@ -73,6 +73,11 @@ def _add_run(p: argparse.ArgumentParser) -> None:
                    help="arm and take off to ALT m first (without it the companion never arms and waits for the "
                         "pilot to hand over a hover in OFFBOARD/GUIDED)")
     p.add_argument("--record", default=None, metavar="DIR", help="write the flight record (MCAP) into DIR")
+    p.add_argument("--foxglove", type=int, nargs="?", const=8765, default=None, metavar="PORT",
+                   help="Foxglove live view: a WebSocket server on PORT (default 8765) with the record's channels; "
+                        "in Foxglove, open a Foxglove WebSocket connection to ws://HOST:PORT")
+    p.add_argument("--foxglove-host", default="127.0.0.1", metavar="HOST",
+                   help="address the live view listens on (0.0.0.0: every interface)")
     p.add_argument("--signing-key", default=None, metavar="HEX64",
                    help="MAVLink 2 signing with this 32-byte key: everything sent is signed, unsigned or wrongly "
                         "signed frames are refused (the autopilot needs the same key)")
@@ -103,6 +108,7 @@ def _run(args: argparse.Namespace) -> int:
                       camera_calibration=args.camera_calibration, vehicle_id=args.vehicle_id, config=args.config,
                       zenoh_connect=args.zenoh_connect, zenoh_listen=args.zenoh_listen,
                       zenoh_scouting=not args.no_zenoh_scouting, takeoff_m=args.takeoff, record=args.record,
+                      foxglove_port=args.foxglove, foxglove_host=args.foxglove_host,
                       signing_key_hex=key.hex() if key is not None else None)
     try:
         rt = Runtime(opts)

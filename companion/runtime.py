@@ -58,6 +58,8 @@ class RunOptions:
     zenoh_scouting: bool = True
     takeoff_m: float | None = None
     record: str | None = None
+    foxglove_port: int | None = None  # the Foxglove live view's WebSocket port (0: any free one); None: no server
+    foxglove_host: str = "127.0.0.1"
     signing_key_hex: str | None = None  # MAVLink 2 signing: sign what is sent, refuse unsigned frames
     ready_timeout_s: float = 120.0
     handover_timeout_s: float = 300.0
@@ -162,6 +164,7 @@ class Runtime:
         self.report: dict | None = None
         self.session = None
         self.record = None
+        self.live = None
         self.out: Output | None = None
         self.vehicle = None
         self.camera = None
@@ -186,7 +189,15 @@ class Runtime:
             from companion.io.record import FlightRecord
 
             self.record = FlightRecord(o.record, o.vehicle_id)
-        self.out = Output(self.session, o.vehicle_id, self.record)
+        if o.foxglove_port is not None:
+            from companion.io.live_view import LiveView, LiveViewError
+
+            try:
+                self.live = LiveView(o.foxglove_port, o.foxglove_host, o.vehicle_id)
+            except LiveViewError as exc:
+                raise SetupError(str(exc)) from None
+            print(f"companion: Foxglove live view on ws://{o.foxglove_host}:{self.live.port}", flush=True)
+        self.out = Output(self.session, o.vehicle_id, self.record, self.live)
         from companion.io.camera_source import CameraError, CaptureCamera, ZenohCamera
 
         try:
@@ -337,7 +348,6 @@ class Runtime:
     _camera_changed = 0  # frames refused for another camera
 
     def _perception_loop(self) -> None:
-        calibrated = False
         while not self._stop.is_set():
             frame = self.camera.next_frame(0.2)
             if self._refused_frames(frame) or frame is None:
@@ -360,16 +370,12 @@ class Runtime:
             with self._mail_lock:
                 self._mailbox = fp
             self._publish_perception(fp, frame)
-            if self.record is not None:
-                if not calibrated:
-                    c = frame.camera
-                    self.record.write_calibration(c.width, c.height, c.fx, c.fy, c.cx, c.cy, frame.stamp_s)
-                    calibrated = True
+            if self.out is not None and self.out.sinks:
+                c = frame.camera
                 ok, buf = cv2.imencode(".jpg", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR),
                                        [cv2.IMWRITE_JPEG_QUALITY, 80])
                 if ok:
-                    self.record.write_frame(buf.tobytes(), frame.stamp_s, frame.seq, frame.camera.width,
-                                            frame.camera.height)
+                    self.out.frame(buf.tobytes(), frame.stamp_s, frame.seq, c.width, c.height, c.fx, c.fy, c.cx, c.cy)
 
     def _publish_perception(self, fp: FramePerception, frame) -> None:
         out, step = self.out, self._step_name
@@ -674,6 +680,8 @@ class Runtime:
             if fresh and now - last_telemetry >= 0.1:
                 last_telemetry = now
                 self.out.publish("telemetry", vs.pose.stamp_s, **_pose_fields(vs.pose), armed=vs.armed, mode=vs.mode)
+                if self.out.sinks:
+                    self.out.location(s.lat_deg, s.lon_deg, s.alt_amsl_m, vs.pose.stamp_s)
             if now - last_status >= 0.5:
                 dt = now - t_prev_wall if last_status else math.nan
                 rec, dropped, bad = self.camera.counters
@@ -732,10 +740,10 @@ class Runtime:
     def _check_output(self) -> None:
         """A one-off ``output`` fault when messages could not be published or recorded since the last check (a message
         its schema refuses, a full disk): the first error's text in the event."""
-        rec = self.record
-        n = self.out.errors + (rec.errors if rec is not None else 0)
+        sinks = self.out.sinks
+        n = self.out.errors + sum(s.errors for s in sinks)
         if n > self._output_errors:
-            first = self.out.last_error or (rec.last_error if rec is not None else None)
+            first = self.out.last_error or next((s.last_error for s in sinks if s.last_error), None)
             self._output_errors = n
             self._event("fault", "warning", f"{n} messages not published or not recorded so far (first: {first})",
                         "output")
@@ -836,6 +844,8 @@ class Runtime:
             self.out.close()
         if self.record is not None:
             self.record.close()
+        if self.live is not None:
+            self.live.close()
         if self.session is not None:
             try:
                 self.session.close()

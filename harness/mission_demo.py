@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from configs.world import ElectricTower, Turbine, World, load_world
+from harness.foxglove_client import start_client
 from harness.intruder import start_intruder
 from harness.lossy_link import Impairment, LossyRelay
 from harness.ports import free_tcp_port, free_udp_port
@@ -61,6 +62,7 @@ class DemoOptions:
     link: Impairment | None = None  # the MAVLink path SITL <-> companion through a lossy relay (each way)
     signing_key_hex: str | None = None  # MAVLink 2 signing, required by the SITL; the companion and pilot sign
     intruder: bool = False  # a third client without the key commands a landing and a disarm (harness.intruder)
+    foxglove: bool = False  # the companion serves its live view (--foxglove) and a client counts what it gets
 
 
 def half_width_m(t: ElectricTower | Turbine, h_m: float) -> float:
@@ -336,6 +338,7 @@ def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=Tr
     comp: subprocess.Popen | None = None
     pilot: threading.Thread | None = None
     intruder: threading.Thread | None = None
+    fox: threading.Thread | None = None
     pilot_stop = threading.Event()
     summary: dict[str, Any] = {"target": opts.target, "success": False, "error": ""}
     try:
@@ -355,6 +358,9 @@ def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=Tr
             cmd += ["--config", opts.config]
         if opts.signing_key_hex:
             cmd += ["--signing-key", opts.signing_key_hex]
+        fox_port = free_tcp_port() if opts.foxglove else None
+        if fox_port is not None:
+            cmd += ["--foxglove", str(fox_port)]
         comp_log = open(logs / "companion.log", "wb")
         comp = subprocess.Popen(cmd, cwd=REPO, stdout=comp_log, stderr=subprocess.STDOUT,
                                 env={**os.environ, "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"},
@@ -365,6 +371,8 @@ def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=Tr
                                             opts.signing_key_hex)
         if intruder_port is not None:
             intruder_log, intruder = start_intruder(intruder_port, opts.autopilot, pilot_stop)
+        if fox_port is not None:
+            fox_log, fox = start_client(fox_port, pilot_stop)
         wall_limit = opts.timeout_s / max(opts.speedup, 0.1) + 60.0  # simulated bound, plus start-up
         t_end = time.monotonic() + wall_limit
         while time.monotonic() < t_end and comp.poll() is None and not lst.got_report.is_set():
@@ -401,6 +409,9 @@ def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=Tr
         if pilot is not None:
             pilot.join(timeout=10.0)
             summary["pilot"] = {"steps": [f"{t:.1f} s: {w}" for t, w in pilot_log.steps], "error": pilot_log.error}
+        if fox is not None:
+            fox.join(timeout=5.0)
+            summary["foxglove"] = fox_log.summary()
         if intruder is not None:
             intruder.join(timeout=5.0)
             summary["intruder"] = {"sent": intruder_log.sent, "acked": intruder_log.acked,

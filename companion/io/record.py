@@ -1,9 +1,13 @@
 """The flight record: every companion message, the camera frames and the calibration in one MCAP file.
 
 Topics are the Zenoh keys (``uav/{id}/companion/<name>``, ``uav/{id}/camera/image``,
-``uav/{id}/camera/calibration``); messages are JSON. Companion channels carry a ``jsonschema`` schema named by
-the schema id (``uav.companion_status/1``); frames and the calibration are ``foxglove.CompressedImage`` and
-``foxglove.CameraCalibration``, so Foxglove (Open local file) shows the images and every field.
+``uav/{id}/camera/calibration``) and the Foxglove views of :mod:`companion.io.foxglove_messages`
+(``uav/{id}/foxglove/...``). Companion messages are JSON on channels that carry a ``jsonschema`` schema named by
+the schema id (``uav.companion_status/1``); frames, the calibration and the views are Foxglove's own messages
+(``foxglove.CompressedImage``, ``foxglove.CameraCalibration``, ``foxglove.ImageAnnotations``,
+``foxglove.FrameTransforms``, ``foxglove.LocationFix``, ``foxglove.SceneUpdate``, ``foxglove.Log``) in protobuf with
+the schemas of the ``foxglove-sdk`` package, so Foxglove (Open local file) shows images, boxes, the vehicle and the
+target in 3D, the map and the log without set-up, and every field.
 
 Timestamps: ``log_time`` is the wall clock when the record wrote the message (ns since the Unix epoch);
 ``publish_time`` is the message's ``stamp`` (autopilot clock, s since its boot) in ns.
@@ -11,61 +15,24 @@ Timestamps: ``log_time`` is the wall clock when the record wrote the message (ns
 
 from __future__ import annotations
 
-import base64
 import copy
 import json
+import math
 import threading
 import time
 from collections.abc import Iterator
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import IO, Any
 
 import jsonschema
 
+from companion.io import foxglove_messages as fxm
 from configs.schemas import load_schema
 from configs.wire.companion import encode, key, name_of
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
-
-_TIME_SCHEMA: dict[str, Any] = {
-    "type": "object", "title": "time",
-    "properties": {"sec": {"type": "integer", "minimum": 0},
-                   "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}},
-}
-
-COMPRESSED_IMAGE_SCHEMA: dict[str, Any] = {
-    "title": "foxglove.CompressedImage",
-    "description": "A compressed image",
-    "type": "object",
-    "properties": {
-        "timestamp": {**_TIME_SCHEMA, "description": "Timestamp of image"},
-        "frame_id": {"type": "string", "description": "Frame of reference for the image (optical centre; +x right, "
-                                                      "+y down, +z into the image)"},
-        "data": {"type": "string", "contentEncoding": "base64", "description": "Compressed image data"},
-        "format": {"type": "string", "description": "Image format: jpeg, png, webp"},
-    },
-}
-
-CAMERA_CALIBRATION_SCHEMA: dict[str, Any] = {
-    "title": "foxglove.CameraCalibration",
-    "description": "Camera calibration parameters",
-    "type": "object",
-    "properties": {
-        "timestamp": {**_TIME_SCHEMA, "description": "Timestamp of calibration data"},
-        "frame_id": {"type": "string", "description": "Frame of reference for the camera"},
-        "width": {"type": "integer", "minimum": 0, "description": "Image width, px"},
-        "height": {"type": "integer", "minimum": 0, "description": "Image height, px"},
-        "distortion_model": {"type": "string", "description": "Name of distortion model (plumb_bob, rational_polynomial)"},
-        "D": {"type": "array", "items": {"type": "number"}, "description": "Distortion parameters"},
-        "K": {"type": "array", "items": {"type": "number"}, "minItems": 9, "maxItems": 9,
-              "description": "Intrinsic camera matrix (3x3 row-major)"},
-        "R": {"type": "array", "items": {"type": "number"}, "minItems": 9, "maxItems": 9,
-              "description": "Rectification matrix (3x3 row-major)"},
-        "P": {"type": "array", "items": {"type": "number"}, "minItems": 12, "maxItems": 12,
-              "description": "Projection matrix (3x4 row-major)"},
-    },
-}
 
 # What Foxglove's JSON Schema reader can turn into fields: one string "type" per property; array items of these.
 _FOXGLOVE_ITEM_TYPES = ("boolean", "string", "number", "integer", "object")
@@ -172,11 +139,6 @@ def _stamp_ns(stamp: float) -> int:
     return ns
 
 
-def _foxglove_time(stamp: float) -> dict[str, int]:
-    sec, nsec = divmod(_stamp_ns(stamp), 1_000_000_000)
-    return {"sec": sec, "nsec": nsec}
-
-
 class FlightRecord:
     """An MCAP file ``<directory>/flight-<UTC yyyymmddThhmmss>.mcap`` (attribute ``path``) being written.
 
@@ -245,12 +207,8 @@ class FlightRecord:
                 raise ValueError("frame is not JPEG data")
             if int(width) <= 0 or int(height) <= 0:
                 raise ValueError(f"frame size must be positive, got {width}x{height}")
-            body = {"timestamp": _foxglove_time(stamp), "frame_id": "camera",
-                    "data": base64.b64encode(buf).decode("ascii"), "format": "jpeg"}
-            self._add(f"uav/{self.vehicle_id}/camera/image", COMPRESSED_IMAGE_SCHEMA["title"],
-                      lambda: json.dumps(COMPRESSED_IMAGE_SCHEMA).encode(),
-                      json.dumps(body, separators=(",", ":")).encode(), _stamp_ns(stamp), sequence=int(seq),
-                      metadata={"width": str(int(width)), "height": str(int(height))})
+            self._add_foxglove(f"uav/{self.vehicle_id}/camera/image", fxm.image(buf, stamp), stamp, sequence=int(seq),
+                               metadata={"width": str(int(width)), "height": str(int(height))})
         except Exception as exc:
             self._fail(exc, f"frame {seq}")
 
@@ -262,22 +220,30 @@ class FlightRecord:
             with self._lock:
                 if self._calibration_written:
                     return
-            fx, fy, cx, cy = float(fx), float(fy), float(cx), float(cy)
-            body = {"timestamp": _foxglove_time(stamp), "frame_id": "camera", "width": int(width),
-                    "height": int(height), "distortion_model": "plumb_bob", "D": [0.0] * 5,
-                    "K": [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
-                    "R": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                    "P": [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]}
-            self._add(f"uav/{self.vehicle_id}/camera/calibration", CAMERA_CALIBRATION_SCHEMA["title"],
-                      lambda: json.dumps(CAMERA_CALIBRATION_SCHEMA).encode(),
-                      json.dumps(body, separators=(",", ":"), allow_nan=False).encode(), _stamp_ns(stamp),
-                      once=True)
+            for v in (fx, fy, cx, cy):
+                if not math.isfinite(float(v)):
+                    raise ValueError(f"calibration values must be finite, got {fx}, {fy}, {cx}, {cy}")
+            self._add_foxglove(f"uav/{self.vehicle_id}/camera/calibration",
+                               fxm.calibration(width, height, fx, fy, cx, cy, stamp), stamp, once=True)
         except Exception as exc:
             self._fail(exc, "calibration")
 
+    def write_foxglove(self, m: fxm.FoxgloveMessage) -> None:
+        """Record one Foxglove message (:func:`companion.io.foxglove_messages.from_message`). Never raises."""
+        try:
+            self._add_foxglove(m.topic, m.message, m.stamp_s)
+        except Exception as exc:
+            self._fail(exc, m.topic)
+
+    def _add_foxglove(self, topic: str, message: Any, stamp: float, **kw: Any) -> None:
+        schema = message.get_schema()
+        self._add(topic, schema.name, lambda: bytes(schema.data), message.encode(), _stamp_ns(stamp),
+                  encoding="protobuf", **kw)
+
     def _add(self, topic: str, schema_name: str, schema_data, data: bytes, publish_ns: int, sequence: int | None = None,
-             metadata: dict[str, str] | None = None, once: bool = False) -> None:
-        """Register schema and channel on first use, then add the message; under the lock."""
+             metadata: dict[str, str] | None = None, once: bool = False, encoding: str = "json") -> None:
+        """Register schema and channel on first use, then add the message; under the lock. ``encoding``:
+        ``json`` (schema ``jsonschema``) or ``protobuf`` (schema a FileDescriptorSet)."""
         with self._lock:
             if self._closed:
                 raise RuntimeError("the flight record is closed")
@@ -289,9 +255,10 @@ class FlightRecord:
             if ch is None:
                 sch = self._schemas.get(schema_name)
                 if sch is None:
-                    sch = self._writer.register_schema(name=schema_name, encoding="jsonschema", data=schema_data())
+                    sch = self._writer.register_schema(name=schema_name, encoding="jsonschema" if encoding == "json"
+                                                       else encoding, data=schema_data())
                     self._schemas[schema_name] = sch
-                ch = self._writer.register_channel(topic=topic, message_encoding="json", schema_id=sch,
+                ch = self._writer.register_channel(topic=topic, message_encoding=encoding, schema_id=sch,
                                                    metadata=metadata or {})
                 self._channels[topic] = ch
                 self._sequence[ch] = 0
@@ -367,15 +334,45 @@ def resolve_record(path: str | Path) -> Path:
 
 
 def read_record(path: str | Path) -> Iterator[tuple[str, dict[str, Any], int]]:
-    """Yield ``(topic, message, log_time_ns)`` for every JSON message of a record, in log-time order.
+    """Yield ``(topic, message, log_time_ns)`` for every message of a record, in log-time order: JSON messages as
+    they were written, Foxglove's protobuf messages as dicts of their fields (field names as in the schema, bytes
+    base64, timestamps RFC 3339 strings: ``google.protobuf.json_format``).
 
     ``path``: an ``.mcap`` file or a directory (its newest ``.mcap``). The path is checked at once (ValueError);
     a file cut short (the companion was killed before ``close``) is read up to its last complete chunk.
     """
-    return _iter_record(resolve_record(path))
+    p = resolve_record(path)
+    decoder = _Decoder()
+    return ((channel.topic, msg, message.log_time) for schema, channel, message in _iter_raw(p)
+            if (msg := decoder(schema, channel, message.data)) is not None)
 
 
-def _iter_record(p: Path) -> Iterator[tuple[str, dict[str, Any], int]]:
+@dataclass(frozen=True)
+class ChannelSummary:
+    """One channel of a record: its schema (name and encoding), its message encoding and how many messages."""
+
+    topic: str
+    schema_name: str
+    schema_encoding: str
+    message_encoding: str
+    messages: int
+
+
+def record_channels(path: str | Path) -> dict[str, ChannelSummary]:
+    """Every channel of a record (an ``.mcap`` file or a directory's newest) with its message count, read from
+    the messages themselves, so a record cut short counts what it holds."""
+    counts: dict[str, list] = {}
+    for schema, channel, _message in _iter_raw(resolve_record(path)):
+        row = counts.get(channel.topic)
+        if row is None:
+            row = counts[channel.topic] = [schema.name if schema else "", schema.encoding if schema else "",
+                                           channel.message_encoding, 0]
+        row[3] += 1
+    return {t: ChannelSummary(t, *row) for t, row in counts.items()}
+
+
+def _iter_raw(p: Path) -> Iterator[tuple[Any, Any, Any]]:
+    """(schema, channel, message) records of ``p`` in log-time order (write order for a file cut short)."""
     from mcap.reader import NonSeekingReader, make_reader
 
     with open(p, "rb") as f:
@@ -386,10 +383,7 @@ def _iter_record(p: Path) -> Iterator[tuple[str, dict[str, Any], int]]:
         except Exception:  # no footer: not closed; read the data section linearly
             indexed = False
         if indexed:
-            for _schema, channel, message in reader.iter_messages(log_time_order=True):
-                msg = _decode(channel, message.data)
-                if msg is not None:
-                    yield channel.topic, msg, message.log_time
+            yield from reader.iter_messages(log_time_order=True)
             return
         f.seek(0)
         # In write order, which is log-time order (messages are added under one lock); sorting would read
@@ -397,21 +391,48 @@ def _iter_record(p: Path) -> Iterator[tuple[str, dict[str, Any], int]]:
         it = NonSeekingReader(f, validate_crcs=False).iter_messages(log_time_order=False)
         while True:
             try:
-                _schema, channel, message = next(it)
+                row = next(it)
             except StopIteration:
                 return
             except Exception:  # the cut-off tail
                 return
-            msg = _decode(channel, message.data)
-            if msg is not None:
-                yield channel.topic, msg, message.log_time
+            yield row
 
 
-def _decode(channel: Any, data: bytes) -> dict[str, Any] | None:
-    if channel.message_encoding != "json":
-        return None
-    try:
-        msg = json.loads(data)
-    except ValueError:
-        return None
-    return msg if isinstance(msg, dict) else None
+class _Decoder:
+    """Message bytes -> dict: JSON as is, protobuf through the message class built from the schema's
+    FileDescriptorSet (one class per schema id)."""
+
+    def __init__(self) -> None:
+        self._classes: dict[int, Any] = {}
+
+    def __call__(self, schema: Any, channel: Any, data: bytes) -> dict[str, Any] | None:
+        if channel.message_encoding == "json":
+            try:
+                msg = json.loads(data)
+            except ValueError:
+                return None
+            return msg if isinstance(msg, dict) else None
+        if channel.message_encoding != "protobuf" or schema is None or schema.encoding != "protobuf":
+            return None
+        try:
+            from google.protobuf.json_format import MessageToDict
+
+            cls = self._classes.get(schema.id)
+            if cls is None:
+                cls = self._classes[schema.id] = protobuf_class(schema.name, schema.data)
+            m = cls()
+            m.ParseFromString(data)
+            return MessageToDict(m, preserving_proto_field_name=True)
+        except Exception:  # a message that does not parse is not one of the record's
+            return None
+
+
+def protobuf_class(name: str, descriptor_set: bytes) -> Any:
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    fds = descriptor_pb2.FileDescriptorSet.FromString(descriptor_set)
+    pool = descriptor_pool.DescriptorPool()
+    for fd in fds.file:
+        pool.Add(fd)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(name))

@@ -7,7 +7,9 @@ EKF's final longitudinal distance within 2 % of the true one, no contact (closes
 the stand-off less 1 m), and the vehicle holding at the end (it moves less than 0.5 m in the 2 s after the
 companion commanded the hold). Real time (speed-up 1): the SITL renders the camera on one core while the
 companion's perception runs on the other, as on CI. Each flight's MCAP record is checked too: every companion
-message against its JSON Schema, and the report's plots made from it. The PX4 flight of the paper's tower goes
+message against its JSON Schema, every Foxglove channel with its schema and a message count, and the report's
+plots made from it. The hand-over flight serves the Foxglove live view, and a WebSocket client receives frames,
+boxes and the pose while the SITL flies. The PX4 flight of the paper's tower goes
 over a lossy MAVLink path (harness/lossy_link.py): a clean link is the other flights'. The ArduPilot flight is
 signed end to end while a client without the key tries to land and disarm the vehicle.
 """
@@ -20,7 +22,7 @@ from pathlib import Path
 import cv2
 import pytest
 
-from companion.io.record import read_record
+from companion.io.record import read_record, record_channels
 from companion.report import make_report
 from configs.schemas import validate_message
 from harness.lossy_link import Impairment
@@ -31,10 +33,10 @@ KEY_HEX = "a5" * 32  # the signed flight's key
 
 
 def _fly(tmp_path, world: str, autopilot: str, handover: bool = False, link: Impairment | None = None,
-         signing_key_hex: str | None = None, intruder: bool = False) -> dict:
+         signing_key_hex: str | None = None, intruder: bool = False, foxglove: bool = False) -> dict:
     s = run_demo(DemoOptions(world=world, autopilot=autopilot, log_dir=str(tmp_path / "logs"),
                              record=str(tmp_path / "record"), timeout_s=400.0, handover=handover, link=link,
-                             signing_key_hex=signing_key_hex, intruder=intruder))
+                             signing_key_hex=signing_key_hex, intruder=intruder, foxglove=foxglove))
     print("\n" + readable(s))
     _check_record(tmp_path / "record")
     return s
@@ -63,6 +65,21 @@ def _check_record(record: Path) -> None:
     assert setpoint_steps >= {"approach", "climb", "final_approach", "standoff", "refine"}, setpoint_steps
     assert not output_faults, output_faults
     assert kinds["report"] == 1 and kinds["status"] >= 100 and frames >= 500, (kinds, frames)
+    # Foxglove's own messages: the schema of each channel, and as many messages as what feeds them
+    chans = record_channels(record)
+    fox = {t.split("/", 2)[2]: c for t, c in chans.items() if "/companion/" not in t}
+    want = {"camera/image": "foxglove.CompressedImage", "camera/calibration": "foxglove.CameraCalibration",
+            "foxglove/image_annotations": "foxglove.ImageAnnotations", "foxglove/transforms": "foxglove.FrameTransforms",
+            "foxglove/location": "foxglove.LocationFix", "foxglove/scene": "foxglove.SceneUpdate",
+            "foxglove/log": "foxglove.Log"}
+    assert {t: c.schema_name for t, c in fox.items()} == want, fox
+    assert all(c.message_encoding == "protobuf" and c.schema_encoding == "protobuf" for c in fox.values())
+    n = {t: c.messages for t, c in fox.items()}
+    assert n["camera/image"] == frames and n["camera/calibration"] == 1, n
+    assert n["foxglove/transforms"] == kinds["telemetry"], (n, kinds)
+    assert kinds["telemetry"] - 10 <= n["foxglove/location"] <= kinds["telemetry"], (n, kinds)  # once GPS is there
+    assert n["foxglove/log"] == kinds["event"] and 1 <= n["foxglove/scene"] <= kinds["estimate"], (n, kinds)
+    assert kinds["detection"] <= n["foxglove/image_annotations"] <= kinds["detection"] + kinds["track"], (n, kinds)
     truth = json.loads((record / "truth.json").read_text())
     pngs = make_report(record, record / "plots", truth)
     assert len(pngs) == 3
@@ -108,7 +125,15 @@ def test_other_tower_from_a_pilots_hand_over(tmp_path) -> None:
     """A 24 m tower 108 m away at a bearing of -22 deg (configs/worlds/tower_test.yaml), flown from a hover a
     ground-station pilot took off into and handed over in OFFBOARD (the companion runs without ``--takeoff``: it
     never arms)."""
-    s = _fly(tmp_path, "configs/worlds/tower_test.yaml", "px4", handover=True)
+    s = _fly(tmp_path, "configs/worlds/tower_test.yaml", "px4", handover=True, foxglove=True)
+    live = s["foxglove"]
+    assert live["error"] is None, live
+    got = live["counts"]
+    # at 12.5 Hz frames and 10 Hz telemetry over a flight of about two minutes
+    assert got["uav/uav1/camera/image"] >= 500 and got["uav/uav1/foxglove/image_annotations"] >= 300, got
+    assert got["uav/uav1/foxglove/transforms"] >= 500 and got["uav/uav1/companion/telemetry"] >= 500, got
+    assert live["schemas"]["uav/uav1/camera/image"] == "foxglove.CompressedImage"
+    assert live["first_frame_shape"] == [480, 640, 3] and live["first_boxes"] is not None, live
     pilot = s["pilot"]
     assert pilot["error"] is None, pilot
     assert any("handed over in OFFBOARD" in x for x in pilot["steps"]), pilot

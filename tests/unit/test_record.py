@@ -11,8 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
-from companion.io.record import (COMPRESSED_IMAGE_SCHEMA, FlightRecord, foxglove_view, read_record,
-                                 resolve_record)
+from companion.io.record import FlightRecord, foxglove_view, read_record, record_channels, resolve_record
 from configs.schemas import load_schema
 from configs.wire import companion as C
 from tests.unit.test_wire_companion import example
@@ -37,6 +36,15 @@ def write_sample(directory: Path) -> tuple[Path, list[dict], list[bytes]]:
                 rec.write_frame(frame_after[i], stamp=m["stamp"], seq=i, width=64, height=48)
         assert rec.errors == 0, rec.last_error
     return rec.path, msgs, frames
+
+
+def rfc3339(stamp_s: float) -> str:
+    """How ``read_record`` gives a Foxglove timestamp (google.protobuf.json_format)."""
+    from google.protobuf.timestamp_pb2 import Timestamp
+
+    ts = Timestamp()
+    ts.FromNanoseconds(round(stamp_s * 1e9))
+    return ts.ToJsonString()
 
 
 def foxglove_accepts(schema: dict, where: str = "") -> None:
@@ -83,7 +91,7 @@ def test_round_trip_topics_fields_and_frames(tmp_path: Path) -> None:
     assert len(images) == 2
     for img, raw, stamp in zip(images, frames, (msgs[3]["stamp"], msgs[9]["stamp"])):
         assert img["format"] == "jpeg" and img["frame_id"] == "camera"
-        assert img["timestamp"] == {"sec": int(stamp), "nsec": round((stamp % 1) * 1e9)}
+        assert img["timestamp"] == rfc3339(stamp)
         data = base64.b64decode(img["data"])
         assert data == raw
         assert cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR).shape == (48, 64, 3)
@@ -102,10 +110,12 @@ def test_channels_carry_the_json_schemas_and_stamps(tmp_path: Path) -> None:
         seen = {}
         for schema, channel, message in reader.iter_messages():
             seen[channel.topic] = schema
+            if "/companion/" not in channel.topic:  # Foxglove's own messages, protobuf
+                assert channel.message_encoding == "protobuf" and schema.encoding == "protobuf", channel.topic
+                continue
             assert channel.message_encoding == "json" and schema.encoding == "jsonschema"
             body = json.loads(message.data)
-            if "schema" in body:
-                assert message.publish_time == round(body["stamp"] * 1e9)
+            assert message.publish_time == round(body["stamp"] * 1e9)
     assert len(summary.channels) == len(C.NAMES) + 2  # one channel per topic
     for name in C.NAMES:
         s = seen[C.key("uav1", name)]
@@ -117,11 +127,14 @@ def test_channels_carry_the_json_schemas_and_stamps(tmp_path: Path) -> None:
         # the view names the same fields as the schema file (minus what Foxglove cannot describe)
         assert set(view["properties"]) <= set(load_schema(sid)["properties"])
         assert {"schema", "stamp", "vehicle_id"} <= set(view["properties"])
+    from foxglove.messages import CameraCalibration, CompressedImage
+
     img = seen["uav/uav1/camera/image"]
-    assert img.name == "foxglove.CompressedImage" and json.loads(img.data) == COMPRESSED_IMAGE_SCHEMA
-    assert seen["uav/uav1/camera/calibration"].name == "foxglove.CameraCalibration"
-    foxglove_accepts(json.loads(img.data))
-    foxglove_accepts(json.loads(seen["uav/uav1/camera/calibration"].data))
+    assert img.name == "foxglove.CompressedImage" and img.data == CompressedImage.get_schema().data
+    assert seen["uav/uav1/camera/calibration"].data == CameraCalibration.get_schema().data
+    chans = record_channels(path)
+    assert chans["uav/uav1/camera/image"].messages == 2 and chans["uav/uav1/camera/calibration"].messages == 1
+    assert all(chans[C.key("uav1", n)].messages == 2 for n in C.NAMES)
 
 
 def test_foxglove_view_keeps_nullable_fields_and_drops_matrices() -> None:
