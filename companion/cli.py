@@ -54,6 +54,8 @@ def _add_zenoh(p: argparse.ArgumentParser) -> None:
                    help="Zenoh endpoint to listen on (repeatable)")
     p.add_argument("--no-zenoh-scouting", action="store_true",
                    help="no Zenoh multicast scouting (peers only through --zenoh-connect / --zenoh-listen)")
+    p.add_argument("--zenoh-mode", choices=["peer", "client"], default="peer",
+                   help="Zenoh mode: peer (default) or client (through a router: every process connected to it by endpoint)")
 
 
 def _add_run(p: argparse.ArgumentParser) -> None:
@@ -107,7 +109,7 @@ def _run(args: argparse.Namespace) -> int:
     opts = RunOptions(target=args.target, mavlink=args.mavlink, baud=args.baud, camera=args.camera,
                       camera_calibration=args.camera_calibration, vehicle_id=args.vehicle_id, config=args.config,
                       zenoh_connect=args.zenoh_connect, zenoh_listen=args.zenoh_listen,
-                      zenoh_scouting=not args.no_zenoh_scouting, takeoff_m=args.takeoff, record=args.record,
+                      zenoh_scouting=not args.no_zenoh_scouting, zenoh_mode=args.zenoh_mode, takeoff_m=args.takeoff, record=args.record,
                       foxglove_port=args.foxglove, foxglove_host=args.foxglove_host,
                       signing_key_hex=key.hex() if key is not None else None)
     try:
@@ -195,7 +197,7 @@ def _listen(args: argparse.Namespace) -> int:
         print("listen: --duration must be > 0", file=sys.stderr)
         return 2
     try:
-        session = open_session(connect=args.zenoh_connect, listen=args.zenoh_listen,
+        session = open_session(args.zenoh_mode, connect=args.zenoh_connect, listen=args.zenoh_listen,
                                multicast_scouting=not args.no_zenoh_scouting)
     except ZenohUnavailable as exc:
         print(f"listen: {exc}", file=sys.stderr)

@@ -38,6 +38,7 @@ from companion.mission.types import (FAULTS, FramePerception, MissionAction, Mis
 log = logging.getLogger("companion")
 
 STALE_SAMPLE_S = 0.1  # a perception result steps the mission with the newest sample only while it is this fresh (s)
+CAMERA_WAIT_S = 30.0  # after the link is up, the first usable frame must come within this (s, wall time)
 POSE_WAIT_S = 0.5  # a frame waits at most this long for the telemetry that covers its stamp (s, wall time)
 FAULT_SHOW_S = 5.0  # a one-off fault (an EKF reset, a clipped setpoint) stays in the status's list this long (s)
 
@@ -56,6 +57,7 @@ class RunOptions:
     zenoh_connect: list[str] = field(default_factory=list)
     zenoh_listen: list[str] = field(default_factory=list)
     zenoh_scouting: bool = True
+    zenoh_mode: str = "peer"  # or "client": through a router
     takeoff_m: float | None = None
     record: str | None = None
     foxglove_port: int | None = None  # the Foxglove live view's WebSocket port (0: any free one); None: no server
@@ -181,7 +183,7 @@ class Runtime:
         from configs.wire.zenoh_session import ZenohUnavailable, open_session
 
         try:
-            self.session = open_session(connect=o.zenoh_connect or None, listen=o.zenoh_listen or None,
+            self.session = open_session(o.zenoh_mode, connect=o.zenoh_connect or None, listen=o.zenoh_listen or None,
                                         multicast_scouting=o.zenoh_scouting)
         except ZenohUnavailable as exc:
             raise SetupError(str(exc)) from None
@@ -216,8 +218,10 @@ class Runtime:
         from mavlink_bridge import Vehicle
 
         signing = {"signing": {"key_hex": o.signing_key_hex, "incoming": "require"}} if o.signing_key_hex else {}
+        # the MAVLink .tlog (every frame in and out) beside the MCAP record, same name
+        tlog = {"tlog": str(self.record.path.with_suffix(".tlog"))} if self.record is not None else {}
         try:
-            self.vehicle = Vehicle(url=o.mavlink, baud=o.baud, **signing)
+            self.vehicle = Vehicle(url=o.mavlink, baud=o.baud, **signing, **tlog)
         except ValueError as exc:  # pydantic's ValidationError: a malformed key or URL
             raise SetupError(f"MAVLink link: {exc}") from None
         self.vehicle.on_event(self._on_link_event)
@@ -400,14 +404,15 @@ class Runtime:
                     pose=_pose_fields(fp.pose) if fp.pose is not None else None)
 
     # ------------------------------------------------------------------ launch
-    def _wait_camera(self, timeout_s: float) -> None:
+    def _wait_camera(self, timeout_s: float, waited_s: float = 0.0) -> None:
+        """Return at the first usable frame; SetupError after ``timeout_s`` (the message counts ``waited_s`` before)."""
         t_end = time.monotonic() + timeout_s
         while time.monotonic() < t_end and not self._stop.is_set():
             if self._frames_done > 0:
                 return
             time.sleep(0.05)
         rec, _, bad = self.camera.counters
-        raise SetupError(f"no usable camera frame within {timeout_s:.0f} s ({rec} received, {bad} bad"
+        raise SetupError(f"no usable camera frame within {waited_s + timeout_s:.0f} s ({rec} received, {bad} bad"
                          + (f": {self.camera.last_error}" if self.camera.last_error else "") + ")")
 
     def _launch(self) -> None:
@@ -508,9 +513,9 @@ class Runtime:
             self._event("link", "info", f"connected to {self.vehicle.autopilot}, mode {self.vehicle.state.mode}")
             self._perception_thread = threading.Thread(target=self._perception_loop, name="perception", daemon=True)
             self._perception_thread.start()
-            self._feed_until(lambda: self._frames_done > 0 or self._stop.is_set(), 30.0)
+            self._feed_until(lambda: self._frames_done > 0 or self._stop.is_set(), CAMERA_WAIT_S)
             if self._frames_done == 0 and not self._stop.is_set():
-                self._wait_camera(0.1)
+                self._wait_camera(0.1, CAMERA_WAIT_S)
             self._launch_with_feed()
             if self._stop.is_set():
                 return self._stopped()

@@ -229,6 +229,21 @@ def _write_truth(path: Path, world: World, opts: DemoOptions, rep: dict, lst: Li
                                 "vehicle_q_wxyz": [[s, *np.asarray(q, dtype=float).tolist()] for s, _, q in samples]}))
 
 
+def finish_flight(world: World, opts: DemoOptions, lst: Listener) -> dict[str, Any]:
+    """After the companion's report: watch the true pose for 2 s (the end action), score the flight, and how far
+    the vehicle moved in those 2 s (``end_motion_m``); the truth beside the record when there is one."""
+    with lst._lock:
+        n0 = len(lst.truth)
+    time.sleep(2.0)
+    summary = score(world, opts, lst.report, lst)
+    with lst._lock:
+        after = [p for _, p, _ in lst.truth[n0:]]
+    summary["end_motion_m"] = float(max(np.linalg.norm(p - after[0]) for p in after)) if len(after) > 1 else None
+    if opts.record:
+        _write_truth(Path(opts.record) / "truth.json", world, opts, lst.report, lst)
+    return summary
+
+
 def score(world: World, opts: DemoOptions, rep: dict, lst: Listener) -> dict[str, Any]:
     """The demo's JSON summary from the report and the truth (module docstring)."""
     from companion.estimation.geometry import camera_from_world
@@ -385,16 +400,7 @@ def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=Tr
                 comp.wait(timeout=15.0)  # it commands the end action and exits
             except subprocess.TimeoutExpired:
                 pass
-            with lst._lock:
-                n0 = len(lst.truth)
-            time.sleep(2.0)  # the end action: watch the true pose for 2 s after the companion let go
-            summary = score(world, opts, lst.report, lst)
-            with lst._lock:
-                after = [p for _, p, _ in lst.truth[n0:]]
-            summary["end_motion_m"] = (float(max(np.linalg.norm(p - after[0]) for p in after)) if len(after) > 1
-                                       else None)
-            if opts.record:
-                _write_truth(Path(opts.record) / "truth.json", world, opts, lst.report, lst)
+            summary = finish_flight(world, opts, lst)
         elif not summary["error"]:
             summary["error"] = (f"the companion exited with {comp.returncode} before a report (see "
                                 f"{logs / 'companion.log'})" if comp.poll() is not None

@@ -40,6 +40,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="Zenoh endpoint to listen on (e.g. tcp/0.0.0.0:7447), repeatable")
     p.add_argument("--no-zenoh-scouting", action="store_true",
                    help="no Zenoh multicast scouting (peers only through --zenoh-connect / --zenoh-listen)")
+    p.add_argument("--zenoh-mode", choices=["peer", "client"], default="peer",
+                   help="Zenoh mode: peer (default) or client (through a router: every process connected to it by endpoint)")
     p.add_argument("--seed", type=int, default=None, help="sensor noise seed (default: the world's seed)")
     p.add_argument("--mavlink-out", action="append", default=None, metavar="udp:HOST:PORT",
                    help="MAVLink link target, repeatable (default 14540 onboard + 14550 normal)")
@@ -76,7 +78,7 @@ def _start_camera(args: argparse.Namespace, world):
     from sitl.camera.publisher import CameraPublisher
 
     cam_cfg = load_camera(args.camera)
-    session = open_session(connect=args.zenoh_connect, listen=args.zenoh_listen,
+    session = open_session(args.zenoh_mode, connect=args.zenoh_connect, listen=args.zenoh_listen,
                            multicast_scouting=not args.no_zenoh_scouting)
     try:
         return CameraPublisher(world, cam_cfg, args.vehicle_id, None, session=session), session

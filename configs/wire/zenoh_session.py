@@ -21,8 +21,8 @@ def make_config(mode: str = "peer", connect: Sequence[str] | None = None, listen
     """A ``zenoh.Config`` for the given mode, endpoints and scouting."""
     import zenoh
 
-    if mode not in ("peer", "client"):
-        raise ValueError(f"zenoh mode must be 'peer' or 'client', got {mode!r}")
+    if mode not in ("peer", "client", "router"):
+        raise ValueError(f"zenoh mode must be 'peer', 'client' or 'router', got {mode!r}")
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
     if connect:
@@ -30,7 +30,8 @@ def make_config(mode: str = "peer", connect: Sequence[str] | None = None, listen
     if listen:
         conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(bool(multicast_scouting)))
-    if not multicast_scouting:
+    if not multicast_scouting and mode != "router":
+        # peers that know each other only by endpoint stay that way; a router keeps gossip (its peers need it)
         conf.insert_json5("scouting/gossip/enabled", "false")
     return conf
 

@@ -80,6 +80,18 @@ def _check_record(record: Path) -> None:
     assert kinds["telemetry"] - 10 <= n["foxglove/location"] <= kinds["telemetry"], (n, kinds)  # once GPS is there
     assert n["foxglove/log"] == kinds["event"] and 1 <= n["foxglove/scene"] <= kinds["estimate"], (n, kinds)
     assert kinds["detection"] <= n["foxglove/image_annotations"] <= kinds["detection"] + kinds["track"], (n, kinds)
+    # the MAVLink .tlog beside it (every frame in and out), as pymavlink reads it
+    from pymavlink import mavutil
+
+    (mcap,) = record.glob("*.mcap")
+    tlog = mavutil.mavlink_connection(str(mcap.with_suffix(".tlog")))
+    seen: dict[str, int] = {}
+    for _ in range(2_000_000):  # bounded: a flight's tlog holds some 10^5 frames
+        m = tlog.recv_match()
+        if m is None:
+            break
+        seen[m.get_type()] = seen.get(m.get_type(), 0) + 1
+    assert seen.get("HEARTBEAT", 0) > 100 and seen.get("SET_POSITION_TARGET_LOCAL_NED", 0) > 100, seen
     truth = json.loads((record / "truth.json").read_text())
     pngs = make_report(record, record / "plots", truth)
     assert len(pngs) == 3
