@@ -290,15 +290,21 @@ class FlightRecord:
     # -- closing -------------------------------------------------------------------------------------------
 
     def close(self) -> None:
-        """Write the index and summary and close the file; idempotent."""
+        """Write the index and summary and close the file; idempotent. Never raises: a write that fails here (a
+        full disk) is counted, and the file stays readable up to its last complete chunk."""
         with self._lock:
             if self._closed:
                 return
             self._closed = True
+        try:
+            self._writer.finish()
+        except Exception as exc:
+            self._fail(exc, "close")
+        finally:
             try:
-                self._writer.finish()
-            finally:
                 self._file.close()
+            except OSError as exc:  # the buffered tail could not be written either
+                self._fail(exc, "close")
 
     @property
     def closed(self) -> bool:

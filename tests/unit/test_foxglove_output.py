@@ -273,3 +273,39 @@ def test_live_view_on_a_taken_port_is_a_clear_error() -> None:
             LiveView(port=first.port)
     finally:
         first.close()
+
+
+class _FillingFile:
+    """A file that takes ``room`` bytes and then fails every write as a full disk does (ENOSPC)."""
+
+    def __init__(self, f, room: int) -> None:
+        self._f, self.room = f, room
+
+    def write(self, b) -> int:
+        import errno
+
+        if len(b) > self.room:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        self.room -= len(b)
+        return self._f.write(b)
+
+    def __getattr__(self, name):
+        return getattr(self._f, name)
+
+
+class _SmallDiskRecord(FlightRecord):
+    def _create_file(self):
+        path, f = super()._create_file()
+        return path, _FillingFile(f, 200_000)
+
+
+def test_full_disk_is_counted_never_raised_and_the_record_stays_readable(tmp_path: Path) -> None:
+    rec = _SmallDiskRecord(tmp_path)
+    out = Output(None, "uav1", rec)
+    _fly_a_little(out, n=100)  # some 400 KiB of frames: the disk fills half-way
+    assert rec.errors > 0 and "No space left on device" in rec.last_error
+    assert out.errors == 0  # publishing went on (a flight never stops for its record)
+    rec.close()  # the summary cannot be written either: counted, not raised
+    chans = record_channels(rec.path)  # read up to the last chunk that reached the disk
+    assert 10 <= chans["uav/uav1/camera/image"].messages < 100, chans["uav/uav1/camera/image"]
+    assert chans["uav/uav1/companion/telemetry"].messages >= 10
