@@ -1,16 +1,11 @@
-"""Foxglove's messages in the flight record and the live view: known answers for each view (boxes, frames,
-covariance ellipsoid, log levels), every channel's schema and message count read back with the ``mcap`` reader,
-a record cut short, and a WebSocket client of the live view receiving frames, boxes and the pose."""
+"""Foxglove's messages in the flight record: known answers for each view (boxes, frames, covariance ellipsoid,
+log levels), every channel's schema and message count read back with the ``mcap`` reader, a record cut short, a
+disk that fills mid-flight. The live view over a socket: tests/integration/test_live_view.py."""
 
 from __future__ import annotations
 
-import asyncio
 import base64
-import json
 import math
-import struct
-import threading
-import time
 from pathlib import Path
 
 import cv2
@@ -197,82 +192,6 @@ def test_record_cut_short_keeps_the_foxglove_channels_up_to_the_cut(tmp_path: Pa
     assert 0 < part["uav/uav1/camera/image"].messages < whole["uav/uav1/camera/image"].messages
     assert part["uav/uav1/foxglove/transforms"].messages >= part["uav/uav1/camera/image"].messages - 2
     assert all(p.schema_name == whole[t].schema_name for t, p in part.items())
-
-
-def test_live_view_serves_frames_boxes_and_pose_to_a_websocket_client() -> None:
-    import websockets  # a dev dependency (pyproject [dev])
-    from companion.io.live_view import LiveView
-
-    live = LiveView(port=0)
-    out = Output(None, "uav1", live=live)
-    stop = threading.Event()
-
-    def feed() -> None:  # the runtime's threads, at 12.5 Hz, until the client has what it wants (at most 20 s)
-        t_end = time.monotonic() + 20.0
-        i = 0
-        while not stop.is_set() and time.monotonic() < t_end:
-            _fly_a_little(out, n=1)
-            i += 1
-            time.sleep(0.08)
-
-    want = {"uav/uav1/camera/image", "uav/uav1/foxglove/image_annotations", "uav/uav1/foxglove/transforms",
-            "uav/uav1/companion/telemetry"}
-
-    async def client() -> tuple[dict, dict, dict]:
-        got: dict[int, list[bytes]] = {}
-        chans: dict[int, dict] = {}
-        async with websockets.connect(f"ws://127.0.0.1:{live.port}",
-                                      subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"]) as ws:
-            t_end = time.monotonic() + 15.0
-            while time.monotonic() < t_end:
-                if {chans[k]["topic"] for k, v in got.items() if len(v) >= 3} >= want:
-                    break
-                m = await asyncio.wait_for(ws.recv(), 5.0)
-                if isinstance(m, str):
-                    j = json.loads(m)
-                    if j["op"] == "advertise":
-                        new = [c for c in j["channels"] if c["id"] not in chans]
-                        chans.update({c["id"]: c for c in new})
-                        await ws.send(json.dumps({"op": "subscribe",
-                                                  "subscriptions": [{"id": c["id"], "channelId": c["id"]} for c in new]}))
-                elif m[0] == 1:  # message data: opcode, subscription id (u32), log time (u64), payload
-                    sub, _log_ns = struct.unpack_from("<IQ", m, 1)
-                    got.setdefault(sub, []).append(m[13:])
-        return chans, got, {c["topic"]: c for c in chans.values()}
-
-    th = threading.Thread(target=feed, daemon=True)
-    th.start()
-    try:
-        chans, got, by_topic = asyncio.run(client())
-    finally:
-        stop.set()
-        th.join(5.0)
-        live.close()
-    received = {chans[k]["topic"]: v for k, v in got.items()}
-    assert set(received) >= want, sorted(received)
-    img = by_topic["uav/uav1/camera/image"]
-    assert img["schemaName"] == "foxglove.CompressedImage" and img["encoding"] == "protobuf"
-    cls = protobuf_class(img["schemaName"], base64.b64decode(img["schema"]))
-    frame = cls.FromString(received["uav/uav1/camera/image"][0])
-    assert frame.format == "jpeg" and cv2.imdecode(np.frombuffer(frame.data, np.uint8), cv2.IMREAD_COLOR).shape == (48, 64, 3)
-    ann = by_topic["uav/uav1/foxglove/image_annotations"]
-    boxes = protobuf_class(ann["schemaName"], base64.b64decode(ann["schema"])).FromString(
-        received["uav/uav1/foxglove/image_annotations"][0])
-    assert len(boxes.points) >= 1
-    tel = json.loads(received["uav/uav1/companion/telemetry"][0])
-    assert tel["pos_ned_m"] == [1.0, 2.0, -10.0]
-    assert out.errors == 0 and live.errors == 0, (out.last_error, live.last_error)
-
-
-def test_live_view_on_a_taken_port_is_a_clear_error() -> None:
-    from companion.io.live_view import LiveView, LiveViewError
-
-    first = LiveView(port=0)
-    try:
-        with pytest.raises(LiveViewError, match=f"127.0.0.1:{first.port}.*in use"):
-            LiveView(port=first.port)
-    finally:
-        first.close()
 
 
 class _FillingFile:
