@@ -12,7 +12,7 @@ import pytest
 
 from companion.training.metrics import evaluate
 
-HELD_OUT_SEED = 7301  # never a training seed (the training sets use 0..99 and the listed fine-tune seeds)
+HELD_OUT_SEED = 7301  # its worlds are [7301, i]; the training set is dataset seed 1, worlds [1, i] (model card)
 HELD_OUT_IMAGES = 80
 # measured when set (torch 2.13.0, the shipped weights, ONNX Runtime): mAP@0.5 0.924, mAP@0.5:0.95 0.753;
 # the floor is 0.03 under each, so a retrained or broken detector that loses more than 3 points fails here
