@@ -193,15 +193,18 @@ def main() -> None:
     img, src = frame()
     yolo_py = None if a.no_yolo else find_yolo_python(a.yolo_python)
     print(f"machine {machine()}")
+    from configs.detector import load_detector_config
+
+    resize = a.resize or load_detector_config().inference.resize
     print(f"frame: 640x480 ({src}); torch {torch.__version__}; weights: {a.weights or 'shipped'}; letterbox resize "
-          f"{Detector.load(a.weights, backend='torch', **({'resize': a.resize} if a.resize else {}))._pre.resize}; YOLOv8n: "
+          f"{resize}; YOLOv8n: "
           + (yolo_py or "no interpreter with ultralytics (bash scripts/yolo-venv.sh makes .venv-yolo)"))
     with tempfile.TemporaryDirectory() as tmp:
         np.save(Path(tmp) / "frame.npy", img)
         for threads in a.threads:
             torch.set_num_threads(threads)
             cv2.setNumThreads(threads)
-            base = Detector.load(a.weights, backend="torch", **({"resize": a.resize} if a.resize else {}))
+            base = Detector.load(a.weights, backend="torch", resize=resize)
             yolo = YoloWorker(yolo_py, Path(tmp) / "frame.npy", threads, a.yolo_imgsz.split(",")) if yolo_py else None
             print(f"\n{threads} thread{'s' if threads > 1 else ''} (torch, ONNX Runtime intra-op, OpenCV)")
             print(f"{'input':>9} {'backend':>12} {'params':>8} {'GFLOPs':>7} {'median ms':>10} {'p90 ms':>7} {'net ms':>7} "
@@ -211,7 +214,7 @@ def main() -> None:
                 for s in a.sizes.split(","):
                     w, h = (int(v) for v in s.split("x"))
                     dets = detectors(a.weights, (w, h), a.backend, base, Path(tmp),
-                                     **({"resize": a.resize} if a.resize else {}))
+                                     resize=resize)
                     if not dets:
                         continue
                     with FlopCounterMode(display=False) as fc, torch.inference_mode():

@@ -35,7 +35,7 @@ def load_schema(schema_id: str) -> dict[str, Any]:
 
 
 @lru_cache(maxsize=None)
-def _validator(schema_id: str) -> jsonschema.Draft202012Validator:
+def validator(schema_id: str) -> jsonschema.Draft202012Validator:
     """The schema checked against the 2020-12 meta-schema once, and its validator (``jsonschema.validate`` checks
     the schema again on every call: 25 ms a message, over a minute for one flight record)."""
     schema = load_schema(schema_id)
@@ -48,7 +48,7 @@ def validate_message(msg: dict[str, Any]) -> None:
     sid = msg.get("schema") if isinstance(msg, dict) else None
     if not isinstance(sid, str):
         raise SchemaError("payload has no 'schema' string field")
-    exc = jsonschema.exceptions.best_match(_validator(sid).iter_errors(msg))  # the error jsonschema.validate raises
+    exc = jsonschema.exceptions.best_match(validator(sid).iter_errors(msg))  # the error jsonschema.validate raises
     if exc is not None:
         where = "/".join(str(p) for p in exc.absolute_path) or "<root>"
         raise SchemaError(f"{sid}: {where}: {exc.message}")

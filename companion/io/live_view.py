@@ -12,14 +12,12 @@ old messages, the SDK's per-client backlog) and never raises into it (failures a
 
 from __future__ import annotations
 
-import json
 import threading
 import time
 from typing import Any
 
 from companion.io import foxglove_messages as fxm
-from configs.schemas import load_schema
-from configs.wire.companion import encode, name_of
+from configs.wire.companion import encode, key, name_of
 
 CALIBRATION_PERIOD_S = 1.0  # the calibration is sent again this often (a client may connect at any time)
 
@@ -70,13 +68,12 @@ class LiveView:
                 self.last_error = f"{topic}: {type(exc).__name__}: {exc}"
 
     def write(self, msg: dict[str, Any]) -> None:
-        """A companion message on its JSON channel ``uav/{id}/companion/<name>``."""
-        from companion.io.record import foxglove_view
+        """A companion message on its JSON channel ``uav/{id}/companion/<name>``, with the record's schema."""
+        from companion.io.record import companion_channel_schema
 
         sid = msg["schema"]
-        topic = f"uav/{self.vehicle_id}/companion/{name_of(sid)}"
-        self._log(topic, lambda: self._fg.Schema(name=sid, encoding="jsonschema",
-                                                 data=json.dumps(foxglove_view(load_schema(sid))).encode()),
+        self._log(key(self.vehicle_id, name_of(sid)),
+                  lambda: self._fg.Schema(name=sid, encoding="jsonschema", data=companion_channel_schema(sid)),
                   "json", encode(msg))
 
     def write_foxglove(self, m: fxm.FoxgloveMessage) -> None:

@@ -23,13 +23,14 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from datetime import datetime, timezone
+from functools import lru_cache
 from pathlib import Path
 from typing import IO, Any
 
 import jsonschema
 
 from companion.io import foxglove_messages as fxm
-from configs.schemas import load_schema
+from configs.schemas import load_schema, validator
 from configs.wire.companion import encode, key, name_of
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -57,6 +58,13 @@ def foxglove_view(schema: dict[str, Any]) -> dict[str, Any]:
         if k in schema:
             view[k] = schema[k]
     return view
+
+
+@lru_cache(maxsize=None)
+def companion_channel_schema(schema_id: str) -> bytes:
+    """The ``jsonschema`` schema data of a companion channel (the record's and the live view's):
+    :func:`foxglove_view` of the schema file, as JSON bytes."""
+    return json.dumps(foxglove_view(load_schema(schema_id))).encode()
 
 
 def _view_node(node: dict[str, Any], defs: dict[str, Any]) -> dict[str, Any] | None:
@@ -167,7 +175,6 @@ class FlightRecord:
         self._schemas: dict[str, int] = {}     # schema name -> MCAP schema id
         self._channels: dict[str, int] = {}    # topic -> MCAP channel id
         self._sequence: dict[int, int] = {}    # channel id -> next sequence number
-        self._validators: dict[str, Any] = {}
         self._calibration_written = False
 
     def _create_file(self) -> tuple[Path, IO[bytes]]:
@@ -189,12 +196,12 @@ class FlightRecord:
             sid = msg.get("schema") if isinstance(msg, dict) else None
             if not isinstance(sid, str):
                 raise ValueError("message has no 'schema' string field")
-            self._validator(sid).validate(msg)
+            validator(sid).validate(msg)
             data = encode(msg)
             publish_ns = _stamp_ns(msg["stamp"])
             if topic is None:
                 topic = key(self.vehicle_id, name_of(sid))
-            self._add(topic, sid, lambda: json.dumps(foxglove_view(load_schema(sid))).encode(), data, publish_ns)
+            self._add(topic, sid, lambda: companion_channel_schema(sid), data, publish_ns)
         except Exception as exc:  # the caller is flying: count, keep the first text, go on
             self._fail(exc, msg.get("schema", "message") if isinstance(msg, dict) else type(msg).__name__)
 
@@ -267,14 +274,6 @@ class FlightRecord:
             self._writer.add_message(channel_id=ch, log_time=time.time_ns(), data=data, publish_time=publish_ns,
                                      sequence=seq & 0xFFFFFFFF)
             self.messages += 1
-
-    def _validator(self, sid: str):
-        v = self._validators.get(sid)
-        if v is None:
-            # One compiled validator per schema: jsonschema.validate() re-checks the schema on every call.
-            v = jsonschema.Draft202012Validator(load_schema(sid))
-            self._validators[sid] = v
-        return v
 
     def _fail(self, exc: Exception, label: Any) -> None:
         if isinstance(exc, jsonschema.ValidationError):
