@@ -16,6 +16,9 @@ Scores (all from truth):
   its half-width at that height; trees and buildings by their footprint).
 ``success``: the mission reported success, the height error is within ``height_tolerance_m``, the depth error
 within ``depth_tolerance`` of the depth, and the closest approach at least the stand-off less 1 m.
+
+Positions the companion reports are about its own home; the SITL's truth gives that home in the world's frame (a
+vehicle spawned away from the world's home, as in a fleet: :mod:`harness.fleet`).
 """
 
 from __future__ import annotations
@@ -124,6 +127,7 @@ class Listener:
         self.estimates: list[dict] = []
         self.statuses: list[dict] = []
         self.telemetry: list[dict] = []
+        self.home_ned_m = np.zeros(3)  # the vehicle's home in the world's frame (its truth says; sitl.spawn)
         self._lock = threading.Lock()
         self.got_report = threading.Event()
         self._subs = [session.declare_subscriber(key(vehicle_id, "report"), self._on_report),
@@ -157,8 +161,14 @@ class Listener:
         m = json.loads(sample.payload.to_bytes())
         v = m.get("vehicle") or {}
         with self._lock:
+            if "home_ned_m" in v:
+                self.home_ned_m = np.asarray(v["home_ned_m"], float)
             self.truth.append((float(m["stamp"]), np.asarray(v["pos_ned_m"], float), np.asarray(v["q_wxyz"], float)))
             self._truth_stamps.append(float(m["stamp"]))
+
+    def in_world(self, p_ned_m) -> np.ndarray | None:
+        """A point of the vehicle's local NED (the companion's frame, about its home) in the world's frame."""
+        return None if p_ned_m is None else np.asarray(p_ned_m, float) + self.home_ned_m
 
     def truth_at(self, stamp: float) -> tuple[np.ndarray, np.ndarray] | None:
         """The true (position, quaternion) nearest ``stamp`` (the SITL's truth arrives in stamp order)."""
@@ -214,7 +224,7 @@ def _write_truth(path: Path, world: World, opts: DemoOptions, rep: dict, lst: Li
     from companion.estimation.geometry import camera_from_world
     from companion.frames import matrix_from_quaternion
 
-    t = true_target(world, opts.target, rep.get("target_ned_m"))
+    t = true_target(world, opts.target, lst.in_world(rep.get("target_ned_m")))
     if t is None:
         return
     base = np.asarray(t.base_ned_m, dtype=float)
@@ -255,7 +265,7 @@ def score(world: World, opts: DemoOptions, rep: dict, lst: Listener) -> dict[str
                            "times_s": rep.get("times_s", {}), "height_true_m": None, "height_error_m": None,
                            "depth_true_m": None, "depth_error_m": None, "ekf_error_m": None,
                            "ekf_longitudinal_error_m": None, "closest_approach_m": None}
-    t = true_target(world, opts.target, rep.get("target_ned_m"))
+    t = true_target(world, opts.target, lst.in_world(rep.get("target_ned_m")))
     if t is not None:
         H = true_height_m(t)
         base = np.asarray(t.base_ned_m, dtype=float)
@@ -271,7 +281,7 @@ def score(world: World, opts: DemoOptions, rep: dict, lst: Listener) -> dict[str
                 out["depth_true_m"] = float(math.hypot(base[0] - tp[0][0], base[1] - tp[0][1]))
                 out["depth_error_m"] = rep["depth_m"] - out["depth_true_m"]
         if rep.get("ekf_pos_ned_m") is not None:
-            out["ekf_error_m"] = float(np.linalg.norm(np.asarray(rep["ekf_pos_ned_m"], float) - top))
+            out["ekf_error_m"] = float(np.linalg.norm(lst.in_world(rep["ekf_pos_ned_m"]) - top))
         if rep.get("ekf_longitudinal_m") is not None:
             tp = lst.truth_at(float(rep["stamp"]))
             if tp is not None:
@@ -319,6 +329,35 @@ def _start_pilot(url: str, altitude_m: float, stop: threading.Event, signing_key
     return log, th
 
 
+def companion_command(port: int, opts: DemoOptions, zenoh_connect: list[str], vehicle_id: str = "uav1",
+                      zenoh_mode: str = "peer") -> list[str]:
+    """The argv of ``python -m companion run`` for a flight: MAVLink from the SITL's ``udp:127.0.0.1:PORT``, Zenoh
+    only through ``zenoh_connect`` (no scouting), the take-off unless a pilot hands over, the record, the config
+    and the signing key of ``opts``."""
+    cmd = [sys.executable, "-m", "companion", "run", "--target", opts.target, "--mavlink", f"udpin:127.0.0.1:{port}",
+           "--vehicle-id", vehicle_id, "--zenoh-mode", zenoh_mode, "--no-zenoh-scouting", "-v"]
+    for ep in zenoh_connect:
+        cmd += ["--zenoh-connect", ep]
+    if not opts.handover:
+        cmd += ["--takeoff", str(opts.takeoff_m)]
+    if opts.record:
+        cmd += ["--record", opts.record]
+    if opts.config:
+        cmd += ["--config", opts.config]
+    if opts.signing_key_hex:
+        cmd += ["--signing-key", opts.signing_key_hex]
+    return cmd
+
+
+def start_companion(cmd: list[str], log_path: Path) -> subprocess.Popen:
+    """Start a companion command in the repository, in its own process group, its output into ``log_path``; torch
+    and OpenMP on one thread as the mission config asks (the SITL takes the other core)."""
+    with open(log_path, "wb") as out:  # the child holds its own copy of the descriptor
+        return subprocess.Popen(cmd, cwd=REPO, stdout=out, stderr=subprocess.STDOUT,
+                                env={**os.environ, "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"},
+                                start_new_session=True)
+
+
 def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=True),
              keep_statuses: bool = False) -> dict[str, Any]:
     """Start both processes, wait for the report, stop both, score; always stops what it started.
@@ -362,24 +401,11 @@ def run_demo(opts: DemoOptions, log=lambda s: print(s, file=sys.stderr, flush=Tr
         session = open_session(connect=[f"tcp/127.0.0.1:{zp}"], listen=[f"tcp/127.0.0.1:{zc}"],
                                multicast_scouting=False)
         lst = Listener(session, "uav1")
-        cmd = [sys.executable, "-m", "companion", "run", "--target", opts.target, "--mavlink",
-               f"udpin:127.0.0.1:{port}", "--zenoh-connect", f"tcp/127.0.0.1:{zp}", "--zenoh-connect",
-               f"tcp/127.0.0.1:{zc}", "--no-zenoh-scouting", "-v"]
-        if not opts.handover:
-            cmd += ["--takeoff", str(opts.takeoff_m)]
-        if opts.record:
-            cmd += ["--record", opts.record]
-        if opts.config:
-            cmd += ["--config", opts.config]
-        if opts.signing_key_hex:
-            cmd += ["--signing-key", opts.signing_key_hex]
+        cmd = companion_command(port, opts, [f"tcp/127.0.0.1:{zp}", f"tcp/127.0.0.1:{zc}"])
         fox_port = free_tcp_port() if opts.foxglove else None
         if fox_port is not None:
             cmd += ["--foxglove", str(fox_port)]
-        comp_log = open(logs / "companion.log", "wb")
-        comp = subprocess.Popen(cmd, cwd=REPO, stdout=comp_log, stderr=subprocess.STDOUT,
-                                env={**os.environ, "PYTHONUNBUFFERED": "1", "OMP_NUM_THREADS": "1"},
-                                start_new_session=True)
+        comp = start_companion(cmd, logs / "companion.log")
         log(f"demo: sitl pid {sitl.pid}, companion pid {comp.pid}, logs in {logs}")
         if pilot_port is not None:
             pilot_log, pilot = _start_pilot(f"udpin:127.0.0.1:{pilot_port}", opts.takeoff_m, pilot_stop,

@@ -4,12 +4,15 @@
         [--camera NAME] [--seed N] [--mavlink-out udp:HOST:PORT[:onboard|normal] ...] [--sysid N]
         [--param NAME=VALUE ...] [--signing-key HEX64 | --signing-key-file PATH [--require-signing]]
         [--sensors NAME] [--zenoh-connect ENDPOINT ...] [--zenoh-listen ENDPOINT ...] [--no-zenoh-scouting]
+        [--spawn NORTH_M,EAST_M[,YAW_DEG]] [--vehicle-id NAME]
 
 Default links are PX4 SITL's: API/companion link to udp:127.0.0.1:14540 (onboard profile) and ground station to
 udp:127.0.0.1:14550 (normal profile). Any ``--mavlink-out`` replaces both.
 
 Camera frames and truth go out on Zenoh (peer mode; multicast scouting unless ``--no-zenoh-scouting``;
-``--zenoh-connect`` / ``--zenoh-listen`` take endpoints such as ``tcp/127.0.0.1:7447``). A camera that cannot
+``--zenoh-connect`` / ``--zenoh-listen`` take endpoints such as ``tcp/127.0.0.1:7447``). Several vehicles in one
+world are several of these processes, each with its own ``--sysid``, ``--vehicle-id``, MAVLink port and
+``--spawn`` (where it stands in the world, its home: :mod:`sitl.spawn`). A camera that cannot
 start (no EGL, a bad camera config, a Zenoh session that cannot open) stops the command before flight with exit
 code 2 and the reason; ``--no-camera`` flies without one.
 """
@@ -47,6 +50,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="MAVLink link target, repeatable (default 14540 onboard + 14550 normal)")
     p.add_argument("--sysid", type=int, default=1, help="MAVLink system id (default 1)")
     p.add_argument("--vehicle-id", default="uav1", help="vehicle name in Zenoh keys (default uav1)")
+    p.add_argument("--spawn", default=None, metavar="NORTH_M,EAST_M[,YAW_DEG]",
+                   help="start there in the world (metres from its home, heading in degrees): the vehicle's home")
     p.add_argument("--sensors", default="default", help="sensor config (configs/sensors/NAME.yaml)")
     p.add_argument("--vehicle", default="quadx", help="vehicle config (configs/vehicle/NAME.yaml)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
@@ -71,7 +76,7 @@ def _parse_params(items: list[str]) -> dict[str, float]:
     return out
 
 
-def _start_camera(args: argparse.Namespace, world):
+def _start_camera(args: argparse.Namespace, world, world_frame):
     """The Zenoh session (from the --zenoh-* options) and the camera publisher on it; raises if either fails."""
     from configs.camera import load_camera
     from configs.wire.zenoh_session import open_session
@@ -81,7 +86,8 @@ def _start_camera(args: argparse.Namespace, world):
     session = open_session(args.zenoh_mode, connect=args.zenoh_connect, listen=args.zenoh_listen,
                            multicast_scouting=not args.no_zenoh_scouting)
     try:
-        return CameraPublisher(world, cam_cfg, args.vehicle_id, None, session=session), session
+        return CameraPublisher(world, cam_cfg, args.vehicle_id, None, session=session,
+                               world_frame=world_frame), session
     except BaseException:
         session.close()
         raise
@@ -112,6 +118,7 @@ def main(args: argparse.Namespace) -> int:
     from configs.world import load_world
     from sitl.mavlink.link import parse_link_url
     from sitl.sim import Simulation
+    from sitl.spawn import Spawn, WorldFrame, parse_spawn, vehicle_home
 
     try:
         world = load_world(args.world)
@@ -120,6 +127,7 @@ def main(args: argparse.Namespace) -> int:
         outs = [parse_link_url(u) for u in (args.mavlink_out or DEFAULT_OUTS)]
         params = _parse_params(args.param)
         key = read_signing_key(args.signing_key, args.signing_key_file)
+        home = vehicle_home(world.home, parse_spawn(args.spawn) if args.spawn else Spawn())
         if not 0.01 <= args.speedup <= 1000.0:
             raise ValueError("--speedup must be within 0.01..1000")
         if not 1 <= args.sysid <= 250:
@@ -132,7 +140,7 @@ def main(args: argparse.Namespace) -> int:
     camera = session = None
     if not args.no_camera:  # before flight: a camera that cannot start is an error, not a silent flight
         try:
-            camera, session = _start_camera(args, world)
+            camera, session = _start_camera(args, world, WorldFrame(world.home, home))
         except Exception as exc:
             log.error("camera cannot start: %s: %s (use --no-camera to fly without frames)",
                       type(exc).__name__, exc)
@@ -141,7 +149,8 @@ def main(args: argparse.Namespace) -> int:
     try:
         sim = Simulation(world, vehicle, sensors, personality=args.autopilot, seed=seed, outs=outs,
                          sysid=args.sysid, autopilot_hz=args.autopilot_hz, signing_key=key,
-                         accept_unsigned=not args.require_signing, param_overrides=params, on_log=log.info)
+                         accept_unsigned=not args.require_signing, param_overrides=params, on_log=log.info,
+                         home=home)
     except Exception as exc:  # a model or parameter that cannot be used: a clear error, not a traceback
         log.error("cannot start the simulation: %s: %s", type(exc).__name__, exc)
         _close_camera(camera, session)
@@ -153,6 +162,9 @@ def main(args: argparse.Namespace) -> int:
     ports = sim.endpoint.local_ports if sim.endpoint else []
     log.info("world %s, autopilot %s, sysid %d, speedup %g, links %s (local ports %s)", world.name,
              args.autopilot, args.sysid, args.speedup, ", ".join(str(o) for o in outs), ports)
+    if args.spawn:
+        log.info("vehicle %s spawned at %s (home %.7f, %.7f, heading %.1f deg)", args.vehicle_id, args.spawn,
+                 home.lat_deg, home.lon_deg, home.yaw_deg)
     if key is not None:
         log.info("MAVLink 2 signing on; unsigned frames %s", "refused" if args.require_signing else "accepted")
     t0 = time.monotonic()

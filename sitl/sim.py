@@ -23,7 +23,7 @@ import numpy as np
 
 from configs.sensors import SensorConfig, load_sensors
 from configs.vehicle import VehicleConfig, load_vehicle
-from configs.world import World
+from configs.world import Home, World
 from sitl.autopilot.commander import SEV_INFO, Commander, Health
 from sitl.autopilot.estimator import Estimator
 from sitl.autopilot.personality import Personality, get_personality
@@ -65,14 +65,15 @@ class Battery:
 
 
 class Simulation:
-    """One simulated vehicle. ``outs`` empty: no MAVLink endpoint (physics + autopilot only)."""
+    """One simulated vehicle. ``outs`` empty: no MAVLink endpoint (physics + autopilot only). ``home``: where it
+    starts (:func:`sitl.spawn.vehicle_home`), its NED origin; the world's home when None."""
 
     def __init__(self, world: World, vehicle: VehicleConfig | None = None, sensors: SensorConfig | None = None,
                  personality: str | Personality = "px4", seed: int = 0, outs: list[LinkSpec] | None = None,
                  sysid: int = 1, compid: int = 1, physics_hz: float = 400.0, autopilot_hz: float = 400.0,
                  mavlink_hz: float = 100.0, signing_key: bytes | None = None, accept_unsigned: bool = True,
                  param_overrides: dict[str, float] | None = None,
-                 on_log: Callable[[str], None] | None = None) -> None:
+                 on_log: Callable[[str], None] | None = None, home: Home | None = None) -> None:
         from sitl.autopilot.control import MulticopterController  # the vehicle engineer's module
 
         if not 50.0 <= physics_hz <= 2000.0:
@@ -80,7 +81,7 @@ class Simulation:
         if not 50.0 <= autopilot_hz <= physics_hz:
             raise ValueError(f"autopilot_hz {autopilot_hz} outside 50..physics_hz")
         self.world = world
-        self.home = world.home
+        self.home = world.home if home is None else home  # the vehicle's home (sitl.spawn), the world's by default
         self.vehicle = vehicle or load_vehicle("quadx")
         self.sensor_cfg = sensors or load_sensors("default")
         self.personality = get_personality(personality) if isinstance(personality, str) else personality

@@ -25,6 +25,7 @@ from configs.wire import camera as wire
 from configs.world import World
 from sitl.camera import truth as TR
 from sitl.camera.renderer import Renderer, RendererUnavailable
+from sitl.spawn import WorldFrame
 
 log = logging.getLogger(__name__)
 
@@ -36,7 +37,8 @@ class CameraPublisher:
 
     def __init__(self, world: World, camera_cfg: CameraConfig, vehicle_id: str = "uav1", rate_hz: float | None = None,
                  session=None, encoding: str = "bgr8", jpeg_quality: int = 90, publish_truth: bool = True,
-                 blocking: bool = False, renderer_threads: int | None = None, start_timeout_s: float = 20.0) -> None:
+                 blocking: bool = False, renderer_threads: int | None = None, start_timeout_s: float = 20.0,
+                 world_frame: WorldFrame | None = None) -> None:
         if encoding not in wire.ENCODINGS:
             raise ValueError(f"encoding must be one of {wire.ENCODINGS}, got {encoding!r}")
         rate = camera_cfg.rate_hz if rate_hz is None else float(rate_hz)
@@ -48,6 +50,7 @@ class CameraPublisher:
         self.rate_hz, self.period_s = rate, 1.0 / rate
         self.encoding, self.jpeg_quality = encoding, int(jpeg_quality)
         self.publish_truth, self.blocking = publish_truth, blocking
+        self.world_frame = world_frame  # the vehicle's NED -> the world's (a vehicle spawned off the world's home)
         self.frames_published = 0
         self.frames_dropped = 0
         self.errors = 0
@@ -88,7 +91,10 @@ class CameraPublisher:
         if t_s + 1e-9 < self._next_k * self.period_s or self._closed:
             return
         self._next_k = int((t_s + 1e-9) * self.rate_hz) + 1  # no bursts after a pause: skip missed slots
-        job = (float(t_s), self._seq, np.array(state.pos_ned_m, float), np.array(state.q_wxyz, float))
+        pos = np.array(state.pos_ned_m, float)
+        if self.world_frame is not None:
+            pos = self.world_frame.position(pos)
+        job = (float(t_s), self._seq, pos, np.array(state.q_wxyz, float))
         self._seq += 1
         if self.blocking:
             self._jobs.put(job)
@@ -142,7 +148,8 @@ class CameraPublisher:
         header = TR.dumps(wire.image_header(stamp, seq, self.camera, self.encoding))
         self._pub_img.put(payload, attachment=header)
         if self._pub_truth is not None:
-            msg = TR.truth_message(self.world, self.camera, self.vehicle_id, stamp, seq, pos, q, frame.labels)
+            msg = TR.truth_message(self.world, self.camera, self.vehicle_id, stamp, seq, pos, q, frame.labels,
+                                   None if self.world_frame is None else self.world_frame.home_ned_m)
             self._pub_truth.put(TR.dumps(msg))
         self.frames_published += 1
 

@@ -1,7 +1,8 @@
 """Simulator truth of the SITL camera (pure: dicts and bytes in and out, no I/O); simulation-only.
 
 Truth (key ``uav/{id}/sim/truth``, evaluation only, never for the companion): JSON :func:`truth_message` with
-``"schema": "uav.sim_truth/1"``: the vehicle pose at the stamp, every target's geometry and truth height, the
+``"schema": "uav.sim_truth/1"``: the vehicle pose at the stamp (the world's NED frame, with the vehicle's home in
+it), every target's geometry and truth height, the
 frame's labels (boxes, flags, top points, blade phase); ``stamp`` and ``seq`` are those of the image it belongs
 to. Schemas: ``configs/schemas/``. The image itself (key, header, encodings) is a wire format shared with the
 companion and lives in :mod:`configs.wire.camera`.
@@ -58,8 +59,10 @@ def target_geometry(t: Turbine | ElectricTower) -> dict:
 
 
 def truth_message(world: World, cam: CameraConfig, vehicle_id: str, stamp: float, seq: int, pos_ned_m, q_wxyz,
-                  labels: list[Label]) -> dict:
-    """The truth sample for the frame ``seq`` rendered at ``stamp`` from ``pos_ned_m``, ``q_wxyz``."""
+                  labels: list[Label], home_ned_m=None) -> dict:
+    """The truth sample for the frame ``seq`` rendered at ``stamp`` from ``pos_ned_m``, ``q_wxyz`` (the world's
+    NED frame). ``home_ned_m``: the vehicle's home in that frame, its own NED origin (:mod:`sitl.spawn`; zero when
+    None): what the vehicle's local positions are about."""
     pos = np.asarray(pos_ned_m, float)
     q = np.asarray(q_wxyz, float)
     by_name = {lab.name: lab for lab in labels}
@@ -75,7 +78,8 @@ def truth_message(world: World, cam: CameraConfig, vehicle_id: str, stamp: float
         targets.append(g)
     msg = {
         "schema": TRUTH_SCHEMA, "vehicle_id": vehicle_id, "world": world.name, "stamp": float(stamp), "seq": int(seq),
-        "vehicle": {"pos_ned_m": pos.tolist(), "q_wxyz": q.tolist(), "euler_rad": euler_from_quat(q).tolist()},
+        "vehicle": {"pos_ned_m": pos.tolist(), "q_wxyz": q.tolist(), "euler_rad": euler_from_quat(q).tolist(),
+                    "home_ned_m": [0.0, 0.0, 0.0] if home_ned_m is None else np.asarray(home_ned_m, float).tolist()},
         "camera": {"width": cam.width, "height": cam.height, "fx": cam.fx, "fy": cam.fy, "cx": cam.cx, "cy": cam.cy},
         "targets": targets,
         "labels": [lab.to_dict() for lab in labels],

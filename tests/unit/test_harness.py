@@ -104,3 +104,30 @@ def test_measurement_errors_against_a_known_truth() -> None:
     assert a["pitch_error_deg"] == pytest.approx(0.2) and b["pitch_error_deg"] == pytest.approx(0.0, abs=1e-9)
     assert b["row_error_px"] == pytest.approx(1.5) and b["alt_error_m"] == pytest.approx(-0.1)
     assert a["depth_true_m"] == pytest.approx(20.0)
+
+
+def test_companion_command_parses_with_the_companions_own_parser() -> None:
+    """The demo's and the fleet's companion command line: every option exists in ``python -m companion run``."""
+    from companion.cli import _add_run
+    from harness.mission_demo import DemoOptions, companion_command
+
+    cmd = companion_command(14600, DemoOptions(record="/tmp/rec", config="default", signing_key_hex="ab" * 32),
+                            ["tcp/127.0.0.1:7447"], "uav2", zenoh_mode="client")
+    assert cmd[:4] == [sys.executable, "-m", "companion", "run"]
+    p = argparse.ArgumentParser()
+    _add_run(p)
+    a = p.parse_args(cmd[4:])
+    assert (a.mavlink, a.vehicle_id, a.zenoh_mode, a.zenoh_connect) == ("udpin:127.0.0.1:14600", "uav2", "client",
+                                                                        ["tcp/127.0.0.1:7447"])
+    assert a.no_zenoh_scouting and a.takeoff == 5.0 and a.record == "/tmp/rec" and a.signing_key == "ab" * 32
+    assert companion_command(1, DemoOptions(handover=True), []).count("--takeoff") == 0  # a pilot takes off
+
+
+def test_fleet_vehicle_parse() -> None:
+    from harness.fleet import FleetVehicle
+
+    assert FleetVehicle.parse("uav2:2:0,200:ardupilot") == FleetVehicle("uav2", 2, "0,200", "ardupilot")
+    assert FleetVehicle.parse("uav3:3:10,-5,90") == FleetVehicle("uav3", 3, "10,-5,90", "px4")
+    for bad, why in (("uav1:1", "expected"), ("uav1:x:0,0", "integer"), ("uav1:1:0,0:inav", "px4 or ardupilot")):
+        with pytest.raises(ValueError, match=why):
+            FleetVehicle.parse(bad)
