@@ -50,7 +50,7 @@ def frame() -> tuple[np.ndarray, str]:
         with Renderer(load_world("paper"), load_camera()) as r:
             return r.render(np.array([0.0, 0, -20]), np.array([1.0, 0, 0, 0]), 0.0).rgb, "rendered paper world"
     except Exception as exc:  # noqa: BLE001 - a bench must still run without EGL
-        from companion.training.synthetic import draw_scene
+        from training.synthetic import draw_scene
 
         return draw_scene(np.random.default_rng(0))[0], f"synthetic ({type(exc).__name__})"
 

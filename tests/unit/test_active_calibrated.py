@@ -15,7 +15,7 @@ from companion.perception.active_perception_net import ActivePerception  # noqa:
 from companion.perception.apnet_calibration import calibrate_apnet  # noqa: E402
 from companion.perception.detector.infer import Detector  # noqa: E402
 from companion.perception.rotor_timing import calibrate_timing  # noqa: E402
-from companion.training.apnet_data import FPS, best_turbine_detection, record_viewpoint, sample_viewpoint  # noqa: E402
+from training.apnet_data import FPS, best_turbine_detection, record_viewpoint, sample_viewpoint  # noqa: E402
 from configs.camera import load_camera  # noqa: E402
 from configs.detector import load_detector_config  # noqa: E402
 from configs.world import World  # noqa: E402

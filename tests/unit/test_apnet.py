@@ -14,7 +14,7 @@ from companion.perception.active_perception_net import (
     DEFAULT_APNET_WEIGHTS, ActivePerception, ActivePerceptionNet, crop_box, load_apnet, save_apnet,
 )
 from companion.perception.rotor_timing import fold_profile, peak_phase, time_to_peak
-from companion.training.apnet_data import analyse_series
+from training.apnet_data import analyse_series
 
 FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "apnet_heldout.npz"
 

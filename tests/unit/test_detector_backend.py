@@ -18,7 +18,7 @@ from companion.perception.detector.letterbox import letterbox
 from companion.perception.detector.model import ModelSpec, YoloDetector, decode
 from companion.perception.detector.nms import batched_nms
 from companion.perception.detector.onnx_backend import META_SOURCE_SHA256, onnx_path_for, sha256_file
-from companion.training.synthetic import draw_scene
+from training.synthetic import draw_scene
 
 torch.set_num_threads(1)
 SHIPPED_ONNX = onnx_path_for(DEFAULT_WEIGHTS)

@@ -12,7 +12,7 @@ from companion.perception.detector.letterbox import interpolation, letterbox
 from companion.perception.detector.loss import DetectionLoss, assign_task_aligned, dfl_loss
 from companion.perception.detector.model import ModelSpec, YoloDetector, decode, dfl_expect, make_anchors
 from companion.perception.detector.nms import batched_nms, nms
-from companion.training.metrics import average_precision, evaluate
+from training.metrics import average_precision, evaluate
 
 SMALL = ModelSpec(nc=2, reg_max=8, widths=(8, 8, 16, 16, 16), depths=(1, 1, 1, 1), neck_width=8, head_width=8)
 

@@ -10,7 +10,7 @@ import io
 import numpy as np
 import pytest
 
-from companion.training.metrics import evaluate
+from training.metrics import evaluate
 
 HELD_OUT_SEED = 7301  # its worlds are [7301, i]; the training set is dataset seed 1, worlds [1, i] (model card)
 HELD_OUT_IMAGES = 80
@@ -103,8 +103,8 @@ def held_out(tmp_path_factory):
     import torch
 
     from companion.perception.detector.infer import Detector
-    from companion.training.detector_dataset import generate_detector_dataset
-    from companion.training.detector_eval import predict_split
+    from training.detector_dataset import generate_detector_dataset
+    from training.detector_eval import predict_split
     from configs.detector import load_detector_config
 
     torch.set_num_threads(1)

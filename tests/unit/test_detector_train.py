@@ -5,8 +5,8 @@ import json
 import pytest
 
 from companion.perception.detector.infer import Detector
-from companion.training.detector_train import train_detector
-from companion.training.synthetic import write_synthetic_dataset
+from training.detector_train import train_detector
+from training.synthetic import write_synthetic_dataset
 from configs.detector import load_detector_config
 
 

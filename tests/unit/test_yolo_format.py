@@ -6,8 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from companion.training.detector_data import load_split
-from companion.training.yolo_format import (
+from training.detector_data import load_split
+from training.yolo_format import (
     DatasetError, format_labels, label_path_for, list_split, parse_labels, read_data_yaml, write_data_yaml,
 )
 

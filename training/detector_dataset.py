@@ -1,6 +1,6 @@
 """``dataset detector``: render randomised scenes with the SITL camera into a YOLO dataset.
 
-Worlds come from :mod:`companion.training.scene_sampler` (dimensions, colours, light, haze, distractors), several
+Worlds come from :mod:`training.scene_sampler` (dimensions, colours, light, haze, distractors), several
 camera views per world (``VIEWS_PER_WORLD``), then sensor effects (noise, blur, JPEG). Boxes are the renderer's
 tight truth boxes of the visible pixels (``sitl.camera.labels``). With ``world_set='novel'`` every image
 goes to the test split. The split is by world, in seed order: the first
@@ -18,8 +18,8 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
-from companion.training.scene_sampler import sample_pose, sample_world
-from companion.training.yolo_format import format_labels, write_data_yaml
+from training.scene_sampler import sample_pose, sample_world
+from training.yolo_format import format_labels, write_data_yaml
 
 VIEWS_PER_WORLD = 5
 
@@ -108,7 +108,7 @@ def generate_detector_dataset(out: str | Path, n: int, seed: int, cfg, world_set
                 bar.update(1)
     if renderer is not None:
         renderer.close()
-    write_data_yaml(out, classes, {"image_size": [cam.width, cam.height], "generator": "companion.training dataset detector",
+    write_data_yaml(out, classes, {"image_size": [cam.width, cam.height], "generator": "training dataset detector",
                                    "seed": seed, "world_set": world_set})
     info = {"out": str(out), "n": k, "seed": seed, "world_set": world_set, "worlds": min(n_worlds, j + 1),
             "views_per_world": VIEWS_PER_WORLD, "counts": counts, "wall_s": round(time.time() - t0, 1)}

@@ -29,7 +29,7 @@ import numpy as np
 from companion.perception.active_perception_net import ActivePerception, crop_box
 from companion.perception.apnet_calibration import calibrate_apnet
 from companion.perception.rotor_timing import calibrate_timing, time_to_peak
-from companion.training.apnet_data import best_turbine_detection, record_viewpoint
+from training.apnet_data import best_turbine_detection, record_viewpoint
 
 
 def _detect(renderer, det, pos, q, t):

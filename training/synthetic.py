@@ -8,7 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from companion.training.yolo_format import format_labels, write_data_yaml
+from training.yolo_format import format_labels, write_data_yaml
 
 CLASSES = ["wind_turbine", "electric_tower"]
 

@@ -21,10 +21,10 @@ from tqdm import tqdm
 from companion.perception.detector.infer import Detector, save_weights
 from companion.perception.detector.loss import DetectionLoss, LossGains
 from companion.perception.detector.model import ModelSpec, YoloDetector, count_params
-from companion.training.detector_data import augment, collate, load_split, random_crop
+from training.detector_data import augment, collate, load_split, random_crop
 
 
-log = logging.getLogger("companion.training")
+log = logging.getLogger("training")
 
 
 def _export_onnx(weights: Path) -> None:
@@ -80,7 +80,7 @@ class ModelEMA:
 
 def evaluate_model(model: YoloDetector, classes: list[str], imgs: np.ndarray, labels, input_wh, conf_op: float, batch: int = 32):
     """Metrics of ``model`` on letterboxed images (boxes in input px); returns (per-class, overall)."""
-    from companion.training.metrics import evaluate
+    from training.metrics import evaluate
 
     det = Detector(copy.deepcopy(model).cpu(), classes, input_wh, conf_thres=0.001, iou_thres=0.6, max_det=100, min_std=0.0)
     preds = []

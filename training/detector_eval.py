@@ -9,9 +9,9 @@ import cv2
 import numpy as np
 
 from companion.perception.detector.infer import Detector
-from companion.training.detector_data import read_image_rgb
-from companion.training.metrics import ClassMetrics, evaluate
-from companion.training.yolo_format import list_split, parse_labels, read_data_yaml
+from training.detector_data import read_image_rgb
+from training.metrics import ClassMetrics, evaluate
+from training.yolo_format import list_split, parse_labels, read_data_yaml
 
 
 def predict_split(det: Detector, data: str | Path, split: str, batch: int = 16):

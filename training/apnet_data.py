@@ -28,7 +28,7 @@ from tqdm import tqdm
 from companion.perception.active_perception_net import crop_box
 from companion.perception.detector.boxes import box_iou_np
 from companion.perception.rotor_timing import fold_profile, peak_phase, time_to_peak
-from companion.training.scene_sampler import RANGES, _appearance, q_from_euler, turbine_dict
+from training.scene_sampler import RANGES, _appearance, q_from_euler, turbine_dict
 
 FPS = 12.5
 N_PERIODS = 2.5

@@ -20,7 +20,7 @@ from companion.perception.apnet_calibration import augment_crops
 def load_apnet_split(data: str | Path, split: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     p = Path(data) / "apnet.npz"
     if not p.is_file():
-        raise FileNotFoundError(f"{p}: missing (make it with 'python -m companion.training dataset apnet')")
+        raise FileNotFoundError(f"{p}: missing (make it with 'python -m training dataset apnet')")
     z = np.load(p)
     m = z["split"] == split
     if not m.any():

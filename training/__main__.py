@@ -1,4 +1,4 @@
-"""``python -m companion.training {dataset,train,eval} {detector,apnet} ...``
+"""``python -m training {dataset,train,eval} {detector,apnet} ...``
 
   dataset detector --out DIR --n N --seed S [--world-set train|novel]   render a randomised YOLO dataset
   train detector --data DIR [--out DIR] [--epochs E] [--batch B] [--seed S] [--device cpu|cuda] [--resume]
@@ -21,7 +21,7 @@ from pathlib import Path
 
 
 def _cmdline() -> str:
-    return "python -m companion.training " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    return "python -m training " + " ".join(shlex.quote(a) for a in sys.argv[1:])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -35,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("JSBSIM_DEBUG", "0")
-    p = argparse.ArgumentParser(prog="python -m companion.training", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="python -m training", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("action", choices=["dataset", "train", "eval"])
     p.add_argument("what", choices=["detector", "apnet", "active"])
     p.add_argument("--out", type=Path)
@@ -71,11 +71,11 @@ def _main(argv: list[str] | None = None) -> int:
         if a.out is None:
             p.error("--out is required")
         if a.what == "detector":
-            from companion.training.detector_dataset import generate_detector_dataset
+            from training.detector_dataset import generate_detector_dataset
 
             info = generate_detector_dataset(a.out, a.n, a.seed, cfg, world_set=a.world_set)
         elif a.what == "apnet":
-            from companion.training.apnet_data import generate_apnet_dataset
+            from training.apnet_data import generate_apnet_dataset
 
             info = generate_apnet_dataset(a.out, a.n_views, a.seed, cfg, detector=a.detector, world_set=a.world_set)
         else:
@@ -86,13 +86,13 @@ def _main(argv: list[str] | None = None) -> int:
         p.error("--data is required")
     if a.action == "train":
         if a.what == "detector":
-            from companion.training.detector_train import train_detector
+            from training.detector_train import train_detector
 
             r = train_detector(a.data, a.out or Path("runs/detector"), cfg, a.epochs, a.batch, a.seed, a.device, a.resume, a.threads,
                                _cmdline(), init=a.init)
             print(json.dumps(r["meta"], indent=1))
         elif a.what == "apnet":
-            from companion.training.apnet_train import train_apnet
+            from training.apnet_train import train_apnet
 
             r = train_apnet(a.data, a.out or Path("runs/apnet"), cfg, a.epochs, a.batch, a.seed, a.device, a.threads, _cmdline())
             print(json.dumps(r, indent=1))
@@ -100,17 +100,17 @@ def _main(argv: list[str] | None = None) -> int:
             p.error("train active: nothing to train (use 'train apnet')")
         return 0
     if a.what == "detector":
-        from companion.training.detector_eval import eval_detector, format_table
+        from training.detector_eval import eval_detector, format_table
 
         rep = eval_detector(a.data, a.weights, a.split, a.png, a.config)
         print(json.dumps(rep) if a.json else format_table(rep))
     elif a.what == "apnet":
-        from companion.training.apnet_train import eval_apnet
+        from training.apnet_train import eval_apnet
 
         rep = eval_apnet(a.data, a.weights, a.split)
         print(json.dumps(rep) if a.json else "\n".join(f"{k}: {v}" for k, v in rep.items()))
     else:
-        from companion.training.active_eval import eval_active
+        from training.active_eval import eval_active
 
         rep = eval_active(a.data, a.weights, a.detector, cfg)
         print(json.dumps(rep) if a.json else json.dumps(rep, indent=1))

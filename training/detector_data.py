@@ -10,7 +10,7 @@ import numpy as np
 import torch
 
 from companion.perception.detector.letterbox import PAD_VALUE, letterbox
-from companion.training.yolo_format import DataSpec, DatasetError, list_split, parse_labels, read_data_yaml
+from training.yolo_format import DataSpec, DatasetError, list_split, parse_labels, read_data_yaml
 
 
 def read_image_rgb(path: Path, expect_wh: tuple[int, int] | None = None) -> np.ndarray:

@@ -1,1 +1,0 @@
-"""Dataset generation, training and evaluation of the detector and of ActivePerceptionNet."""
