@@ -117,10 +117,17 @@ def masked_canny(gray: np.ndarray, box_uvwh, cfg: EdgesConfig, with_contours: bo
     return EdgeResult(thin_points(pts, cfg.grid_px, cfg.max_points), contours, edges, win, (lo, hi))
 
 
-def upper_contour_point(contours: list[np.ndarray], cx_px: float, tolerance_px: float) -> np.ndarray | None:
+def upper_contour_point(contours: list[np.ndarray], cx_px: float, tolerance_px: float,
+                        apex_reach_px: float = 2.0) -> np.ndarray | None:
     """The uppermost contour point nearest the principal point's column (the tower top of the climb stage):
-    among contour points within ``tolerance_px`` rows of the topmost one, the one with the smallest ``|u - cx|``.
-    Returns ``(u, v)`` (px) or None without contours."""
+    among contour points within ``tolerance_px`` rows of the topmost one, the one with the smallest ``|u - cx|``;
+    from there up to the apex of that structure (repeatedly the topmost contour point within ``apex_reach_px``
+    columns). Returns ``(u, v)`` (px) or None without contours.
+
+    The climb to the apex matters when the top is not on the centre column (the alignment leaves up to its
+    tolerance, 6 px): the point nearest ``cx`` then lies on a slope of the peak, up to ``tolerance_px`` below the
+    apex, and its row gradient lower still (measured on rendered towers 0.6 m off the axis: 2-4 px low without
+    the climb; ``bench/top_point_accuracy.py``)."""
     if not contours:
         return None
     pts = np.concatenate([np.asarray(c).reshape(-1, 2) for c in contours]).astype(float)
@@ -128,13 +135,22 @@ def upper_contour_point(contours: list[np.ndarray], cx_px: float, tolerance_px: 
         return None
     v_top = pts[:, 1].min()
     cand = pts[pts[:, 1] <= v_top + tolerance_px]
-    return cand[np.argmin(np.abs(cand[:, 0] - cx_px))].copy()
+    p = cand[np.argmin(np.abs(cand[:, 0] - cx_px))].copy()
+    for _ in range(64):  # bounded: each step goes at least one row up
+        near = pts[np.abs(pts[:, 0] - p[0]) <= apex_reach_px]
+        q = near[np.argmin(near[:, 1])]
+        if q[1] >= p[1]:
+            break
+        p = q.copy()
+    return p
 
 
 def refine_top_row(gray: np.ndarray, uv_px: np.ndarray, half_cols: int = 1, search_px: int = 3) -> float:
     """Sub-pixel row of the top edge at ``uv_px`` (an upper contour point): on each column within ``half_cols``,
     the peak of the vertical grey-level gradient within ``search_px`` rows, refined by a parabola through it and
-    its neighbours; the median over the columns. Returns ``v`` (px) or NaN when no column has a gradient."""
+    its neighbours; the highest of the columns' rows (at an apex the neighbouring columns lie on its slopes,
+    below it: a median took a slope's row, 0.5-1 px low). Returns ``v`` (px) or NaN when no column has a
+    gradient."""
     g = to_gray(gray).astype(np.float32)
     h, w = g.shape
     u0, v0 = int(round(float(uv_px[0]))), int(round(float(uv_px[1])))
@@ -156,4 +172,4 @@ def refine_top_row(gray: np.ndarray, uv_px: np.ndarray, half_cols: int = 1, sear
                 off = max(-0.5, min(0.5, 0.5 * (a - c) / den))
         # the central difference at row r straddles r-1..r+1: an edge between rows k and k+1 peaks at k + 0.5
         rows.append(lo + i + off)
-    return float(np.median(rows)) if rows else math.nan
+    return float(min(rows)) if rows else math.nan

@@ -1,9 +1,7 @@
 # Two vehicles, two towers: the fleet world. uav1 starts at home and uav2 200 m east of it (python -m sitl run
 # --spawn 0,200), both facing north; each has its tower about 100 m ahead, and the other's 64 deg off its axis,
 # out of its 90 deg view. The towers differ (31.88 m, the paper's, and 24 m) so that a vehicle that measured the
-# other's would be seen to. Light and ground are the paper world's: under a sun at azimuth 160 deg, elevation 45 deg
-# and a 35 m ground texture the top of et_west was measured 2-3 px low in flight (height -0.25 to -0.32 m, against
-# -0.11 m here and -0.03 m in the paper world), a sensitivity of the top-point measurement to the scene.
+# other's would be seen to. The sun and the ground texture are not the paper world's.
 name: fleet
 seed: 5
 home:
@@ -43,9 +41,9 @@ trees:
 buildings:
   - {name: shed, position_ned_m: [20.0, 100.0], size_m: [10.0, 6.0, 4.0], roof_height_m: 2.0, yaw_deg: 10.0}
 ground:
-  texture_scale_m: 40.0
+  texture_scale_m: 35.0
 light:
-  sun_azimuth_deg: 200.0
-  sun_elevation_deg: 50.0
+  sun_azimuth_deg: 160.0
+  sun_elevation_deg: 45.0
 haze:
   density_per_m: 0.0005
