@@ -670,7 +670,7 @@ class TowerMission:
         self._enter("final_approach", t, f"height {H:.2f} m")
         # from here on the camera rises above the top and looks down on it, where the horizon lies just above it
         self._req = dataclasses.replace(self._req, mode=PerceptionMode.TRACK, epoch=self._req.epoch + 1,
-                                        top_ned_m=tuple(float(c) for c in top))
+                                        top_ned_m=tuple(float(c) for c in top), top_gate_px=self.cfg.final.top_gate_px)
         self._last_frame_s = t
         self._plan_final(vs, t)
 

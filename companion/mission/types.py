@@ -49,6 +49,9 @@ class PerceptionRequest:
     # the measured top (world NED) once the camera rises above it: edges in the horizon's band are not the top's,
     # and no top is given while the top's predicted row lies in that band
     top_ned_m: tuple[float, float, float] | None = None
+    # with top_ned_m: only edges within this many pixels of its projection can be the top (a tree behind it, seen
+    # from above, is not)
+    top_gate_px: float | None = None
     epoch: int = 0  # bumped to restart the tracker from the next detection
 
 

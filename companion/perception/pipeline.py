@@ -21,7 +21,7 @@ from companion.estimation.pose import Pose
 from companion.frames import wrap_pi
 from companion.mission.types import FramePerception, PerceptionMode, PerceptionRequest
 from companion.perception.detector.infer import Detection, Detector
-from companion.estimation.geometry import level_pixels
+from companion.estimation.geometry import camera_from_world, level_pixels
 from companion.perception.edges import masked_canny, refine_top_row, to_gray, upper_contour_point
 from companion.perception.frame import CameraFrame
 from companion.perception.tracker import Tracker
@@ -71,7 +71,8 @@ def top_in_horizon_band(top_ned_m: np.ndarray, pose: Pose, cam: PinholeCamera, p
 
 
 def top_point(gray: np.ndarray, box_uvwh, cam: PinholeCamera, pcfg: PerceptionConfig,
-              R_body_to_ned: np.ndarray | None = None) -> tuple[float, float] | None:
+              R_body_to_ned: np.ndarray | None = None, expect_uv: np.ndarray | None = None,
+              expect_radius_px: float | None = None) -> tuple[float, float] | None:
     """The upper contour point of the masked Canny in ``box_uvwh`` nearest the principal point's column (clipped
     into the box), its row refined to sub-pixel (:func:`~companion.perception.edges.refine_top_row`).
 
@@ -83,7 +84,11 @@ def top_point(gray: np.ndarray, box_uvwh, cam: PinholeCamera, pcfg: PerceptionCo
     band (:func:`horizon_band`) are left out. Seen from above, the top lies below the horizon, whose edge was
     taken for it (measured: the top stuck within 2 px of the centre row for 10 s of the final approach and the
     EKF's depth drifted 17 m before it reset); while the top itself is in the band the pipeline gives no top
-    (:func:`top_in_horizon_band`)."""
+    (:func:`top_in_horizon_band`).
+
+    With ``expect_uv`` (the measured top's projection) and ``expect_radius_px``, only edges within that radius of it
+    can be the top: seen from above, something behind the tower (a tree) can stand higher in the image than its
+    apex (measured: the top taken on a tree 48 px to the side for the whole refinement, which then gave up)."""
     u, v, w, h = (float(a) for a in box_uvwh)
     grow = TOP_SEARCH_GROWTH * h + 4.0
     res = masked_canny(gray, (u, v - grow / 2.0, w + 4.0, h + grow), pcfg.edges, with_contours=True)
@@ -98,6 +103,11 @@ def top_point(gray: np.ndarray, box_uvwh, cam: PinholeCamera, pcfg: PerceptionCo
         v_l = level_pixels(pts, R_body_to_ned, cam.cx, cam.cy, cam.fx, cam.fy)[:, 1]
         pts = pts[~((v_l >= lo) & (v_l <= hi))]
         contours = [pts] if len(pts) else []
+    if expect_uv is not None and expect_radius_px is not None and contours:
+        pts = np.concatenate([np.asarray(c).reshape(-1, 2) for c in contours])
+        near = np.hypot(pts[:, 0] - float(expect_uv[0]), pts[:, 1] - float(expect_uv[1])) <= expect_radius_px
+        contours = [pts[near]] if near.any() else []
+        col = min(max(float(expect_uv[0]), x0), x1 - 1)  # the expected top's column, not the centre's
     p = upper_contour_point(contours, col, pcfg.edges.top_tolerance_px)
     if p is None:
         return None
@@ -124,15 +134,18 @@ class PerceptionPipeline:
         if req.mode is PerceptionMode.OFF:
             return FramePerception(frame.stamp_s, frame.seq, pose, epoch=req.epoch)
         gray = to_gray(frame.rgb)
-        R, no_top = None, False
+        R, no_top, expect = None, False, None
         if req.top_ned_m is not None and pose is not None:  # looking down on the measured top
             R = pose.R
             no_top = top_in_horizon_band(np.asarray(req.top_ned_m), pose, cam, self.pcfg)
+            if req.top_gate_px is not None:
+                uv, in_front = cam.project(camera_from_world(np.asarray(req.top_ned_m, float), pose.pos_ned_m, R))
+                expect = np.asarray(uv, float) if bool(in_front) else None
         if req.mode is PerceptionMode.DETECT:
             dets = self._detect(frame)
             tgt = choose_target(dets, req, cam, pose)
-            top = top_point(gray, (tgt.u, tgt.v, tgt.w, tgt.h), cam, self.pcfg, R) if tgt is not None \
-                and not no_top else None
+            top = top_point(gray, (tgt.u, tgt.v, tgt.w, tgt.h), cam, self.pcfg, R, expect, req.top_gate_px) \
+                if tgt is not None and not no_top else None
             return FramePerception(frame.stamp_s, frame.seq, pose, tuple(dets), tgt, top, None, epoch=req.epoch)
         # TRACK: (re)start from a detection on a new epoch or a lost track; re-seed every redetect_frames
         dets: list[Detection] = []
@@ -153,5 +166,6 @@ class PerceptionPipeline:
         else:
             box = (tgt.u, tgt.v, tgt.w, tgt.h) if tgt is not None else None
             tr = self.tracker.update(gray, frame.stamp_s, detection_box=box)
-        top = top_point(gray, tr.box, cam, self.pcfg, R) if tr.box is not None and not no_top else None
+        top = top_point(gray, tr.box, cam, self.pcfg, R, expect, req.top_gate_px) \
+            if tr.box is not None and not no_top else None
         return FramePerception(frame.stamp_s, frame.seq, pose, tuple(dets), tgt, top, tr, epoch=req.epoch)

@@ -74,3 +74,21 @@ def test_no_top_while_the_measured_top_sits_in_the_horizons_band() -> None:
         pose = Pose(0.0, np.array([0.0, 0.0, -alt]), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3))
         row = CAM.cy + CAM.fy * (alt - 30.0) / 30.0
         assert top_in_horizon_band(top, pose, CAM, PCFG) is inside, (alt, row)
+
+
+def test_a_tree_behind_the_top_is_not_taken_once_the_top_is_expected() -> None:
+    """Seen from above, a tree behind the tower stands higher in the image than its apex and within the search
+    window: without the measured top's projection the tree's top is the top; with it (and the mission's gate
+    radius), the apex."""
+    g = np.full((480, 640), 110, np.uint8)  # ground all over: the camera looks down
+    tri = np.array([[320, 300], [290, 420], [350, 420]], np.int32)
+    cv2.fillPoly(g, [tri], 170)  # the tower, apex at row 300
+    tree = np.array([[362, 292], [352, 312], [372, 312]], np.int32)
+    cv2.fillPoly(g, [tree], 60)  # a tree 42 px to the side, its top 8 px higher
+    box = (330.0, 362.0, 100.0, 130.0)
+    fooled = top_point(g, box, CAM, PCFG, LEVEL)
+    assert fooled is not None and abs(fooled[0] - 362.0) <= 2.0 and abs(fooled[1] - 291.5) <= 1.5
+    got = top_point(g, box, CAM, PCFG, LEVEL, expect_uv=np.array([323.0, 304.0]), expect_radius_px=20.0)
+    assert got is not None and abs(got[0] - 320.0) <= 2.0 and got[1] == pytest.approx(299.5, abs=1.0)
+    # nothing near the expected top: no top, rather than the tree
+    assert top_point(g, box, CAM, PCFG, LEVEL, expect_uv=np.array([250.0, 250.0]), expect_radius_px=20.0) is None
