@@ -162,6 +162,9 @@ def run_fleet(opts: FleetOptions, log=lambda s: print(s, file=sys.stderr, flush=
     if len(set(ids)) != len(ids) or len({v.sysid for v in opts.vehicles}) != len(ids):
         raise ValueError(f"the fleet's vehicle ids and system ids must differ: {opts.vehicles}")
     world = load_world(opts.world)
+    demos = {v.vehicle_id: DemoOptions(world=opts.world, target=opts.target, autopilot=v.autopilot,
+                                       takeoff_m=opts.takeoff_m, height_tolerance_m=opts.height_tolerance_m,
+                                       depth_tolerance=opts.depth_tolerance) for v in opts.vehicles}
     logs = Path(opts.log_dir or tempfile.mkdtemp(prefix="fleet-"))
     logs.mkdir(parents=True, exist_ok=True)
     rp = free_tcp_port()
@@ -188,8 +191,8 @@ def run_fleet(opts: FleetOptions, log=lambda s: print(s, file=sys.stderr, flush=
                               zenoh_connect=router_ep)
             procs.append((f"sitl {v.vehicle_id}", sitl))
         for v in opts.vehicles:
-            demo = DemoOptions(world=opts.world, target=opts.target, autopilot=v.autopilot, takeoff_m=opts.takeoff_m)
-            cmd = companion_command(ports[v.vehicle_id], demo, [router_ep], v.vehicle_id, zenoh_mode="client")
+            cmd = companion_command(ports[v.vehicle_id], demos[v.vehicle_id], [router_ep], v.vehicle_id,
+                                    zenoh_mode="client")
             comps[v.vehicle_id] = start_companion(cmd, logs / f"companion-{v.vehicle_id}.log")
         log(f"fleet: {len(ids)} vehicles through the router at {router_ep}, logs in {logs}")
         wall_limit = opts.timeout_s / max(opts.speedup, 0.1) + 90.0  # simulated bound, plus start-up
@@ -210,9 +213,7 @@ def run_fleet(opts: FleetOptions, log=lambda s: print(s, file=sys.stderr, flush=
             if not lst.got_report.is_set():
                 out["vehicles"][v.vehicle_id] = {"success": False, "error": "no report"}
                 continue
-            demo = DemoOptions(world=opts.world, target=opts.target, autopilot=v.autopilot,
-                               height_tolerance_m=opts.height_tolerance_m, depth_tolerance=opts.depth_tolerance)
-            s = finish_flight(world, demo, lst)
+            s = finish_flight(world, demos[v.vehicle_id], lst)
             s["sysid"], s["spawn"] = v.sysid, v.spawn
             s["home_ned_m"] = lst.home_ned_m.tolist()
             s["tracking_error_m"] = tracking_error_m(lst)

@@ -96,18 +96,17 @@ def top_point(gray: np.ndarray, box_uvwh, cam: PinholeCamera, pcfg: PerceptionCo
         return None
     x0, _, x1, _ = res.window
     col = min(max(cam.cx, x0), x1 - 1)
-    contours = res.contours
-    if R_body_to_ned is not None and contours:  # looking down on the top: the horizon's edge is not the top's
+    if not res.contours:
+        return None
+    pts = np.concatenate([np.asarray(c).reshape(-1, 2) for c in res.contours])  # one array for every filter
+    if R_body_to_ned is not None:  # looking down on the top: the horizon's edge is not the top's
         lo, hi = horizon_band(cam, pcfg)
-        pts = np.concatenate([np.asarray(c).reshape(-1, 2) for c in contours])  # one levelling for all points
         v_l = level_pixels(pts, R_body_to_ned, cam.cx, cam.cy, cam.fx, cam.fy)[:, 1]
         pts = pts[~((v_l >= lo) & (v_l <= hi))]
-        contours = [pts] if len(pts) else []
-    if expect_uv is not None and expect_radius_px is not None and contours:
-        pts = np.concatenate([np.asarray(c).reshape(-1, 2) for c in contours])
-        near = np.hypot(pts[:, 0] - float(expect_uv[0]), pts[:, 1] - float(expect_uv[1])) <= expect_radius_px
-        contours = [pts[near]] if near.any() else []
+    if expect_uv is not None and expect_radius_px is not None:
+        pts = pts[np.hypot(pts[:, 0] - float(expect_uv[0]), pts[:, 1] - float(expect_uv[1])) <= expect_radius_px]
         col = min(max(float(expect_uv[0]), x0), x1 - 1)  # the expected top's column, not the centre's
+    contours = [pts] if len(pts) else []
     p = upper_contour_point(contours, col, pcfg.edges.top_tolerance_px)
     if p is None:
         return None
