@@ -147,9 +147,9 @@ class Runtime:
         if opts.camera != "zenoh" and not opts.camera_calibration:
             raise SetupError(f"camera {opts.camera!r} needs --camera-calibration FILE (OpenCV YAML)")
         self.cfg = cfg.model_copy(update={"target": opts.target})
-        if opts.target == "wind_turbine":  # its steps (active inference, blade-tip servoing) build on this mission
-            raise SetupError("the wind turbine's mission steps (active inference, blade-tip servoing) are not built "
-                             "yet; --target electric_tower flies the tower mission")
+        from configs.perception import load_perception
+
+        self.pcfg = load_perception()
         self._stop = threading.Event()
         self._stop_reason = ""
         self._poses = PoseBuffer(maxlen=250)
@@ -211,9 +211,6 @@ class Runtime:
             raise SetupError(str(exc)) from None
         from companion.perception.detector.infer import Detector
         from companion.perception.pipeline import PerceptionPipeline
-        from configs.perception import load_perception
-
-        self.pcfg = load_perception()
         self.pipeline = PerceptionPipeline(Detector.load(), self.pcfg)
         from mavlink_bridge import Vehicle
 
@@ -577,6 +574,11 @@ class Runtime:
         ccfg = load_control_config()
         ctrl = GeometricController(ccfg.control.model_copy(update={"output": "position"}),
                                    make_hover_thrust_estimator(ccfg))
+        if self.cfg.target == "wind_turbine":
+            from companion.mission.turbine import TurbineMission
+
+            return TurbineMission(self.cfg, camera, ccfg.planning.to_params(), PathFollower(ctrl), self.pcfg.ekf,
+                                  self.pcfg.servo, self.pcfg.blades)
         return TowerMission(self.cfg, camera, ccfg.planning.to_params(), PathFollower(ctrl), self.pcfg.ekf)
 
     def _fly(self) -> int:
@@ -792,7 +794,8 @@ class Runtime:
             ekf_longitudinal_m=float(x_c[0]) if x_c is not None else None,
             target_ned_m=(np.array([e.top_ned_m[0], e.top_ned_m[1], 0.0]) if e.top_ned_m is not None else None),
             standoff_m=r.standoff_m, final_pos_ned_m=r.final_pos_ned_m, times_s=r.times_s, detections=r.detections,
-            calibrated_pose=r.calibrated_pose, measurements=[_measurement_json(m) for m in r.measurements])
+            calibrated_pose=r.calibrated_pose, measurements=[_measurement_json(m) for m in r.measurements],
+            **({"turbine": r.turbine} if r.turbine is not None else {}))
         if self.report is None:  # could not be built: keep a plain copy for the exit code
             self.report = {"success": r.success}
         print(f"companion: report: {'success' if r.success else 'failed'} ({r.reason}); height {e.height_m:.2f} m, "

@@ -143,6 +143,32 @@ class FinalApproachConfig(Strict):
     timeout_margin_s: float = Field(30.0, gt=0.0, le=600.0, description="beyond the trajectory's duration")
 
 
+class TurbineConfig(Strict):
+    """The wind turbine's own steps: active inference at the hover, the blade fit (eq. 8), lambda (eqs. 9-10) and the
+    servoing onto the upper blade tip at the 'Mercedes' orientation (eq. 11)."""
+
+    predictor: Literal["clock", "none"] = Field(
+        "clock", description="when to take the detection at the hover: 'clock' waits for the confidence peak predicted "
+                             "from the blade period and the folded confidence of the hover's frames; 'none' takes "
+                             "the frames as they come (the standard inference)")
+    calibration_s: float = Field(6.0, ge=1.0, le=60.0,
+                                 description="hover frames the period and the peak are measured on (two or more periods)")
+    min_period_s: float = Field(0.5, gt=0.0, le=30.0, description="shortest blade period searched (36 rpm, 3 blades)")
+    max_period_s: float = Field(2.5, gt=0.0, le=30.0, description="longest blade period searched (8 rpm, 3 blades)")
+    fit_frames: int = Field(20, ge=8, le=500, description="motion frames (eq. 7) per blade fit (eq. 8) at a settled pose")
+    tip_frames: int = Field(3, ge=1, le=50, description="'Mercedes' frames whose measured tips make one sighting")
+    mercedes_window_deg: float = Field(4.0, gt=0.0, le=30.0,
+                                       description="frames this close to a blade straight up show its tip (at 4 deg "
+                                                   "the tip lies 0.2 % of the blade length below its highest)")
+    lambda_step_m: float = Field(1.0, gt=0.0, le=10.0, description="the altitude steps lambda is estimated from")
+    lambda_max_steps: int = Field(6, ge=2, le=50,
+                                  description="lambda steps before the servoing starts with the estimate so far")
+    servo_max_step_m: float = Field(16.0, gt=0.0, le=100.0, description="bound of one eq. (11) altitude step")
+    tolerance_px: float = Field(2.0, gt=0.0, le=50.0, description="|e| of the predicted tip that ends the servoing")
+    servo_max_iterations: int = Field(10, ge=1, le=100)
+    refit_retries: int = Field(3, ge=0, le=20, description="blade fits that fail in a row before the mission aborts")
+
+
 class MissionConfig(Strict):
     target: Literal["electric_tower", "wind_turbine"] = "electric_tower"
     end: Literal["hold", "land", "return"] = Field("hold", description="what the vehicle does after the report")
@@ -156,6 +182,7 @@ class MissionConfig(Strict):
     approach: ApproachConfig = ApproachConfig()
     climb: ClimbConfig = ClimbConfig()
     final: FinalApproachConfig = FinalApproachConfig()
+    turbine: TurbineConfig = TurbineConfig()
 
 
 def load_mission(path: str = "default") -> MissionConfig:

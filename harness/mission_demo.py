@@ -269,6 +269,8 @@ def score(world: World, opts: DemoOptions, rep: dict, lst: Listener) -> dict[str
     if t is not None:
         H = true_height_m(t)
         base = np.asarray(t.base_ned_m, dtype=float)
+        if isinstance(t, Turbine):  # the measured point: the upper tip at 'Mercedes', in the rotor's plane
+            base = np.array([t.hub_ned_m[0], t.hub_ned_m[1], 0.0])
         top = base + np.array([0.0, 0.0, -H])
         out["height_true_m"] = H
         if rep.get("height_m") is not None:

@@ -115,6 +115,8 @@ class _Approach:
 class TowerMission:
     """The tower mission; see the module docstring. ``camera``: the intrinsics the frames carry."""
 
+    AFTER_APPROACH = "measure"  # the step the approach stop leads to
+
     def __init__(self, cfg: MissionConfig, camera: PinholeCamera, planner: PlannerParams, follower: PathFollower,
                  ekf_cfg: EkfConfig) -> None:
         self.cfg = cfg
@@ -542,7 +544,7 @@ class TowerMission:
         if h >= h_stop or top_v <= a.top_margin_px:
             self._event("measurement", Severity.INFO, f"approach stop: box {h:.0f} px tall (stop at {h_stop:.0f}), "
                         f"top at row {top_v:.0f}, after {st.travelled_m:.1f} m")
-            self._enter("measure", t)  # the goal stays: the vehicle is settled on it
+            self._enter(self.AFTER_APPROACH, t)  # the goal stays: the vehicle is settled on it
             return
         step = min(st.step_next_m, a.max_step_m)
         if len(st.history) >= 2:

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from companion.estimation.pose import Pose
+from companion.perception.blades import BladeModel
 from companion.perception.detector.infer import Detection
 from companion.perception.tracker import TrackState
 from companion.control.types import ControlOutput
@@ -34,6 +35,8 @@ class PerceptionMode(str, enum.Enum):
     OFF = "off"
     DETECT = "detect"  # detector on every frame, the target chosen, its top point in the box
     TRACK = "track"  # Canny + LK tracker on every frame, detector re-seeds; the top point in the tracked box
+    MOTION = "motion"  # detector and frame differencing (eq. 7) in the rotor's box; with a blade model, the upper
+    #                    blade tip measured on the frames near the 'Mercedes' orientation
 
 
 @dataclass(frozen=True)
@@ -53,6 +56,22 @@ class PerceptionRequest:
     # from above, is not)
     top_gate_px: float | None = None
     epoch: int = 0  # bumped to restart the tracker from the next detection
+    crops: bool = False  # DETECT: the target's 32x32 crop with each frame (the blade period from its appearance)
+    motion_box: tuple[float, float, float, float] | None = None  # MOTION: eq. (7) in this box (else the target's)
+    blade_model: BladeModel | None = None  # MOTION: the tip is measured on frames this model puts near 'Mercedes'
+    mercedes_window_deg: float = 4.0  # ... within this angle of a blade straight up
+
+
+@dataclass(frozen=True)
+class MotionSample:
+    """One frame of eq. (7): the frames differenced (stamps, s), the hysteresis decision, the share of the box that
+    moved, and the moving pixels ``(u, v)`` (int16, N x 2) of the raw mask for the blade fit (eq. 8)."""
+
+    t0_s: float
+    t1_s: float
+    rotating: bool
+    moving_fraction: float
+    points_uv: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -70,6 +89,8 @@ class FramePerception:
     track: TrackState | None = None
     perception_ms: float = math.nan
     epoch: int = 0
+    crop: np.ndarray | None = None  # the target's 32x32 RGB crop (request.crops)
+    motion: MotionSample | None = None  # MOTION mode
 
 
 class Severity(str, enum.Enum):
@@ -166,6 +187,7 @@ class MissionReport:
     detections: int
     calibrated_pose: dict[str, float] | None = None
     measurements: tuple[HeightMeasurement, ...] = ()
+    turbine: dict | None = None  # the wind turbine's steps: active inference, blade fit, lambda, servoing
 
 
 @dataclass(frozen=True)

@@ -132,9 +132,13 @@ class BladeFitter:
         if moving_mask is None or not (math.isfinite(t0_s) and math.isfinite(t1_s)) or t1_s <= t0_s:
             return
         vv, uu = np.nonzero(moving_mask)
-        if len(uu) < 4:
+        self.add_points(t0_s, t1_s, np.column_stack([uu, vv]))
+
+    def add_points(self, t0_s: float, t1_s: float, points_uv: np.ndarray) -> None:
+        """Add the moving pixels ``(u, v)`` (N x 2) of the mask ``|I(t1) - I(t0)|``; as :meth:`add`."""
+        if not (math.isfinite(t0_s) and math.isfinite(t1_s)) or t1_s <= t0_s or len(points_uv) < 4:
             return
-        pts = np.column_stack([uu, vv]).astype(np.float64)
+        pts = np.asarray(points_uv, dtype=np.float64).reshape(-1, 2)
         if len(pts) > self.max_points:
             pts = pts[np.linspace(0, len(pts) - 1, self.max_points).astype(int)]
         self._t.append(0.5 * (t0_s + t1_s))
@@ -188,3 +192,52 @@ class BladeFitter:
         rms = float(np.sqrt(np.mean(res[keep] ** 2))) / n
         return BladeModel(x_bc=xbc, y_bc=ybc, l_b=lb, beta0_rad=float(sol[0]) / n, t0_s=t0,
                           omega_radps=float(sol[1]) / n, n_blades=n, rms_rad=rms, n_samples=int(keep.sum()))
+
+
+def blade_tip_point(gray: np.ndarray, tip_uv: np.ndarray, hub_uv: np.ndarray, half_width_px: int = 7,
+                    above_px: int = 16, min_contrast: float = 3.0) -> tuple[float, float] | None:
+    """The upper end of a blade near straight up (the 'Mercedes' orientation), measured in the image.
+
+    ``tip_uv``: the predicted tip (eq. 8; its row may be several px off: the rotor disc from motion masks misses the
+    thin tips), ``hub_uv``: the hub. The window spans columns within ``half_width_px`` of the predicted tip and rows
+    from ``above_px`` above it to a third of the blade below it. The sky behind a blade changes with the row, not
+    across a few columns: each row's background is its median (a far blade covers 1-3 of the window's columns), and
+    a pixel belongs to the blade where it differs from that by at least ``min_contrast`` grey levels. (A lit blade
+    face differs from a bright sky by as little as 4-6 levels: measured on the SITL's frames, which have no sensor
+    noise; a real camera's noise sets this threshold.) The blade's column is the one (with its neighbours) whose rows
+    below the predicted tip are most often blade; from inside the blade upwards, its last blade row ``r`` ends it and
+    the tip edge lies half a pixel above, ``r - 0.5`` (the convention of
+    :func:`~companion.perception.edges.refine_top_row`: an edge between rows k and k+1 is k + 0.5; the renderer has
+    no anti-aliasing, so a single frame knows no finer than that). None where the window leaves the image, no column
+    is blade on half its rows, or the blade reaches the window's top (no sky above the tip)."""
+    g = np.asarray(gray)
+    if g.ndim != 2:
+        raise ValueError(f"expected a grey image, got shape {g.shape}")
+    h, w = g.shape
+    tu, tv = float(tip_uv[0]), float(tip_uv[1])
+    l_px = float(np.hypot(tu - float(hub_uv[0]), tv - float(hub_uv[1])))
+    if not (math.isfinite(tu) and math.isfinite(tv) and math.isfinite(l_px)) or l_px < 6.0:
+        return None
+    inner = int(max(4, min(40, round(l_px / 3.0))))
+    u0, u1 = int(round(tu)) - half_width_px, int(round(tu)) + half_width_px + 1
+    v0, v1 = int(round(tv)) - above_px, int(round(tv)) + inner + 1
+    if u0 < 1 or v0 < 0 or u1 > w - 1 or v1 > h:
+        return None
+    win = g[v0:v1, u0 - 1:u1 + 1].astype(np.float32)  # one column more on each side for the neighbours' max
+    blade = np.abs(win - np.median(win, axis=1, keepdims=True)) >= min_contrast
+    nb = blade[:, :-2] | blade[:, 1:-1] | blade[:, 2:]  # (rows, columns u0..u1-1): a blade 1-3 px wide
+    body = nb[above_px + 2:]
+    score = body.mean(axis=0)
+    j = int(np.argmax(score))
+    if score[j] < 0.5:
+        return None
+    col = nb[:, j]
+    r = above_px + 2 + int(np.argmax(body[:, j]))  # the first blade row below the predicted tip
+    while r > 0 and col[r - 1]:
+        r -= 1
+    if r <= 2:  # the blade runs to the window's top: no sky above the tip in it
+        return None
+    # the blade's column among j's neighbours: the one blade at row r (the tip's own column)
+    cols = [c for c in (j - 1, j, j + 1) if 0 <= c + 1 < blade.shape[1] and blade[r, c + 1]]
+    u = float(np.mean(cols)) if cols else float(j)
+    return float(u0 + u), float(v0 + r - 0.5)

@@ -19,11 +19,14 @@ import numpy as np
 from companion.estimation.camera_model import PinholeCamera
 from companion.estimation.pose import Pose
 from companion.frames import wrap_pi
-from companion.mission.types import FramePerception, PerceptionMode, PerceptionRequest
+from companion.mission.types import FramePerception, MotionSample, PerceptionMode, PerceptionRequest
+from companion.perception.active_perception_net import crop_box
+from companion.perception.blades import blade_tip_point
 from companion.perception.detector.infer import Detection, Detector
 from companion.estimation.geometry import camera_from_world, level_pixels
 from companion.perception.edges import masked_canny, refine_top_row, to_gray, upper_contour_point
 from companion.perception.frame import CameraFrame
+from companion.perception.motion import MotionDetector
 from companion.perception.tracker import Tracker
 from configs.perception import PerceptionConfig
 
@@ -119,6 +122,8 @@ class PerceptionPipeline:
         self.detector = detector
         self.pcfg = pcfg
         self.tracker = Tracker(pcfg.tracker, pcfg.edges)
+        self.motion = MotionDetector(pcfg.motion)
+        self._motion_epoch = -1
         self._epoch = -1
         self._since_detect = 0
         self.detections_run = 0
@@ -145,7 +150,11 @@ class PerceptionPipeline:
             tgt = choose_target(dets, req, cam, pose)
             top = top_point(gray, (tgt.u, tgt.v, tgt.w, tgt.h), cam, self.pcfg, R, expect, req.top_gate_px) \
                 if tgt is not None and not no_top else None
-            return FramePerception(frame.stamp_s, frame.seq, pose, tuple(dets), tgt, top, None, epoch=req.epoch)
+            crop = crop_box(frame.rgb, tgt.u, tgt.v, tgt.w, tgt.h) if tgt is not None and req.crops else None
+            return FramePerception(frame.stamp_s, frame.seq, pose, tuple(dets), tgt, top, None, epoch=req.epoch,
+                                   crop=crop)
+        if req.mode is PerceptionMode.MOTION:
+            return self._motion(frame, gray, pose, req)
         # TRACK: (re)start from a detection on a new epoch or a lost track; re-seed every redetect_frames
         dets: list[Detection] = []
         tgt = None
@@ -168,3 +177,31 @@ class PerceptionPipeline:
         top = top_point(gray, tr.box, cam, self.pcfg, R, expect, req.top_gate_px) \
             if tr.box is not None and not no_top else None
         return FramePerception(frame.stamp_s, frame.seq, pose, tuple(dets), tgt, top, tr, epoch=req.epoch)
+
+    def _motion(self, frame: CameraFrame, gray: np.ndarray, pose: Pose | None,
+                req: PerceptionRequest) -> FramePerception:
+        """MOTION: the detector (the target), eq. (7) in ``req.motion_box`` (else the target's box grown by a
+        quarter: the box of a turning rotor follows its blades), and with ``req.blade_model`` the upper tip
+        (:func:`~companion.perception.blades.blade_tip_point`) on frames within ``mercedes_window_deg`` of a blade
+        straight up. A new epoch restarts the frame differencing (the previous frames belong to another pose)."""
+        if req.epoch != self._motion_epoch:
+            self.motion.reset()
+            self._motion_epoch = req.epoch
+        dets = self._detect(frame)
+        tgt = choose_target(dets, req, frame.camera, pose)
+        box = req.motion_box
+        if box is None and tgt is not None:
+            box = (tgt.u, tgt.v, 1.25 * tgt.w, 1.25 * tgt.h)
+        ms = None
+        if box is not None:
+            r = self.motion.update(gray, box, frame.stamp_s)
+            if r.valid and r.raw_mask is not None:
+                vv, uu = np.nonzero(r.raw_mask)
+                ms = MotionSample(r.t0_s, r.t1_s, r.rotating, r.moving_fraction,
+                                  np.column_stack([uu, vv]).astype(np.int16))
+        top = None
+        m = req.blade_model
+        if m is not None and abs(m.upper_beta(frame.stamp_s)) <= math.radians(req.mercedes_window_deg):
+            top = blade_tip_point(gray, m.upper_tip(frame.stamp_s), (m.x_bc, m.y_bc))
+        return FramePerception(frame.stamp_s, frame.seq, pose, tuple(dets), tgt, top, None, epoch=req.epoch,
+                               motion=ms)

@@ -70,3 +70,17 @@ final:                     # trajectory QP + path following to the stand-off whi
                              #   to another contour for 3.7 s of the refinement climb, where the EKF reset twice
   track_redetect_frames: 6
   timeout_margin_s: 30.0
+turbine:                   # the wind turbine's steps (target: wind_turbine)
+  predictor: clock           # clock: detect at the confidence peak predicted from the hover's frames | none
+  calibration_s: 6.0         # hover frames for the blade period (appearance) and the confidence peak
+  min_period_s: 0.5          # blade periods searched (3 blades: 36 .. 8 rpm)
+  max_period_s: 2.5
+  fit_frames: 20             # motion frames (eq. 7) per blade fit (eq. 8) at a settled pose
+  tip_frames: 3              # 'Mercedes' frames (one per blade period) whose measured tips make one sighting
+  mercedes_window_deg: 4.0   # a frame this close to a blade straight up shows the tip
+  lambda_step_m: 1.0         # eq. (9)-(10): lambda from 1 m steps until it holds for servo.lambda_m_steps steps
+  lambda_max_steps: 6        # ... or this many steps: the servoing goes on with the estimate so far
+  servo_max_step_m: 16.0     # bound of one eq. (11) step
+  tolerance_px: 2.0          # |e| of the predicted tip that ends the servoing
+  servo_max_iterations: 10
+  refit_retries: 3

@@ -10,7 +10,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from synthetic_frames import rotor_frame  # noqa: E402
 
-from companion.perception.blades import BladeFitter, BladeModel, fit_circle
+from companion.perception.blades import BladeFitter, BladeModel, blade_tip_point, fit_circle
 from companion.perception.motion import MotionDetector
 from configs.perception import load_perception
 
@@ -87,3 +87,30 @@ def test_too_little_motion_gives_no_model():
     f.add(0.1, 0.05, np.ones((480, 640), np.uint8))  # time going backwards
     f.add(math.nan, 0.1, np.ones((480, 640), np.uint8))
     assert f.n_frames == 0 and f.fit() is None
+
+
+def _sky_with_blade(tip_row: int, contrast: float, width: int = 2) -> np.ndarray:
+    """A sky brightening by one grey level every 3 rows, a vertical blade of ``width`` columns from ``tip_row``
+    down, ``contrast`` grey levels darker than the sky behind it."""
+    rows = np.arange(200, dtype=np.float32)[:, None]
+    img = np.repeat(170.0 + rows / 3.0, 200, axis=1)
+    img[tip_row:, 100:100 + width] -= contrast
+    return np.clip(np.round(img), 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize("contrast", [5.0, 60.0])
+def test_blade_tip_is_half_a_pixel_above_the_last_blade_row(contrast):
+    """A blade 5 grey levels off a sky with a vertical gradient (as a lit blade against a bright sky) and a dark
+    one: the tip edge at 79.5 from a prediction 6 px low (the motion masks' short blade)."""
+    img = _sky_with_blade(80, contrast)
+    tip = blade_tip_point(img, np.array([100.5, 86.0]), np.array([100.5, 160.0]))
+    assert tip is not None
+    assert tip[1] == pytest.approx(79.5, abs=1e-9) and abs(tip[0] - 100.5) <= 0.5
+
+
+def test_blade_tip_not_given_without_a_blade_or_without_sky_above_it():
+    assert blade_tip_point(_sky_with_blade(80, 2.0), np.array([100.5, 86.0]), np.array([100.5, 160.0])) is None
+    # the blade runs past the window's top (the prediction 30 px low): no tip in the window
+    assert blade_tip_point(_sky_with_blade(40, 30.0), np.array([100.5, 86.0]), np.array([100.5, 160.0])) is None
+    # the window leaves the image
+    assert blade_tip_point(_sky_with_blade(5, 30.0), np.array([100.5, 8.0]), np.array([100.5, 60.0])) is None

@@ -53,13 +53,17 @@ def test_a_message_the_record_refuses_raises_an_output_fault_once(tmp_path) -> N
     assert "output" in rt.active_faults()
 
 
-def test_the_wind_turbine_target_is_refused_until_its_steps_exist() -> None:
-    import pytest
+def test_each_target_gets_its_own_mission() -> None:
+    from companion.estimation.camera_model import PinholeCamera
+    from companion.mission.tower import TowerMission
+    from companion.mission.turbine import TurbineMission
+    from configs.camera import load_camera
 
-    from companion.runtime import SetupError
-
-    with pytest.raises(SetupError, match="wind turbine"):
-        Runtime(RunOptions(target="wind_turbine"))
+    cam = PinholeCamera.from_config(load_camera())
+    turbine = Runtime(RunOptions(target="wind_turbine"))._make_mission(cam)
+    tower = Runtime(RunOptions(target="electric_tower"))._make_mission(cam)
+    assert type(turbine) is TurbineMission and type(tower) is TowerMission
+    assert turbine.cfg.target == "wind_turbine" and turbine._req.target_class == "wind_turbine"
 
 
 def test_a_capture_camera_without_its_calibration_is_refused_before_anything_opens() -> None:
