@@ -156,10 +156,24 @@ class TurbineConfig(Strict):
     min_period_s: float = Field(0.5, gt=0.0, le=30.0, description="shortest blade period searched (36 rpm, 3 blades)")
     max_period_s: float = Field(2.5, gt=0.0, le=30.0, description="longest blade period searched (8 rpm, 3 blades)")
     fit_frames: int = Field(20, ge=8, le=500, description="motion frames (eq. 7) per blade fit (eq. 8) at a settled pose")
+    still_deg: float = Field(0.5, gt=0.0, le=5.0,
+                             description="a frame difference enters the blade fit only where the camera turned less "
+                                         "than this between its two frames, as the autopilot's attitude says (0.5 "
+                                         "deg: 2.8 px at f 320 px, within the jitter registration's 3 px; its "
+                                         "estimate's noise alone moves it 0.1-0.2 deg between frames)")
+    speed_tolerance: float = Field(0.15, gt=0.0, le=1.0,
+                                   description="a blade fit whose speed differs from the hover's blade period by more "
+                                               "than this share is not used")
+    phase_span_s: float = Field(120.0, ge=0.0, le=600.0,
+                                description="blade fits are made at each sighting until theirs span this long: the "
+                                            "rotor's phase is then known for minutes, and the sightings measure "
+                                            "tips only")
     tip_frames: int = Field(3, ge=1, le=50, description="'Mercedes' frames whose measured tips make one sighting")
-    mercedes_window_deg: float = Field(4.0, gt=0.0, le=30.0,
-                                       description="frames this close to a blade straight up show its tip (at 4 deg "
-                                                   "the tip lies 0.2 % of the blade length below its highest)")
+    mercedes_window_deg: float = Field(8.0, gt=0.0, le=30.0,
+                                       description="frames this close to a blade straight up (as the rotor's phase "
+                                                   "predicts it, and as the tip's column against the hub's measures "
+                                                   "it) show its tip, moved to where it stands with the blade straight"
+                                                   " up: 12.5 Hz frames at 14 rpm lie 6.7 deg apart")
     lambda_step_m: float = Field(1.0, gt=0.0, le=10.0, description="the altitude steps lambda is estimated from")
     lambda_max_steps: int = Field(6, ge=2, le=50,
                                   description="lambda steps before the servoing starts with the estimate so far")
@@ -167,6 +181,17 @@ class TurbineConfig(Strict):
     tolerance_px: float = Field(2.0, gt=0.0, le=50.0, description="|e| of the predicted tip that ends the servoing")
     servo_max_iterations: int = Field(10, ge=1, le=100)
     refit_retries: int = Field(3, ge=0, le=20, description="blade fits that fail in a row before the mission aborts")
+    top_margin_px: float = Field(80.0, ge=0.0, le=400.0,
+                                 description="the approach stops when the box top comes this close to the image's "
+                                             "top row: the box follows the blades, whose highest can lie half a "
+                                             "blade below the 'Mercedes' tip, which must stay in view with sky "
+                                             "above it")
+    standoff_m: float = Field(40.0, ge=10.0, le=500.0,
+                              description="the final approach's horizontal distance to the measured tip (the rotor's "
+                                          "plane): the closest the vehicle comes to the swept disc")
+    standoff_below_tip_m: float = Field(4.0, ge=0.0, le=50.0,
+                                        description="the stand-off lies this far below the tip: the tip is seen "
+                                                    "against the sky, not the horizon")
 
 
 class MissionConfig(Strict):

@@ -70,9 +70,9 @@ class DemoOptions:
 
 def half_width_m(t: ElectricTower | Turbine, h_m: float) -> float:
     """Half the target's horizontal extent about its axis at height ``h_m`` above its base (m)."""
-    if isinstance(t, Turbine):
+    if isinstance(t, Turbine):  # the tower, and the nacelle with the hub above it; the blades: rotor_disc_distance_m
         if h_m > t.tower_height_m:
-            return t.blade_length_m + t.hub_radius_m if h_m < t.hub_height_m + t.blade_length_m else 0.0
+            return t.rotor_overhang_m + t.hub_radius_m if h_m < t.hub_height_m + 2.0 * t.hub_radius_m else 0.0
         f = max(0.0, h_m) / t.tower_height_m
         return t.tower_base_radius_m + (t.tower_top_radius_m - t.tower_base_radius_m) * f
     if h_m > t.height_m:
@@ -84,7 +84,8 @@ def half_width_m(t: ElectricTower | Turbine, h_m: float) -> float:
 
 
 def clearance_m(world: World, p_ned_m: np.ndarray) -> float:
-    """Least distance from ``p_ned_m`` to any object of the world (targets by axis less half-width)."""
+    """Least distance from ``p_ned_m`` to any object of the world (targets by axis less half-width; a turbine's
+    blades by the disc they sweep)."""
     best = math.inf
     alt = -float(p_ned_m[2])
     for t in world.targets:
@@ -93,8 +94,22 @@ def clearance_m(world: World, p_ned_m: np.ndarray) -> float:
         top = t.height_m if isinstance(t, ElectricTower) else t.hub_height_m + t.blade_length_m
         if alt - (-base[2]) > top:
             d = math.hypot(max(d, 0.0), alt - (-base[2]) - top)
+        if isinstance(t, Turbine):
+            d = min(d, rotor_disc_distance_m(t, p_ned_m))
         best = min(best, d)
     return best
+
+
+def rotor_disc_distance_m(t: Turbine, p_ned_m: np.ndarray) -> float:
+    """Least distance from ``p_ned_m`` to the disc the blades sweep (centre the hub, radius the blade length, in the
+    vertical plane facing the nacelle's heading)."""
+    c = np.asarray(t.hub_ned_m, dtype=float)
+    yaw = math.radians(t.nacelle_yaw_deg)
+    n = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    d = np.asarray(p_ned_m, dtype=float) - c
+    along = float(d @ n)
+    r = float(np.linalg.norm(d - along * n))
+    return abs(along) if r <= t.blade_length_m else math.hypot(along, r - t.blade_length_m)
 
 
 def true_target(world: World, cls: str, est_ned_m) -> ElectricTower | Turbine | None:
@@ -304,6 +319,8 @@ def score(world: World, opts: DemoOptions, rep: dict, lst: Listener) -> dict[str
         and out["depth_error_m"] is not None and abs(out["depth_error_m"]) <= opts.depth_tolerance * out["depth_true_m"] \
         and (out["closest_approach_m"] is None or out["closest_approach_m"] >= standoff - 1.0)
     out["success"] = bool(ok)
+    if rep.get("turbine") is not None:  # the turbine's steps as the companion reported them
+        out["turbine"] = rep["turbine"]
     return out
 
 

@@ -117,6 +117,26 @@ class TowerMission:
 
     AFTER_APPROACH = "measure"  # the step the approach stop leads to
 
+    @property
+    def standoff_m(self) -> float:
+        """The final approach's horizontal distance to the measured top (m)."""
+        return self.cfg.final.standoff_m
+
+    @property
+    def top_margin_px(self) -> float:
+        """The approach stops when the box top comes this close to the image's top row (px)."""
+        return self.cfg.approach.top_margin_px
+
+    def _standoff_z_ned(self, top_ned_m: np.ndarray) -> float:
+        """The stand-off's NED z: ``altitude_offset_m`` above the top (seen below the horizon, not on it)."""
+        return float(top_ned_m[2]) - self.cfg.final.altitude_offset_m
+
+    def _ekf_uv(self, fp: FramePerception) -> np.ndarray | None:
+        """The EKF's measurement in a frame: the top point of a tracked box (TRACK) or of the detection (DETECT)."""
+        if fp.track is not None:
+            return fp.top_uv if fp.track.status == "tracking" else None
+        return fp.top_uv if fp.target is not None else None
+
     def __init__(self, cfg: MissionConfig, camera: PinholeCamera, planner: PlannerParams, follower: PathFollower,
                  ekf_cfg: EkfConfig) -> None:
         self.cfg = cfg
@@ -296,7 +316,7 @@ class TowerMission:
         if math.isfinite(self.t_step_s):
             self.times_s[self.step_name] = self.times_s.get(self.step_name, 0.0) + (t_s - self.t_step_s)
         self.times_s["total"] = t_s - self.t_start_s if math.isfinite(self.t_start_s) else 0.0
-        self._report = MissionReport(self.cfg.target, success, reason, self.estimate, self.cfg.final.standoff_m,
+        self._report = MissionReport(self.cfg.target, success, reason, self.estimate, self.standoff_m,
                                      self._last_pos.copy() if self._last_pos is not None else None,
                                      dict(self.times_s), self.n_detections, self._calibrated_pose,
                                      tuple(self._measurements))
@@ -541,7 +561,7 @@ class TowerMission:
         s_along = st.travelled_m
         st.history.append((s_along, h, top_v))
         h_stop = a.stop_height_share * cam.height
-        if h >= h_stop or top_v <= a.top_margin_px:
+        if h >= h_stop or top_v <= self.top_margin_px:
             self._event("measurement", Severity.INFO, f"approach stop: box {h:.0f} px tall (stop at {h_stop:.0f}), "
                         f"top at row {top_v:.0f}, after {st.travelled_m:.1f} m")
             self._enter(self.AFTER_APPROACH, t)  # the goal stays: the vehicle is settled on it
@@ -554,7 +574,7 @@ class TowerMission:
                 x_stop = x2 * h2 / h_stop
                 r1, r2 = cam.cy - t1, cam.cy - t2
                 if r2 > r1 > 0:
-                    x_stop = max(x_stop, x2 * r2 / (cam.cy - a.top_margin_px))  # the top reaches the margin
+                    x_stop = max(x_stop, x2 * r2 / (cam.cy - self.top_margin_px))  # the top reaches the margin
                 left = x2 - x_stop
                 if left > 0:
                     step = min(step, max(a.overshoot_margin * left, a.first_step_m))
@@ -684,10 +704,10 @@ class TowerMission:
         d = top[:2] - p.pos_ned_m[:2]
         dist = float(np.linalg.norm(d))
         goal = p.pos_ned_m.copy()
-        keep = self.cfg.final.standoff_m + self.cfg.final.depth_margin * self.estimate.depth_m
+        keep = self.standoff_m + self.cfg.final.depth_margin * self.estimate.depth_m
         if dist > keep:
             goal[:2] = top[:2] - d / dist * keep
-        goal[2] = top[2] - self.cfg.final.altitude_offset_m  # NED: above the top
+        goal[2] = self._standoff_z_ned(top)
         self._final_goal = goal
         via = 0.5 * (p.pos_ned_m + goal)
         if dist > 1e-6:  # to the side (right of the line of sight): motion across the ray makes depth observable
@@ -709,10 +729,7 @@ class TowerMission:
         if fp is None or fp.pose is None:
             return
         pose = fp.pose
-        if fp.track is not None:
-            uv = fp.top_uv if fp.track.status == "tracking" else None
-        else:  # DETECT mode: the top point in the detection's box
-            uv = fp.top_uv if fp.target is not None else None
+        uv = self._ekf_uv(fp)
         if not self.ekf.initialised:
             if uv is None or self.estimate.top_ned_m is None:
                 return

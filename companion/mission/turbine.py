@@ -28,18 +28,18 @@ import numpy as np
 
 from companion.control.follower import PathFollower
 from companion.estimation.camera_model import PinholeCamera
-from companion.estimation.geometry import (LambdaEstimator, height_and_depth_from_two_rows, level_pixel,
-                                          servo_setpoint_z)
+from companion.estimation.geometry import (LambdaEstimator, camera_from_world, depth_sigma_from_two_rows,
+                                          height_and_depth_from_two_rows, level_pixel, servo_setpoint_z)
 from companion.mission.tower import TowerMission
 from companion.mission.types import (FramePerception, HeightMeasurement, PerceptionMode, RowSighting, Severity,
                                      TargetEstimate, VehicleSnapshot)
-from companion.perception.blades import BladeFitter, BladeModel
+from companion.perception.blades import BladeFitter, BladeModel, RotorPhase
 from companion.perception.rotor_timing import calibrate_timing
 from companion.planning.planner import PlannerParams
 from configs.mission import MissionConfig
 from configs.perception import BladesConfig, EkfConfig, ServoConfig
 
-TURBINE_STEPS = ("rotor", "lambda", "servo", "tip")
+TURBINE_STEPS = ("rotor", "lambda", "servo")
 
 
 def longest_uniform_run(t_s: np.ndarray, tol: float = 0.1) -> slice:
@@ -71,14 +71,24 @@ class TurbineMission(TowerMission):
         self.servo_cfg = servo_cfg
         self.fitter = BladeFitter(blades_cfg)
         self.lam = LambdaEstimator(servo_cfg.lambda_m_steps, servo_cfg.lambda_rel_tol, servo_cfg.min_dz_m)
-        self.model: BladeModel | None = None
+        self.model: BladeModel | None = None  # the last fit, its phase and speed kept over all fits (RotorPhase)
+        self.phase = RotorPhase()
+        self.hub_ned_m: np.ndarray | None = None
         self.blade_px: float = math.nan  # the blade length measured (hub row - tip row at 'Mercedes'), px
         self._phase = "fit"  # within a sighting: fit, then tips
-        self._fit_pose = None  # the pose of the last fit's last frame (levels its pixels)
+        self._fit_hub_v = math.nan  # the first fit's hub row (px): the blade's length against the first tips
+        # the last sighting's tip (u, v px), the altitude (m) and heading (rad) it was seen from
+        self._tip_uv: tuple[float, float, float, float] | None = None
+        self._fitted_here = False  # the current sighting made its own blade fit
         self._fit_fails = 0
+        self._tip_fails = 0
+        self._turned = 0  # frame differences left out of the fits: the camera turned
+        self._angles: list[float] = []
+        self._frame_R: dict[float, np.ndarray] = {}  # attitude of the recent frames by stamp (the stillness test)
+        self._hover_omega = math.nan  # from the hover's blade period (active inference), where measured
         self._rotating = False
         self._tips: list[tuple[float, float, float]] = []  # (stamp, levelled row above centre, altitude)
-        self._tips_raw_v: list[float] = []
+        self._tips_raw: list[tuple[float, float]] = []
         self._tips_since_s = math.nan
         self._low: RowSighting | None = None
         self._servo_iter = 0
@@ -89,6 +99,22 @@ class TurbineMission(TowerMission):
         self.details: dict = {"active_inference": {"predictor": self.tcfg.predictor}}
 
     # ------------------------------------------------------------------ helpers
+    @property
+    def standoff_m(self) -> float:
+        return self.tcfg.standoff_m
+
+    @property
+    def top_margin_px(self) -> float:
+        return self.tcfg.top_margin_px
+
+    def _standoff_z_ned(self, top_ned_m: np.ndarray) -> float:
+        """Below the tip (NED z grows down): the tip seen against the sky."""
+        return float(top_ned_m[2]) + self.tcfg.standoff_below_tip_m
+
+    def _ekf_uv(self, fp: FramePerception) -> np.ndarray | None:
+        """The tip measured on a 'Mercedes' frame (TIP mode); None on the others."""
+        return fp.top_uv
+
     def _needs_frames(self) -> bool:
         return super()._needs_frames() or self.step_name in TURBINE_STEPS
 
@@ -108,100 +134,182 @@ class TurbineMission(TowerMission):
         self._goto(goal, self._heading_rad, t, vs.pose.pos_ned_m)
         self._start_sighting()
 
-    def _start_sighting(self) -> None:
+    def _needs_fit(self) -> bool:
+        """A fit at this sighting: none yet, or the fits so far span less than ``phase_span_s``."""
+        return self.model is None or self.phase.span_s < self.tcfg.phase_span_s
+
+    def _start_sighting(self, fit: bool | None = None) -> None:
+        """A new sighting at the current goal: a blade fit first where one is needed (or asked for), then tips."""
         self.fitter.reset()
-        self._phase = "fit"
-        self._tips, self._tips_raw_v = [], []
-        self._tips_since_s = math.nan
-        self._motion_request(None)
+        self._reset_tips()
+        self._fitted_here = False
+        if fit if fit is not None else self._needs_fit():
+            self._phase = "fit"
+            self._motion_request(None)
+        else:
+            self._phase = "tips"
+            self._motion_request(self._tip_model())
 
     def _fit_frame(self, vs: VehicleSnapshot, fp: FramePerception | None, t: float) -> bool | None:
         """Feed one frame's motion to the blade fit once settled; True once a model is fitted, False when the fit
         failed (and was restarted), None while collecting."""
         if fp is None or not self._settled(vs):
             return None
-        g = self._goal
         ms = fp.motion
-        if ms is None or fp.pose is None or ms.t0_s < g.settled_since_s:
+        if fp.pose is not None:
+            self._frame_R[fp.stamp_s] = fp.pose.R
+            for k in [k for k in self._frame_R if k < fp.stamp_s - 2.0]:
+                del self._frame_R[k]
+        if ms is None or fp.pose is None or ms.t0_s < self._goal.settled_since_s:
             return None
-        mask_pts = ms.points_uv
-        self.fitter.add_points(ms.t0_s, ms.t1_s, mask_pts)
-        self._fit_pose = fp.pose
+        R0 = self._frame_R.get(ms.t0_s)
+        if R0 is not None:
+            self._angles.append(_angle_deg(R0, fp.pose.R))
+        if R0 is not None and self._angles[-1] > self.tcfg.still_deg:
+            self._turned += 1
+            return None  # the camera turned between the two frames: the difference is not the blades'
+        self.fitter.add_points(ms.t0_s, ms.t1_s, ms.points_uv)
         self._rotating = ms.rotating
         if self.fitter.n_frames < self.tcfg.fit_frames:
             return None
         m = self.fitter.fit()
+        if m is not None and math.isfinite(self._hover_omega) \
+                and abs(abs(m.omega_radps) - self._hover_omega) > self.tcfg.speed_tolerance * self._hover_omega:
+            self._event("fallback", Severity.NOTICE, f"{self.step_name}: a blade fit at {_rpm(m.omega_radps):.1f} rpm "
+                        f"against {_rpm(self._hover_omega):.1f} rpm from the hover's blade period: not used")
+            m = None
         if m is None or not math.isfinite(m.omega_radps) or m.omega_radps == 0.0:
             self._fit_fails += 1
             still = not self._rotating
             self._event("fallback", Severity.NOTICE, f"{self.step_name}: no blade fit over {self.fitter.n_frames} "
-                        f"frames ({'the rotor looks still' if still else 'inconsistent motion'}; "
+                        f"frames ({'the rotor looks still' if still else 'inconsistent motion'}; {self._turned} left out as "
+                        f"the camera turned; "
                         f"{self._fit_fails}/{self.tcfg.refit_retries})")
             if self._fit_fails > self.tcfg.refit_retries:
                 self._abort(t, "the rotor looks still: the still-rotor measurement is not built yet" if still
                             else "the blade fit (eq. 8) did not converge")
                 return False
-            self._start_sighting()
+            self._start_sighting(fit=True)
             return False
         self._fit_fails = 0
-        self.model = m
+        self._fitted_here = True
+        if self.phase.model is None and math.isfinite(self._hover_omega):
+            # the hover's blade period (0.1 % over 6 s of frames) is the first speed: one fit's is good to 2-10 %
+            m = dataclasses.replace(m, omega_radps=math.copysign(self._hover_omega, m.omega_radps))
+        chained, restarted = self.phase.add(m)
+        if restarted:
+            self._event("fallback", Severity.NOTICE, f"{self.step_name}: the rotor's phase is off the one measured "
+                        f"so far ({_rpm(m.omega_radps):.1f} rpm in this fit, {_rpm(self.model.omega_radps):.1f} rpm "
+                        "so far): measured afresh")
+        self.model = chained
+        self._event("measurement", Severity.DEBUG, f"{self.step_name}: blade fit: hub ({m.x_bc:.1f}, {m.y_bc:.1f}) "
+                    f"px, blade {m.l_b:.1f} px, {_rpm(m.omega_radps):.2f} rpm in this fit, {_rpm(chained.omega_radps):.2f}"
+                    f" rpm over {self.phase.span_s:.1f} s of fits; turns between differenced frames "
+                    f"{np.median(self._angles) if self._angles else math.nan:.3f} deg median, "
+                    f"{max(self._angles) if self._angles else math.nan:.3f} largest; {self._turned} left out")
+        self._angles = []
+        if not math.isfinite(self.blade_px):
+            self._fit_hub_v = m.y_bc  # the first sighting's tips give the blade's length against this hub
         return True
 
     def _tip_model(self) -> BladeModel:
-        """The fit with the measured blade length where known: where the perception looks for the tip."""
+        """Where the perception looks for the tip: the rotor's phase, and the tip where the last sighting measured
+        it, moved by lambda times the climb since (eq. 9); before any tip, the fit's own hub and blade."""
         m = self.model
-        return dataclasses.replace(m, l_b=self.blade_px) if math.isfinite(self.blade_px) else m
-
-    def _predicted_tip_row(self) -> float:
-        """The upper tip at 'Mercedes' from the fit, with the measured blade length where known: px above the centre
-        row of the levelled image (eq. 8: ``y_p = y_bc - l_b``)."""
-        m = self.model
-        l_b = self.blade_px if math.isfinite(self.blade_px) else m.l_b
-        cam = self.cam
-        _, v = level_pixel(np.array([m.x_bc, m.y_bc - l_b]), self._fit_pose.R, cam.cx, cam.cy, cam.fx, cam.fy)
-        return cam.cy - float(v)
+        if self._tip_uv is None:
+            return m
+        lam = self.lam.lam if self.lam.lam is not None else 0.0
+        u0, v0, alt0, yaw0 = self._tip_uv
+        alt = -float(self._goal.pos_ned_m[2]) if self._goal is not None else alt0
+        v = v0 + lam * (alt - alt0)  # a climb moves the tip down the image
+        if self._phase == "tips" and self._fitted_here:  # straight above this sighting's own hub
+            u = m.x_bc
+        else:  # the column moved by the turn since (a yaw to the right moves it left)
+            yaw = self._goal.yaw_rad if self._goal is not None else yaw0
+            u = u0 - self.cam.fx * math.tan(math.remainder(yaw - yaw0, 2.0 * math.pi))
+        return dataclasses.replace(m, x_bc=u, y_bc=v + self.blade_px, l_b=self.blade_px)
 
     def _tip_frame(self, vs: VehicleSnapshot, fp: FramePerception | None, t: float) -> RowSighting | None | bool:
         """Collect the measured tips of the frames near 'Mercedes'; the sighting once ``tip_frames`` are in, False
-        when too few came in time (the fit is restarted)."""
+        when too few came in :meth:`_tips_wait_s`."""
         if not math.isfinite(self._tips_since_s):
             self._tips_since_s = t
         if fp is not None and fp.top_uv is not None and fp.pose is not None and fp.stamp_s >= self._tips_since_s:
-            row = self._top_row(fp)
+            uv = self._tip_at_mercedes(fp)
+            row = self._top_row(dataclasses.replace(fp, top_uv=uv)) if uv is not None else math.nan
             if math.isfinite(row):
                 self._tips.append((fp.stamp_s, row, fp.pose.altitude_m))
-                self._tips_raw_v.append(float(fp.top_uv[1]))
+                self._tips_raw.append(uv)
+                self._tip_poses.append(fp.pose)
         if len(self._tips) >= self.tcfg.tip_frames:
             a = np.array(self._tips)
             return RowSighting(float(np.median(a[:, 0])), float(np.median(a[:, 2])), float(np.median(a[:, 1])))
-        wait = (self.tcfg.tip_frames + 1.5) * self.model.period_s / self.model.n_blades + 1.0
-        if t - self._tips_since_s > wait:
-            self._fit_fails += 1
-            self._event("fallback", Severity.NOTICE, f"{self.step_name}: {len(self._tips)} of "
-                        f"{self.tcfg.tip_frames} tips measured in {wait:.1f} s: fitting again "
-                        f"({self._fit_fails}/{self.tcfg.refit_retries})")
-            if self._fit_fails > self.tcfg.refit_retries:
-                self._abort(t, "the upper blade tip could not be measured")
-                return False
-            self._start_sighting()
+        if t - self._tips_since_s > self._tips_wait_s():
             return False
         return None
 
-    def _sighting(self, vs, fp, t, want_tips: bool) -> RowSighting | bool | None:
-        """One sighting (module docstring): True once fitted (``want_tips`` False), the tip's RowSighting (True),
-        None while collecting, False after a failure."""
+    def _tip_at_mercedes(self, fp: FramePerception) -> tuple[float, float] | None:
+        """The measured tip moved to where it would be with its blade straight up: a frame near 'Mercedes' shows
+        the blade at the angle ``beta`` its tip's column gives against the hub's (``sin beta = (u - u_hub) / l``),
+        its tip ``l (1 - cos beta)`` below the highest (1.6 px at 7 deg, 220 px of blade, the stand-off's). The
+        hub's column: this sighting's blade model (MOTION) or where the hub projects (TIP). None where the blade
+        leans more than ``mercedes_window_deg``."""
+        u, v = float(fp.top_uv[0]), float(fp.top_uv[1])
+        req = self._req
+        if req.mode is PerceptionMode.TIP and self.hub_ned_m is not None and self.estimate.top_ned_m is not None:
+            (hub, tip), front = self.cam.project(camera_from_world(np.stack([self.hub_ned_m, self.estimate.top_ned_m]),
+                                                                   fp.pose.pos_ned_m, fp.pose.R))
+            if not bool(np.all(front)):
+                return None
+            u_hub, l_px = float(hub[0]), float(np.hypot(*(tip - hub)))
+        elif req.blade_model is not None:
+            u_hub, l_px = req.blade_model.x_bc, req.blade_model.l_b
+        else:
+            return u, v
+        sb = (u - u_hub) / max(l_px, 1e-6)
+        if abs(sb) > math.sin(math.radians(self.tcfg.mercedes_window_deg)):
+            return None
+        return u, v - l_px * (1.0 - math.sqrt(1.0 - sb * sb))
+
+    def _tips_wait_s(self) -> float:
+        """How long ``tip_frames`` 'Mercedes' frames may take: one and a half blade periods more, and a second."""
+        return (self.tcfg.tip_frames + 1.5) * self.model.period_s / self.model.n_blades + 1.0
+
+    def _reset_tips(self) -> None:
+        self._tips, self._tips_raw, self._tip_poses, self._tips_since_s = [], [], [], math.nan
+
+    def _sighting(self, vs, fp, t) -> RowSighting | bool | None:
+        """One sighting (module docstring): the tip's RowSighting, None while collecting, False after a failure
+        (a new sighting with a fit has started, or the mission aborted)."""
         if self._phase == "fit":
             ok = self._fit_frame(vs, fp, t)
             if not ok:
                 return ok
-            if not want_tips:
-                return True
             self._phase = "tips"
             self._req = dataclasses.replace(self._req, blade_model=self._tip_model())
             return None
-        res = self._tip_frame(vs, fp, t)
+        if not self._settled(vs):
+            return None
+        res = self._tip_frame(vs, fp if fp is not None and fp.stamp_s >= self._goal.settled_since_s else None, t)
         if isinstance(res, RowSighting):
-            self.blade_px = float(self.model.y_bc - np.median(self._tips_raw_v))
+            u, v = np.median(np.array(self._tips_raw), axis=0)
+            if not math.isfinite(self.blade_px):
+                self.blade_px = float(self._fit_hub_v - v)
+            self._tip_uv = (float(u), float(v), res.alt_m, float(np.median([p.yaw_rad for p in self._tip_poses])))
+            self._tip_fails = 0
+            self._event("measurement", Severity.DEBUG, f"{self.step_name}: tip at ({u:.1f}, {v:.2f}) px, "
+                        f"{res.row_px:+.2f} px above the centre row (levelled) at {res.alt_m:.2f} m, "
+                        f"{len(self._tips)} 'Mercedes' frames")
+        elif res is False:
+            self._tip_fails += 1
+            self._event("fallback", Severity.NOTICE, f"{self.step_name}: {len(self._tips)} of {self.tcfg.tip_frames} "
+                        f"tips measured in {self._tips_wait_s():.1f} s: fitting again "
+                        f"({self._tip_fails}/{self.tcfg.refit_retries})")
+            if self._tip_fails > self.tcfg.refit_retries:
+                self._abort(t, "the upper blade tip could not be measured")
+                return False
+            self._tip_uv = None  # the prediction failed: look where the new fit says
+            self._start_sighting(fit=True)
         return res
 
     # ------------------------------------------------------------------ active inference at the hover
@@ -244,6 +352,7 @@ class TurbineMission(TowerMission):
                 return None
             dt1 = float(timing.dt1_s(fp.stamp_s))
             self._peak_s = fp.stamp_s + dt1
+            self._hover_omega = 2.0 * math.pi / (self.fitter.cfg.n_blades * timing.period_s)
             ai.update(blade_period_s=timing.period_s, contrast=timing.contrast,
                       peak_to_trough=timing.peak_to_trough, dt1_s=dt1, frames_used=len(frames))
             self._event("measurement", Severity.INFO, f"active inference: blade period {timing.period_s:.3f} s "
@@ -274,21 +383,21 @@ class TurbineMission(TowerMission):
     def _on_rotor(self, vs, fp, t):
         """At the approach stop: the first fit and the tip's sighting (the low row of eq. 4)."""
         if self._req.mode is not PerceptionMode.MOTION:
-            self._start_sighting()
-        res = self._sighting(vs, fp, t, want_tips=True)
+            self._start_sighting(fit=True)
+        res = self._sighting(vs, fp, t)
         if isinstance(res, RowSighting):
             m = self.model
             self._low = res
             self.details["blade_fit"] = {"omega_radps": m.omega_radps, "period_s": m.period_s, "hub_px":
                                          [m.x_bc, m.y_bc], "l_b_fit_px": m.l_b, "l_b_measured_px": self.blade_px,
                                          "rms_deg": math.degrees(m.rms_rad), "samples": m.n_samples}
-            self._event("measurement", Severity.INFO, f"rotor turning at {abs(m.omega_radps) * 60 / (2 * math.pi):.1f}"
-                        f" rpm; hub ({m.x_bc:.1f}, {m.y_bc:.1f}) px, blade {self.blade_px:.1f} px measured "
-                        f"({m.l_b:.1f} px from the motion); tip {res.row_px:+.2f} px above the centre row at "
-                        f"{res.alt_m:.2f} m")
+            self._event("measurement", Severity.INFO, f"rotor turning at {_rpm(m.omega_radps):.1f} rpm; hub "
+                        f"({m.x_bc:.1f}, {m.y_bc:.1f}) px, blade {self.blade_px:.1f} px measured ({m.l_b:.1f} px from "
+                        f"the motion); tip {res.row_px:+.2f} px above the centre row at {res.alt_m:.2f} m")
             self.lam.reset()
-            self.lam.add(-self._predicted_tip_row(), -self._fit_pose.altitude_m)
+            self.lam.add(-res.row_px, -res.alt_m)
             self._t_lambda_s = t
+            self.details["pixel_error"] = [[res.stamp_s, -res.row_px, res.alt_m]]
             self._enter("lambda", t)
             self._lambda_step(vs, t)
         elif res is None and self._step_timed_out(t, self.cfg.settle.step_timeout_s * 2):
@@ -301,11 +410,12 @@ class TurbineMission(TowerMission):
         self._goto_sighting(goal, vs, t)
 
     def _on_lambda(self, vs, fp, t):
-        """Eqs. (9)-(10): after each 1 m step the predicted tip's row against the altitude, until lambda holds."""
-        res = self._sighting(vs, fp, t, want_tips=False)
-        if res is True:
-            # the estimator takes image rows (down) and NED z (down): lambda = -sum(dy dz) / sum(dz^2) > 0
-            lam = self.lam.add(-self._predicted_tip_row(), -self._fit_pose.altitude_m)
+        """Eqs. (9)-(10): after each 1 m step the tip's row against the altitude, until lambda holds."""
+        res = self._sighting(vs, fp, t)
+        if isinstance(res, RowSighting):
+            self.details["pixel_error"].append([res.stamp_s, -res.row_px, res.alt_m])
+            # image rows (down) against NED z (down): lambda = -sum(dy dz) / sum(dz^2) > 0
+            lam = self.lam.add(-res.row_px, -res.alt_m)
             n = self.lam.n_steps
             if self.lam.converged or n >= self.tcfg.lambda_max_steps:
                 if lam is None or not lam > 0.0:
@@ -317,26 +427,24 @@ class TurbineMission(TowerMission):
                 self._event("measurement", Severity.INFO, f"lambda {lam:.3f} px/m after {n} steps "
                             f"({'held' if self.lam.converged else 'not yet steady: going on with it'}), "
                             f"{t - self._t_lambda_s:.1f} s; depth f/lambda {x:.1f} m")
-                if x < self.cfg.final.standoff_m:
-                    self._abort(t, f"the rotor is {x:.1f} m away, inside the stand-off {self.cfg.final.standoff_m:.0f}"
-                                " m: no climb so close to it")
+                if x < self.standoff_m:
+                    self._abort(t, f"the rotor is {x:.1f} m away, inside the stand-off {self.standoff_m:.0f} m: no "
+                                "climb so close to it")
                     return None
                 self._t_servo_s = t
                 self._servo_iter = 0
                 self._enter("servo", t)
-                self._servo_step(vs, t)
+                self._servo_step(res, vs, t)
             else:
                 self._lambda_step(vs, t)
         elif res is None and self._step_timed_out(t, self.cfg.settle.step_timeout_s * self.tcfg.lambda_max_steps):
             self._abort(t, "the lambda steps timed out")
         return None
 
-    def _servo_step(self, vs, t) -> None:
-        """Eq. (11): ``z_des = z_w + (y_p - v0) / lambda`` (bounded), from the fit at this pose."""
-        lam = self.lam.lam
-        y_p = self.cam.cy - self._predicted_tip_row()  # the predicted tip's row in the levelled image
-        z = -self._fit_pose.altitude_m
-        z_des = servo_setpoint_z(z, y_p, self.cam.cy, lam, self.tcfg.servo_max_step_m)
+    def _servo_step(self, here: RowSighting, vs, t) -> None:
+        """Eq. (11): ``z_des = z_w + (y_p - v0) / lambda`` (bounded), from the tip's row at this pose."""
+        z = -here.alt_m
+        z_des = servo_setpoint_z(z, self.cam.cy - here.row_px, self.cam.cy, self.lam.lam, self.tcfg.servo_max_step_m)
         goal = self._goal.pos_ned_m.copy()
         goal[2] += z_des - z
         if -goal[2] > self.cfg.safety.max_altitude_m:
@@ -346,48 +454,123 @@ class TurbineMission(TowerMission):
         self._goto_sighting(goal, vs, t)
 
     def _on_servo(self, vs, fp, t):
-        res = self._sighting(vs, fp, t, want_tips=False)
-        if res is True:
-            e = -self._predicted_tip_row()  # y_p - v0 (px, + below the centre row)
-            self.lam.add(e, -self._fit_pose.altitude_m)  # a servo step is a lambda step too (a longer one)
+        """Eq. (11) until the tip, measured on the 'Mercedes' frames, lies within ``tolerance_px`` of the centre row;
+        that sighting is the high row of eq. (4)."""
+        res = self._sighting(vs, fp, t)
+        if isinstance(res, RowSighting):
+            e = -res.row_px  # y_p - v0 (px, + below the centre row)
+            self.details["pixel_error"].append([res.stamp_s, e, res.alt_m])
+            self.lam.add(e, -res.alt_m)  # a servo step is a lambda step too (a longer one)
             if abs(e) <= self.tcfg.tolerance_px:
                 self.details["servo"] = {"iterations": self._servo_iter, "time_s": t - self._t_servo_s,
                                          "residual_px": e, "lambda_px_per_m": self.lam.lam}
-                self._event("measurement", Severity.INFO, f"servoing: the predicted tip {e:+.2f} px from the centre "
-                            f"row after {self._servo_iter} steps, {t - self._t_servo_s:.1f} s")
-                self._enter("tip", t)
-                self._phase = "tips"
-                self._tips, self._tips_raw_v, self._tips_since_s = [], [], math.nan
-                self._req = dataclasses.replace(self._req, blade_model=self._tip_model())
+                self._event("measurement", Severity.INFO, f"servoing: the tip {e:+.2f} px from the centre row after "
+                            f"{self._servo_iter} steps, {t - self._t_servo_s:.1f} s")
+                self._measured(res, vs, t)
             elif self._servo_iter >= self.tcfg.servo_max_iterations:
                 self._abort(t, f"the servoing did not reach the tip in {self._servo_iter} steps ({e:+.1f} px)")
             else:
-                self._servo_step(vs, t)
+                self._servo_step(res, vs, t)
         elif res is None and self._step_timed_out(t, self.cfg.settle.step_timeout_s * self.tcfg.servo_max_iterations):
             self._abort(t, "the servoing timed out")
         return None
 
-    def _on_tip(self, vs, fp, t):
-        """The tip measured at the servo's end: the high row of eq. (4); height and depth; the report."""
-        res = self._sighting(vs, fp, t, want_tips=True)
-        if isinstance(res, RowSighting):
-            low = self._low
-            H, x = height_and_depth_from_two_rows(low.alt_m, low.row_px, res.alt_m, res.row_px, self.cam.fx)
-            if not (math.isfinite(H) and math.isfinite(x) and H > 0.0 and x > 0.5):
-                self._abort(t, f"height from the tip rows {low.row_px:.1f}/{res.row_px:.1f} px at "
-                            f"{low.alt_m:.2f}/{res.alt_m:.2f} m is degenerate")
-                return None
-            hd = np.array([math.cos(self._heading_rad), math.sin(self._heading_rad)])
-            top = np.array([*(np.asarray(self._goal.pos_ned_m[:2]) + hd * x), -H])
-            self.estimate = TargetEstimate(self.cfg.target, height_m=H, depth_m=x, top_ned_m=top)
-            self._estimate_changed = True
-            self._measurements.append(HeightMeasurement("servo", H, x, low, res, frames=2))
-            self._event("measurement", Severity.NOTICE, f"height {H:.2f} m (tip {res.row_px:+.2f} px at "
-                        f"{res.alt_m:.2f} m, {low.row_px:+.2f} px at {low.alt_m:.2f} m), depth {x:.2f} m")
+    def _measured(self, res: RowSighting, vs, t) -> None:
+        """Height and depth from the tip's rows at the approach stop and the servo's end (eq. 4); then the final
+        approach, the tip looked for where it projects."""
+        low = self._low
+        H, x = height_and_depth_from_two_rows(low.alt_m, low.row_px, res.alt_m, res.row_px, self.cam.fx)
+        if not (math.isfinite(H) and math.isfinite(x) and H > 0.0 and x > 0.5):
+            self._abort(t, f"height from the tip rows {low.row_px:.1f}/{res.row_px:.1f} px at "
+                        f"{low.alt_m:.2f}/{res.alt_m:.2f} m is degenerate")
+            return
+        # the tip along the camera's axis at the depth, and to its side by its column (levelled, eq. 6)
+        p = self._tip_poses[len(self._tip_poses) // 2]
+        u_l, _ = level_pixel(np.median(np.array(self._tips_raw), axis=0), p.R, self.cam.cx, self.cam.cy,
+                             self.cam.fx, self.cam.fy)
+        side = x * (float(u_l) - self.cam.cx) / self.cam.fx
+        yaw = p.yaw_rad
+        top = np.array([p.pos_ned_m[0] + x * math.cos(yaw) - side * math.sin(yaw),
+                        p.pos_ned_m[1] + x * math.sin(yaw) + side * math.cos(yaw), -H])
+        blade_m = self.blade_px * x / self.cam.fy
+        self.hub_ned_m = top + np.array([0.0, 0.0, blade_m])
+        self.details["blade_fit"].update(blade_length_m=blade_m, hub_height_m=H - blade_m)
+        self.estimate = TargetEstimate(self.cfg.target, height_m=H, depth_m=x, top_ned_m=top)
+        self._estimate_changed = True
+        self._depth_sigma_m = depth_sigma_from_two_rows(x, res.alt_m - low.alt_m, self.cam.fy,
+                                                        self.ekf.cfg.depth_row_sigma_px)
+        self._measurements.append(HeightMeasurement("servo", H, x, low, res, frames=2))
+        self._event("measurement", Severity.NOTICE, f"height {H:.2f} m (tip {res.row_px:+.2f} px at "
+                    f"{res.alt_m:.2f} m, {low.row_px:+.2f} px at {low.alt_m:.2f} m), depth {x:.2f} m; blade "
+                    f"{blade_m:.2f} m, hub at {H - blade_m:.2f} m")
+        self._enter("final_approach", t, f"height {H:.2f} m")
+        # from here on the tip is looked for where it projects, on the 'Mercedes' frames: the camera moves
+        self._req = dataclasses.replace(self._req, mode=PerceptionMode.TIP, epoch=self._req.epoch + 1,
+                                        top_ned_m=tuple(float(c) for c in top),
+                                        hub_ned_m=tuple(float(c) for c in self.hub_ned_m),
+                                        blade_model=self.model, top_gate_px=self.cfg.final.top_gate_px)
+        self._last_frame_s = t
+        self._reset_tips()
+        self._plan_final(vs, t)
+
+    def _on_refine(self, vs, fp, t):
+        """At the stand-off (below the tip, in front of the rotor): the tip's row there and ``refine_dz_m`` lower
+        (the tip stays against the sky), two rows of eq. (4) at close range; where it agrees with the servoing's
+        within 10 %, the report's height is the two weighted by the inverse square of their depths. The EKF keeps
+        updating on the 'Mercedes' frames."""
+        self._ekf_step(fp)
+        if not self._settled(vs):
+            if self._step_timed_out(t, self.cfg.settle.step_timeout_s * 3):
+                self._finish(t, True, "measured (the stand-off refinement timed out)", self.cfg.end)
+            return None
+        res = self._tip_frame(vs, fp if fp is not None and fp.stamp_s >= self._goal.settled_since_s else None, t)
+        if res is False:
+            self._event("fallback", Severity.NOTICE, f"refine: {len(self._tips)} of {self.tcfg.tip_frames} tips "
+                        f"measured in {self._tips_wait_s():.1f} s: keeping {self.estimate.height_m:.2f} m")
             self._enter("done", t)
-            self._finish(t, True, "measured", self.cfg.end)
-        elif res is None and self._step_timed_out(t, self.cfg.settle.step_timeout_s):
-            self._abort(t, "the tip's sighting timed out")
+            self._finish(t, True, "measured (the tip was not seen at the stand-off)", self.cfg.end)
+            return None
+        if not isinstance(res, RowSighting):
+            return None
+        self._refine.append(res)
+        self._reset_tips()
+        if len(self._refine) == 1:
+            goal = self._standoff_goal.copy()
+            goal[2] += self.cfg.final.refine_dz_m  # down: below the tip, it stays against the sky
+            self._goto(goal, self._heading_rad, t, vs.pose.pos_ned_m, self.cfg.final.refine_speed_mps)
+            return None
+        a, b = self._refine
+        H, x = height_and_depth_from_two_rows(a.alt_m, a.row_px, b.alt_m, b.row_px, self.cam.fx)
+        self._fuse_standoff_depth(vs, H, x, abs(b.alt_m - a.alt_m))
+        use = math.isfinite(H) and abs(H - self.estimate.height_m) < 0.1 * self.estimate.height_m
+        self._measurements.append(HeightMeasurement("refine", H, x, a, b, used=use))
+        if use:
+            # each height's error grows with its range (a row error, an attitude error, times the depth): weights by
+            # the inverse square of the depth (the stand-off's 44 m counts ten times the servoing's 140 m)
+            H_servo, x_servo = self.estimate.height_m, self.estimate.depth_m
+            w = x_servo ** 2 / (x_servo ** 2 + x ** 2)
+            H_rep = w * H + (1.0 - w) * H_servo
+            self._event("measurement", Severity.NOTICE, f"height at the stand-off {H:.2f} m (tip {a.row_px:+.2f} px "
+                        f"at {a.alt_m:.2f} m, {b.row_px:+.2f} px at {b.alt_m:.2f} m), depth {x:.2f} m; from the "
+                        f"servoing {H_servo:.2f} m at {x_servo:.0f} m; reported: {H_rep:.2f} m (weights {w:.2f} / "
+                        f"{1.0 - w:.2f} by the inverse square of the depth)")
+            self.estimate = dataclasses.replace(self.estimate, height_m=H_rep)
+            self._estimate_changed = True
+        else:
+            self._event("fallback", Severity.NOTICE, f"the stand-off rows give {H:.2f} m: keeping "
+                        f"{self.estimate.height_m:.2f} m")
+        self._enter("done", t)
+        self._finish(t, True, "measured", self.cfg.end)
         return None
+
+
+def _angle_deg(R0: np.ndarray, R1: np.ndarray) -> float:
+    """The rotation angle between two attitudes (deg)."""
+    c = 0.5 * (float(np.trace(R0.T @ R1)) - 1.0)
+    return math.degrees(math.acos(max(-1.0, min(1.0, c))))
+
+
+def _rpm(omega_radps: float) -> float:
+    return abs(omega_radps) * 60.0 / (2.0 * math.pi)
 
 

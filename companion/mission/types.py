@@ -37,6 +37,8 @@ class PerceptionMode(str, enum.Enum):
     TRACK = "track"  # Canny + LK tracker on every frame, detector re-seeds; the top point in the tracked box
     MOTION = "motion"  # detector and frame differencing (eq. 7) in the rotor's box; with a blade model, the upper
     #                    blade tip measured on the frames near the 'Mercedes' orientation
+    TIP = "tip"  # no detector: the upper blade tip on the frames near 'Mercedes', looked for where the measured tip
+    #              (top_ned_m) and hub (hub_ned_m) project at the frame's pose
 
 
 @dataclass(frozen=True)
@@ -60,6 +62,7 @@ class PerceptionRequest:
     motion_box: tuple[float, float, float, float] | None = None  # MOTION: eq. (7) in this box (else the target's)
     blade_model: BladeModel | None = None  # MOTION: the tip is measured on frames this model puts near 'Mercedes'
     mercedes_window_deg: float = 4.0  # ... within this angle of a blade straight up
+    hub_ned_m: tuple[float, float, float] | None = None  # TIP: the rotor's hub (world NED)
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ Fit from motion (eq. 7 masks) over a sequence, robustly:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -194,6 +195,52 @@ class BladeFitter:
                           omega_radps=float(sol[1]) / n, n_blades=n, rms_rad=rms, n_samples=int(keep.sum()))
 
 
+class RotorPhase:
+    """The rotor's phase kept over many fits, so that a blade's 'Mercedes' instants are known long after the last
+    one: each fit's angle (known modulo the blade spacing, ``2 pi / n``) is unwrapped to the one the phase so far
+    predicts, and ``beta0 + omega t`` is a least-squares line through all the fits' angles. One fit's speed is
+    good to 2-10 % (1.6 s of masks: measured 12.2-15.0 against 14.0 rpm), which misses a 4 deg window after 3 s; fits
+    10 s apart pin it to a few parts in a thousand. A fit whose speed differs from the line's by more than
+    ``max_rel_change`` (one fit's speed is noisy: 12-15 rpm measured for 14) or whose angle lies more than a
+    quarter of the spacing off the prediction starts the line again (the rotor sped up or slowed)."""
+
+    def __init__(self, max_rel_change: float = 0.25) -> None:
+        self.max_rel_change = float(max_rel_change)
+        self.reset()
+
+    def reset(self) -> None:
+        self._anchors: list[tuple[float, float]] = []  # (t0 s, unwrapped beta0 rad)
+        self.model: BladeModel | None = None
+
+    @property
+    def span_s(self) -> float:
+        return self._anchors[-1][0] - self._anchors[0][0] if self._anchors else 0.0
+
+    def add(self, m: BladeModel) -> tuple[BladeModel, bool]:
+        """Take a new fit; returns (the fit with the line's phase and speed, whether the line started again)."""
+        sector = 2.0 * math.pi / m.n_blades
+        restarted = False
+        if self.model is not None:
+            pred = self.model.beta(m.t0_s)
+            b = m.beta0_rad + round((pred - m.beta0_rad) / sector) * sector
+            w = self.model.omega_radps
+            if abs(m.omega_radps - w) > self.max_rel_change * abs(w) or abs(b - pred) > sector / 4.0:
+                self._anchors = []
+                restarted = True
+                b = m.beta0_rad
+        else:
+            b = m.beta0_rad
+        self._anchors.append((m.t0_s, b))
+        if len(self._anchors) < 2 or self.span_s < 1.0:
+            self.model = dataclasses.replace(m, beta0_rad=b)
+            return self.model, restarted
+        t, beta = np.array(self._anchors).T
+        A = np.column_stack([np.ones_like(t), t - m.t0_s])
+        (b0, omega), *_ = np.linalg.lstsq(A, beta, rcond=None)
+        self.model = dataclasses.replace(m, beta0_rad=float(b0), omega_radps=float(omega))
+        return self.model, restarted
+
+
 def blade_tip_point(gray: np.ndarray, tip_uv: np.ndarray, hub_uv: np.ndarray, half_width_px: int = 7,
                     above_px: int = 16, min_contrast: float = 3.0) -> tuple[float, float] | None:
     """The upper end of a blade near straight up (the 'Mercedes' orientation), measured in the image.
@@ -228,13 +275,19 @@ def blade_tip_point(gray: np.ndarray, tip_uv: np.ndarray, hub_uv: np.ndarray, ha
     nb = blade[:, :-2] | blade[:, 1:-1] | blade[:, 2:]  # (rows, columns u0..u1-1): a blade 1-3 px wide
     body = nb[above_px + 2:]
     score = body.mean(axis=0)
-    j = int(np.argmax(score))
-    if score[j] < 0.5:
+    if float(score.max()) < 0.5:
         return None
-    col = nb[:, j]
-    r = above_px + 2 + int(np.argmax(body[:, j]))  # the first blade row below the predicted tip
-    while r > 0 and col[r - 1]:
-        r -= 1
+    # a near blade is wider than the window's body rows show: of the columns that are blade about as often as the
+    # best, the one whose blade reaches highest (its tip tapers: the outer columns start lower)
+    best_r, j = None, -1
+    for c in np.flatnonzero(score >= 0.9 * float(score.max())):
+        col = nb[:, c]
+        r = above_px + 2 + int(np.argmax(body[:, c]))  # the first blade row below the predicted tip
+        while r > 0 and col[r - 1]:
+            r -= 1
+        if best_r is None or r < best_r:
+            best_r, j = r, int(c)
+    r = best_r
     if r <= 2:  # the blade runs to the window's top: no sky above the tip in it
         return None
     # the blade's column among j's neighbours: the one blade at row r (the tip's own column)

@@ -155,6 +155,9 @@ class PerceptionPipeline:
                                    crop=crop)
         if req.mode is PerceptionMode.MOTION:
             return self._motion(frame, gray, pose, req)
+        if req.mode is PerceptionMode.TIP:
+            return FramePerception(frame.stamp_s, frame.seq, pose, top_uv=self._projected_tip(gray, cam, pose, frame.stamp_s, req),
+                                   epoch=req.epoch)
         # TRACK: (re)start from a detection on a new epoch or a lost track; re-seed every redetect_frames
         dets: list[Detection] = []
         tgt = None
@@ -205,3 +208,18 @@ class PerceptionPipeline:
             top = blade_tip_point(gray, m.upper_tip(frame.stamp_s), (m.x_bc, m.y_bc))
         return FramePerception(frame.stamp_s, frame.seq, pose, tuple(dets), tgt, top, None, epoch=req.epoch,
                                motion=ms)
+
+    @staticmethod
+    def _projected_tip(gray: np.ndarray, cam: PinholeCamera, pose: Pose | None, stamp_s: float,
+                       req: PerceptionRequest) -> tuple[float, float] | None:
+        """TIP: the upper blade tip measured where the measured tip and hub project, on frames the blade model puts
+        within ``mercedes_window_deg`` of a blade straight up; None on the others (and without a pose)."""
+        m = req.blade_model
+        if m is None or pose is None or req.top_ned_m is None or req.hub_ned_m is None \
+                or abs(m.upper_beta(stamp_s)) > math.radians(req.mercedes_window_deg):
+            return None
+        tip, f1 = cam.project(camera_from_world(np.asarray(req.top_ned_m, float), pose.pos_ned_m, pose.R))
+        hub, f2 = cam.project(camera_from_world(np.asarray(req.hub_ned_m, float), pose.pos_ned_m, pose.R))
+        if not (bool(f1) and bool(f2)):
+            return None
+        return blade_tip_point(gray, np.asarray(tip, float), np.asarray(hub, float))

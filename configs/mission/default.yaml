@@ -76,11 +76,19 @@ turbine:                   # the wind turbine's steps (target: wind_turbine)
   min_period_s: 0.5          # blade periods searched (3 blades: 36 .. 8 rpm)
   max_period_s: 2.5
   fit_frames: 20             # motion frames (eq. 7) per blade fit (eq. 8) at a settled pose
+  still_deg: 0.5             # a frame difference counts only where the camera turned less than this between its frames
+  speed_tolerance: 0.15      # a fit 15 % off the hover's blade period is not used
+  phase_span_s: 120.0        # fits at each sighting until they span this long: over the climb's ~70 s the phase
+                             #   is pinned to ~0.05 %, enough to find the tip at the stand-off a minute later
   tip_frames: 3              # 'Mercedes' frames (one per blade period) whose measured tips make one sighting
-  mercedes_window_deg: 4.0   # a frame this close to a blade straight up shows the tip
+  mercedes_window_deg: 8.0   # a frame this close to a blade straight up shows the tip (moved to straight up)
   lambda_step_m: 1.0         # eq. (9)-(10): lambda from 1 m steps until it holds for servo.lambda_m_steps steps
   lambda_max_steps: 6        # ... or this many steps: the servoing goes on with the estimate so far
   servo_max_step_m: 16.0     # bound of one eq. (11) step
   tolerance_px: 2.0          # |e| of the predicted tip that ends the servoing
   servo_max_iterations: 10
   refit_retries: 3
+  top_margin_px: 80.0        # the approach stops with the box top this far below the image top (the box follows
+                             #   the blades; the 'Mercedes' tip can be half a blade higher, and needs sky above it)
+  standoff_m: 40.0           # the final approach ends this far from the rotor's plane (horizontally) ...
+  standoff_below_tip_m: 4.0  # ... and this far below the tip: the tip against the sky; the refinement descends

@@ -10,7 +10,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from synthetic_frames import rotor_frame  # noqa: E402
 
-from companion.perception.blades import BladeFitter, BladeModel, blade_tip_point, fit_circle
+from companion.perception.blades import BladeFitter, BladeModel, RotorPhase, blade_tip_point, fit_circle
 from companion.perception.motion import MotionDetector
 from configs.perception import load_perception
 
@@ -114,3 +114,35 @@ def test_blade_tip_not_given_without_a_blade_or_without_sky_above_it():
     assert blade_tip_point(_sky_with_blade(40, 30.0), np.array([100.5, 86.0]), np.array([100.5, 160.0])) is None
     # the window leaves the image
     assert blade_tip_point(_sky_with_blade(5, 30.0), np.array([100.5, 8.0]), np.array([100.5, 60.0])) is None
+
+
+def _fit_at(t0: float, omega_true: float, omega_fit: float, beta_at_0: float = 0.3) -> BladeModel:
+    """A fit centred at ``t0``: its angle exact (modulo the blade spacing, as a fit knows it), its speed off."""
+    b = (beta_at_0 + omega_true * t0) % (2 * math.pi / 3)
+    return BladeModel(300.0, 200.0, 80.0, b, t0, omega_fit, 3, 0.01, 20)
+
+
+def test_rotor_phase_pins_the_speed_from_fits_far_apart():
+    """Fits 2 to 10 s apart whose own speeds are 8-10 % off: chained, the speed is the true one to 1e-9 and the
+    angle predicted a minute later is the true one (a 4 deg window would miss it after 1 s with one fit's speed)."""
+    w = 1.466
+    ph = RotorPhase()
+    for t0, err in ((0.0, 0.1), (2.0, -0.08), (6.0, 0.09), (16.0, -0.1)):
+        m, restarted = ph.add(_fit_at(t0, w, w * (1 + err)))
+        assert not restarted
+    assert m.omega_radps == pytest.approx(w, rel=1e-9)
+    t = 75.0
+    sector = 2 * math.pi / 3
+    truth = (0.3 + w * t) % sector
+    assert abs(math.remainder(m.beta(t) - truth, sector)) < 1e-6
+    # one fit alone, 10 % off, is 0.15 rad (8 deg) off after a second
+    one = _fit_at(0.0, w, w * 1.1)
+    assert abs(math.remainder(one.beta(1.0) - (0.3 + w) % sector, sector)) > math.radians(8)
+
+
+def test_rotor_phase_starts_again_when_the_rotor_speeds_up():
+    ph = RotorPhase()
+    ph.add(_fit_at(0.0, 1.466, 1.466))
+    ph.add(_fit_at(5.0, 1.466, 1.466))
+    m, restarted = ph.add(_fit_at(10.0, 2.2, 2.2))  # 50 % faster: off the line's speed
+    assert restarted and m.omega_radps == pytest.approx(2.2) and ph.span_s == 0.0
