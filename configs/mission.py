@@ -189,6 +189,9 @@ class TurbineConfig(Strict):
     standoff_m: float = Field(40.0, ge=10.0, le=500.0,
                               description="the final approach's horizontal distance to the measured tip (the rotor's "
                                           "plane): the closest the vehicle comes to the swept disc")
+    refine_agree_m: float = Field(0.75, gt=0.0, le=20.0,
+                                  description="the stand-off's height is used only within this of the servoing's "
+                                              "(their errors: 0.1-0.45 m at 140 m, 0.1-0.2 m at 44 m in 4 flights)")
     standoff_below_tip_m: float = Field(4.0, ge=0.0, le=50.0,
                                         description="the stand-off lies this far below the tip: the tip is seen "
                                                     "against the sky, not the horizon")

@@ -5,9 +5,11 @@ Steps: ``hover`` -> ``detect`` (active inference: the blade period and the confi
 frames, the detection taken at the predicted peak) -> ``align`` -> ``approach`` -> ``rotor`` (at the approach
 stop: eq. 7 tells a turning rotor; the blade fit, eq. 8; the upper tip measured on the frames near the 'Mercedes'
 orientation) -> ``lambda`` (1 m steps up, a blade fit at each, until lambda holds, eqs. 9-10) -> ``servo`` (eq. 11
-onto the predicted upper tip until ``|e| <= tolerance_px``, a fit at each step) -> ``tip`` (the tip measured again
-there) -> ``done``: height and depth from the tip's rows at the approach stop and at the servo's end (eq. 4), the
-altitude there corrected by the residual row at the measured depth.
+onto the predicted upper tip until ``|e| <= tolerance_px``, a fit at each step) -> ``final_approach`` (height
+and depth from the tip's rows at the approach stop and at the servo's end, eq. 4; the EKF carries the tip's point,
+the tip looked for where it projects, TIP perception mode) -> ``refine`` (at a stand-off below the tip, in front of
+the rotor: two more rows of eq. 4 at close range, fused with the servoing's height by the inverse square of the
+depths where the two agree within ``refine_agree_m``) -> ``done``.
 
 One sighting at a settled pose: ``fit_frames`` frames of motion (after settling: the camera still) fitted by eq. 8,
 then, where the step wants the tip itself, ``tip_frames`` frames that the fit puts within ``mercedes_window_deg`` of
@@ -15,8 +17,8 @@ a blade straight up, whose tips are measured in the image
 (:func:`~companion.perception.blades.blade_tip_point`): the fit's own tip lies several pixels low (the motion
 masks miss the thin tips), so the measured tips give the blade length the later fits predict the tip with.
 
-Left for later (documented in docs/architecture.md): a still rotor (the mission aborts and says so), the final
-approach with the EKF onto the tip, the stand-off refinement. Nothing here reads simulator truth.
+Left for later (documented in docs/architecture.md): a still rotor (the mission aborts and says so). Nothing here
+reads simulator truth.
 """
 
 from __future__ import annotations
@@ -82,6 +84,7 @@ class TurbineMission(TowerMission):
         self._fitted_here = False  # the current sighting made its own blade fit
         self._fit_fails = 0
         self._tip_fails = 0
+        self._tip_cache: tuple[int, tuple[float, float, float] | None] = (-1, None)
         self._turned = 0  # frame differences left out of the fits: the camera turned
         self._angles: list[float] = []
         self._frame_R: dict[float, np.ndarray] = {}  # attitude of the recent frames by stamp (the stillness test)
@@ -112,8 +115,12 @@ class TurbineMission(TowerMission):
         return float(top_ned_m[2]) + self.tcfg.standoff_below_tip_m
 
     def _ekf_uv(self, fp: FramePerception) -> np.ndarray | None:
-        """The tip measured on a 'Mercedes' frame (TIP mode); None on the others."""
-        return fp.top_uv
+        """The tip measured on a 'Mercedes' frame, moved to straight up (:meth:`_tip_at_mercedes`); None on the
+        others."""
+        if fp.top_uv is None or fp.pose is None:
+            return None
+        got = self._tip_at_mercedes(fp)
+        return np.array(got[:2]) if got is not None else None
 
     def _needs_frames(self) -> bool:
         return super()._needs_frames() or self.step_name in TURBINE_STEPS
@@ -235,7 +242,8 @@ class TurbineMission(TowerMission):
         if not math.isfinite(self._tips_since_s):
             self._tips_since_s = t
         if fp is not None and fp.top_uv is not None and fp.pose is not None and fp.stamp_s >= self._tips_since_s:
-            uv = self._tip_at_mercedes(fp)
+            got = self._tip_at_mercedes(fp)
+            uv = got[:2] if got is not None else None
             row = self._top_row(dataclasses.replace(fp, top_uv=uv)) if uv is not None else math.nan
             if math.isfinite(row):
                 self._tips.append((fp.stamp_s, row, fp.pose.altitude_m))
@@ -248,12 +256,26 @@ class TurbineMission(TowerMission):
             return False
         return None
 
-    def _tip_at_mercedes(self, fp: FramePerception) -> tuple[float, float] | None:
+    def _tip_at_mercedes(self, fp: FramePerception) -> tuple[float, float, float] | None:
         """The measured tip moved to where it would be with its blade straight up: a frame near 'Mercedes' shows
         the blade at the angle ``beta`` its tip's column gives against the hub's (``sin beta = (u - u_hub) / l``),
         its tip ``l (1 - cos beta)`` below the highest (1.6 px at 7 deg, 220 px of blade, the stand-off's). The
-        hub's column: this sighting's blade model (MOTION) or where the hub projects (TIP). None where the blade
-        leans more than ``mercedes_window_deg``."""
+        hub's column: this sighting's blade model (MOTION) or where the hub projects (TIP). Returns ``(u, v, beta)``;
+        None where the blade leans more than ``mercedes_window_deg``. In TIP mode (the camera moving, no fits) the
+        angle joins the rotor's phase, which would drift otherwise (measured: 4-5 deg a minute after the last fit).
+        Once per frame."""
+        if self._tip_cache[0] == fp.seq:
+            return self._tip_cache[1]
+        got = self._tip_straight_up(fp)
+        if got is not None and self._req.mode is PerceptionMode.TIP:
+            m = self.phase.add_angle(fp.stamp_s, got[2])
+            if m is not None:
+                self.model = m
+                self._req = dataclasses.replace(self._req, blade_model=m)
+        self._tip_cache = (fp.seq, got)
+        return got
+
+    def _tip_straight_up(self, fp: FramePerception) -> tuple[float, float, float] | None:
         u, v = float(fp.top_uv[0]), float(fp.top_uv[1])
         req = self._req
         if req.mode is PerceptionMode.TIP and self.hub_ned_m is not None and self.estimate.top_ned_m is not None:
@@ -265,15 +287,15 @@ class TurbineMission(TowerMission):
         elif req.blade_model is not None:
             u_hub, l_px = req.blade_model.x_bc, req.blade_model.l_b
         else:
-            return u, v
+            return u, v, math.nan
         sb = (u - u_hub) / max(l_px, 1e-6)
         if abs(sb) > math.sin(math.radians(self.tcfg.mercedes_window_deg)):
             return None
-        return u, v - l_px * (1.0 - math.sqrt(1.0 - sb * sb))
+        return u, v - l_px * (1.0 - math.sqrt(1.0 - sb * sb)), math.asin(sb)
 
     def _tips_wait_s(self) -> float:
-        """How long ``tip_frames`` 'Mercedes' frames may take: one and a half blade periods more, and a second."""
-        return (self.tcfg.tip_frames + 1.5) * self.model.period_s / self.model.n_blades + 1.0
+        """How long ``tip_frames`` 'Mercedes' frames may take: three blade periods more, and a second."""
+        return (self.tcfg.tip_frames + 3.0) * self.model.period_s / self.model.n_blades + 1.0
 
     def _reset_tips(self) -> None:
         self._tips, self._tips_raw, self._tip_poses, self._tips_since_s = [], [], [], math.nan
@@ -516,7 +538,9 @@ class TurbineMission(TowerMission):
     def _on_refine(self, vs, fp, t):
         """At the stand-off (below the tip, in front of the rotor): the tip's row there and ``refine_dz_m`` lower
         (the tip stays against the sky), two rows of eq. (4) at close range; where it agrees with the servoing's
-        within 10 %, the report's height is the two weighted by the inverse square of their depths. The EKF keeps
+        within ``refine_agree_m``, the report's height is the two weighted by the inverse square of their depths
+        (else the servoing's stands: measured once, a wrong tip 9.7 px low gave -1.75 m where the servoing had
+        +0.11 m). The EKF keeps
         updating on the 'Mercedes' frames."""
         self._ekf_step(fp)
         if not self._settled(vs):
@@ -542,7 +566,7 @@ class TurbineMission(TowerMission):
         a, b = self._refine
         H, x = height_and_depth_from_two_rows(a.alt_m, a.row_px, b.alt_m, b.row_px, self.cam.fx)
         self._fuse_standoff_depth(vs, H, x, abs(b.alt_m - a.alt_m))
-        use = math.isfinite(H) and abs(H - self.estimate.height_m) < 0.1 * self.estimate.height_m
+        use = math.isfinite(H) and abs(H - self.estimate.height_m) <= self.tcfg.refine_agree_m
         self._measurements.append(HeightMeasurement("refine", H, x, a, b, used=use))
         if use:
             # each height's error grows with its range (a row error, an attitude error, times the depth): weights by

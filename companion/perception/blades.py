@@ -234,11 +234,31 @@ class RotorPhase:
         if len(self._anchors) < 2 or self.span_s < 1.0:
             self.model = dataclasses.replace(m, beta0_rad=b)
             return self.model, restarted
+        self.model = self._line(m)
+        return self.model, restarted
+
+    def add_angle(self, t_s: float, beta_rad: float) -> BladeModel | None:
+        """A blade's angle measured at ``t_s`` another way (a tip's column against the hub's, near 'Mercedes'): it
+        joins the line where it lies within a quarter of the spacing of the prediction. Returns the model (None
+        before the first fit)."""
+        m = self.model
+        if m is None or not (math.isfinite(t_s) and math.isfinite(beta_rad)):
+            return m
+        sector = 2.0 * math.pi / m.n_blades
+        pred = m.beta(t_s)
+        b = beta_rad + round((pred - beta_rad) / sector) * sector
+        if abs(b - pred) <= sector / 4.0:
+            self._anchors.append((t_s, b))
+            if self.span_s >= 1.0 and len(self._anchors) >= 2:
+                self.model = self._line(m)
+        return self.model
+
+    def _line(self, m: BladeModel) -> BladeModel:
+        """``m`` with the least-squares line through the angles (its ``beta0`` at ``m.t0_s``)."""
         t, beta = np.array(self._anchors).T
         A = np.column_stack([np.ones_like(t), t - m.t0_s])
         (b0, omega), *_ = np.linalg.lstsq(A, beta, rcond=None)
-        self.model = dataclasses.replace(m, beta0_rad=float(b0), omega_radps=float(omega))
-        return self.model, restarted
+        return dataclasses.replace(m, beta0_rad=float(b0), omega_radps=float(omega))
 
 
 def blade_tip_point(gray: np.ndarray, tip_uv: np.ndarray, hub_uv: np.ndarray, half_width_px: int = 7,

@@ -91,4 +91,5 @@ turbine:                   # the wind turbine's steps (target: wind_turbine)
   top_margin_px: 80.0        # the approach stops with the box top this far below the image top (the box follows
                              #   the blades; the 'Mercedes' tip can be half a blade higher, and needs sky above it)
   standoff_m: 40.0           # the final approach ends this far from the rotor's plane (horizontally) ...
+  refine_agree_m: 0.75       # the stand-off's height is used only within this of the servoing's
   standoff_below_tip_m: 4.0  # ... and this far below the tip: the tip against the sky; the refinement descends

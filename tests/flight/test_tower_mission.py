@@ -9,9 +9,9 @@ companion commanded the hold). Real time (speed-up 1): the SITL renders the came
 companion's perception runs on the other, as on CI. Each flight's MCAP record is checked too: every companion
 message against its JSON Schema, every Foxglove channel with its schema and a message count, and the report's
 plots made from it. The hand-over flight serves the Foxglove live view, and a WebSocket client receives frames,
-boxes and the pose while the SITL flies. The PX4 flight of the paper's tower goes
-over a lossy MAVLink path (harness/lossy_link.py): a clean link is the other flights'. The ArduPilot flight is
-signed end to end while a client without the key tries to land and disarm the vehicle.
+boxes and the pose while the SITL flies. The ArduPilot flight is signed end to end while a client without the key
+tries to land and disarm the vehicle. The lossy MAVLink path is flown by the turbine's flight
+(tests/flight/test_turbine_mission.py); the fleet flies the paper-like towers through PX4 and ArduPilot.
 """
 
 from __future__ import annotations
@@ -109,17 +109,6 @@ def _check(s: dict, standoff_m: float = 20.0) -> None:
     assert s["end_motion_m"] is not None and s["end_motion_m"] < 0.5
     assert s["success"]
     assert s["companion_exit"] == 0
-
-
-def test_paper_tower_over_a_lossy_link(tmp_path) -> None:
-    """PX4, the MAVLink path through a relay that loses 20 % of the datagrams and delays the rest by 100 ms, each
-    way (seeded): the same bounds as on a clean link. The telemetry comes 100 ms after the frames it must be matched
-    to; the companion waits for it (a frame is matched to the pose at its stamp, never to an older one)."""
-    s = _fly(tmp_path, "configs/worlds/paper.yaml", "px4", link=Impairment(loss=0.2, delay_s=0.1, seed=1))
-    _check(s)
-    for way in ("down", "up"):
-        assert s["link"]["received"][way] > 1000
-        assert 0.17 <= s["link"]["dropped"][way] / s["link"]["received"][way] <= 0.23, s["link"]
 
 
 def test_paper_tower_ardupilot_signed_with_an_intruder(tmp_path) -> None:

@@ -146,3 +146,21 @@ def test_rotor_phase_starts_again_when_the_rotor_speeds_up():
     ph.add(_fit_at(5.0, 1.466, 1.466))
     m, restarted = ph.add(_fit_at(10.0, 2.2, 2.2))  # 50 % faster: off the line's speed
     assert restarted and m.omega_radps == pytest.approx(2.2) and ph.span_s == 0.0
+
+
+def test_rotor_phase_takes_angles_measured_from_tips():
+    """A minute after the last fit, a speed 0.3 % off has drifted 15 deg; three tips' angles (a blade straight up
+    at the true instants) put the phase back."""
+    w = 1.466
+    ph = RotorPhase()
+    ph.add(_fit_at(0.0, w, w * 1.003))
+    ph.add(_fit_at(10.0, w, w * 1.003))
+    ph._anchors[-1] = (10.0, ph._anchors[0][1] + w * 1.003 * 10.0)  # both fits agree on the wrong speed
+    ph.model = ph._line(ph.model)
+    sector = 2 * math.pi / 3
+    t = 70.0
+    assert abs(math.remainder(ph.model.beta(t) - (0.3 + w * t) % sector, sector)) > math.radians(1.5)
+    for tk in (60.0, 62.0, 64.0):
+        truth = (0.3 + w * tk) % sector
+        ph.add_angle(tk, truth)
+    assert abs(math.remainder(ph.model.beta(t) - (0.3 + w * t) % sector, sector)) < math.radians(0.5)

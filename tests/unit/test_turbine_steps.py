@@ -47,7 +47,7 @@ def test_a_tip_off_mercedes_is_moved_to_straight_up(beta_deg):
     b = math.radians(beta_deg)
     tip = (320.0 + 220.0 * math.sin(b), 400.0 - 220.0 * math.cos(b))
     pose = Pose(0.0, np.zeros(3), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3))
-    u, v = m._tip_at_mercedes(FramePerception(0.0, 0, pose, top_uv=tip))
-    assert v == pytest.approx(180.0, abs=1e-9) and u == pytest.approx(tip[0])
+    u, v, beta = m._tip_at_mercedes(FramePerception(0.0, 0, pose, top_uv=tip))
+    assert v == pytest.approx(180.0, abs=1e-9) and u == pytest.approx(tip[0]) and beta == pytest.approx(b)
     lean = (320.0 + 220.0 * math.sin(math.radians(9.0)), 400.0 - 220.0 * math.cos(math.radians(9.0)))
-    assert m._tip_at_mercedes(FramePerception(0.0, 0, pose, top_uv=lean)) is None
+    assert m._tip_at_mercedes(FramePerception(0.0, 1, pose, top_uv=lean)) is None
