@@ -9,7 +9,8 @@ height unchanged), the calibrated hover heading off the target's bearing by up t
 view), for the turbine the rotor's phase, and the SITL's sensor-noise seed. Prints each run and the row beside the
 paper's (AirSim): tower 31.88 m, estimate 30.98 +- 0.01 m, RMSE 0.89 m (goal 0.10 m); turbine 77.48 m, 77.52 +-
 0.04 m, RMSE 0.06 m (goal 0.05 m). For the turbine also each run's lambda and servoing times, and the hover's
-standard confidence against the active one. About 2.5 min per tower run, 4 min per turbine run.
+standard confidence against the active one, and for both the EKF's longitudinal error at the start and the end of
+each approach. About 2.5 min per tower run, 4 min per turbine run.
 """
 
 from __future__ import annotations
@@ -53,6 +54,16 @@ def variant(rng: np.random.Generator, tmp: Path, i: int, target: str = "electric
     return str(wp), str(mp), {"target_ned_m": [round(float(n), 1), round(float(e), 1)], "heading_deg": round(heading, 1)}
 
 
+def _approach(s: dict) -> str:
+    """The EKF's longitudinal error at the start and the end of each approach step: ``+1.20 -> +0.10 (final)``."""
+    parts = []
+    for step, a in (s.get("ekf_approach_errors_m") or {}).items():
+        st, en = a.get("start"), a.get("end")
+        if isinstance(st, (int, float)) and isinstance(en, (int, float)):
+            parts.append(f"{st:+.2f} -> {en:+.2f}" + (" (final)" if step == "final_approach" else ""))
+    return "; ".join(parts) or "-"
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--target", default="electric_tower", choices=sorted(PAPER))
@@ -77,8 +88,8 @@ def main() -> int:
             print(f"run {i + 1}: {what}\n" + readable(s), flush=True)
     print(f"\nTable I, {args.target}, {args.autopilot}, {args.runs} runs (seed {args.seed})")
     print("| run | target (n, e) m | heading deg | mission | height (m) | error (m) | depth error (%) | EKF error (m) "
-          "| EKF longitudinal error (%) | time (s) |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "| EKF longitudinal error (%) | EKF along the approach, start -> end (m) | time (s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for i, (what, s) in enumerate(rows):
         h, e, de = s.get("height_est_m"), s.get("height_error_m"), s.get("depth_error_m")
         dt = s.get("depth_true_m")
@@ -88,7 +99,8 @@ def main() -> int:
         fmt = (lambda x, f="{:.3f}": f.format(x) if isinstance(x, (int, float)) else "-")
         print(f"| {i + 1} | {what['target_ned_m']} | {what['heading_deg']} | "
               f"{'ok' if s.get('mission_success') else 'failed'} | {fmt(h, '{:.2f}')} | {fmt(e, '{:+.3f}')} | {pct} | "
-              f"{fmt(s.get('ekf_error_m'), '{:.2f}')} | {lpct} | {fmt((s.get('times_s') or {}).get('total'), '{:.1f}')} |")
+              f"{fmt(s.get('ekf_error_m'), '{:.2f}')} | {lpct} | {_approach(s)} | "
+              f"{fmt((s.get('times_s') or {}).get('total'), '{:.1f}')} |")
     if args.target == "wind_turbine":
         print("\n| run | lambda time (s) | lambda steps | servoing time (s) | residual (px) | standard confidence "
               "(mean, least-most) | active confidence |")

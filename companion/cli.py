@@ -213,7 +213,8 @@ def _add_report(p: argparse.ArgumentParser) -> None:
     p.add_argument("record", metavar="DIR", help="flight record: a .mcap file or a directory (its newest .mcap)")
     p.add_argument("--out", default=None, metavar="DIR", help="where the PNGs go (default: the record's directory)")
     p.add_argument("--truth", default=None, metavar="JSON",
-                   help="JSON file with target_base_ned_m, target_height_m and/or longitudinal_m to plot too")
+                   help="JSON file with target_base_ned_m, target_height_m, longitudinal_m and/or rotor to plot too "
+                        "(the demo writes truth.json beside the record)")
 
 
 def _report(args: argparse.Namespace) -> int:

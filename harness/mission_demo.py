@@ -12,6 +12,7 @@ Scores (all from truth):
   moment of the height report to the target's axis;
 - ``ekf_error_m``: the EKF's final top point less the true top (3D), and ``ekf_longitudinal_error_m``: its
   longitudinal distance ``x_c`` less the true one (camera axis, from the true pose at the end);
+  ``ekf_approach_errors_m``: that longitudinal error at the start and the end of each approach step;
 - ``closest_approach_m``: the least distance from the true vehicle position to any target's structure (its axis less
   its half-width at that height; trees and buildings by their footprint).
 ``success``: the mission reported success, the height error is within ``height_tolerance_m``, the depth error
@@ -196,6 +197,30 @@ class Listener:
             return self.truth[i][1], self.truth[i][2]
 
 
+def ekf_approach_errors(lst: Listener, top_ned_m: np.ndarray,
+                        steps: tuple[str, ...] = ("approach", "final_approach")) -> dict[str, dict[str, float]]:
+    """The EKF's longitudinal distance error (``x_c[0]`` estimate - truth, m) at the first and the last estimate of
+    each approach step, the truth from the true camera pose at the estimate's stamp: ``{step: {"start", "end",
+    "start_true_m", "end_true_m"}}`` for the steps the flight had with an initialised EKF."""
+    from companion.estimation.geometry import camera_from_world
+    from companion.frames import matrix_from_quaternion
+
+    out: dict[str, dict[str, float]] = {}
+    for step in steps:
+        ests = [e for e in lst.estimates if e.get("step") == step and isinstance(e.get("ekf"), dict)
+                and e["ekf"].get("initialised") and e["ekf"].get("x_c_m") is not None]
+        got: dict[str, float] = {}
+        for name, e in (("start", ests[0]), ("end", ests[-1])) if ests else ():
+            tp = lst.truth_at(float(e["stamp"]))
+            if tp is None:
+                continue
+            x_true = float(camera_from_world(top_ned_m, tp[0], matrix_from_quaternion(tp[1]))[0])
+            got[name], got[f"{name}_true_m"] = float(e["ekf"]["x_c_m"][0]) - x_true, x_true
+        if got:
+            out[step] = got
+    return out
+
+
 def measurement_errors(rep: dict, top_ned_m: np.ndarray, lst: Listener, fx_px: float) -> list[dict[str, Any]]:
     """Each of the report's height measurements against the truth: its height and depth errors, and for each of
     its two sightings the autopilot's altitude error (estimate - truth, m), its pitch error (deg, the companion's
@@ -235,7 +260,8 @@ def measurement_errors(rep: dict, top_ned_m: np.ndarray, lst: Listener, fx_px: f
 def _write_truth(path: Path, world: World, opts: DemoOptions, rep: dict, lst: Listener) -> None:
     """The truth beside the record, for ``python -m companion report DIR --truth DIR/truth.json``: the target's
     base and height, the true longitudinal distance ``x_c`` of its top from the true camera pose per frame, and
-    that pose (position NED, m; attitude quaternion w, x, y, z)."""
+    that pose (position NED, m; attitude quaternion w, x, y, z); for a turbine its rotor (hub, blade length, the
+    heading its axis faces)."""
     from companion.estimation.geometry import camera_from_world
     from companion.frames import matrix_from_quaternion
 
@@ -247,11 +273,14 @@ def _write_truth(path: Path, world: World, opts: DemoOptions, rep: dict, lst: Li
     with lst._lock:
         samples = list(lst.truth)
     lon = [[s, float(camera_from_world(top, p, matrix_from_quaternion(q))[0])] for s, p, q in samples]
+    out = {"target_base_ned_m": base.tolist(), "target_height_m": true_height_m(t), "longitudinal_m": lon,
+           "vehicle_ned_m": [[s, *p.tolist()] for s, p, _ in samples],
+           "vehicle_q_wxyz": [[s, *np.asarray(q, dtype=float).tolist()] for s, _, q in samples]}
+    if isinstance(t, Turbine):
+        out["rotor"] = {"hub_ned_m": [float(c) for c in t.hub_ned_m], "blade_length_m": t.blade_length_m,
+                        "axis_yaw_deg": t.nacelle_yaw_deg}
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"target_base_ned_m": base.tolist(), "target_height_m": true_height_m(t),
-                                "longitudinal_m": lon,
-                                "vehicle_ned_m": [[s, *p.tolist()] for s, p, _ in samples],
-                                "vehicle_q_wxyz": [[s, *np.asarray(q, dtype=float).tolist()] for s, _, q in samples]}))
+    path.write_text(json.dumps(out))
 
 
 def finish_flight(world: World, opts: DemoOptions, lst: Listener) -> dict[str, Any]:
@@ -305,6 +334,7 @@ def score(world: World, opts: DemoOptions, rep: dict, lst: Listener) -> dict[str
                 x_true = float(camera_from_world(top, tp[0], matrix_from_quaternion(tp[1]))[0])
                 out["ekf_longitudinal_true_m"] = x_true
                 out["ekf_longitudinal_error_m"] = rep["ekf_longitudinal_m"] - x_true
+        out["ekf_approach_errors_m"] = ekf_approach_errors(lst, top)
         from configs.camera import load_camera
 
         cam = opts.extra_sitl[opts.extra_sitl.index("--camera") + 1] if "--camera" in opts.extra_sitl else "default"
@@ -497,6 +527,10 @@ def readable(s: dict[str, Any]) -> str:
         lines.append(f"  EKF    error {f(s.get('ekf_error_m'), '{:.3f}')} m, longitudinal error "
                      f"{f(s.get('ekf_longitudinal_error_m'), '{:+.3f}')} m; closest approach "
                      f"{f(s.get('closest_approach_m'))} m")
+        for step, a in (s.get("ekf_approach_errors_m") or {}).items():
+            lines.append(f"  EKF    {step}: longitudinal error {f(a.get('start'), '{:+.2f}')} m at "
+                         f"{f(a.get('start_true_m'), '{:.1f}')} m, {f(a.get('end'), '{:+.2f}')} m at "
+                         f"{f(a.get('end_true_m'), '{:.1f}')} m")
         for m in s.get("measurement_errors") or []:
             sg = " / ".join(f"row {f(x['row_error_px'], '{:+.2f}')} px, altitude {f(x['alt_error_m'], '{:+.3f}')} m, "
                             f"pitch {f(x.get('pitch_error_deg'), '{:+.2f}')} deg at {f(x['depth_true_m'], '{:.1f}')} m"

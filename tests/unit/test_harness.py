@@ -106,6 +106,33 @@ def test_measurement_errors_against_a_known_truth() -> None:
     assert a["depth_true_m"] == pytest.approx(20.0)
 
 
+def test_ekf_approach_errors_against_a_known_truth() -> None:
+    """The EKF's longitudinal error at each approach's first and last initialised estimate: a level camera 60 m
+    and then 20 m short of a top due north, the estimate 1.5 m long and then 0.2 m short."""
+    import threading
+
+    import numpy as np
+
+    from harness.mission_demo import Listener, ekf_approach_errors
+
+    lst = Listener.__new__(Listener)
+    lst._lock = threading.Lock()
+    level = np.array([1.0, 0.0, 0.0, 0.0])
+    lst.truth = [(t, np.array([n, 0.0, -30.0]), level) for t, n in ((10.0, 0.0), (30.0, 40.0), (50.0, 50.0))]
+    lst._truth_stamps = [10.0, 30.0, 50.0]
+
+    def est(t: float, step: str, x: float | None, init: bool = True) -> dict:
+        return {"stamp": t, "step": step, "ekf": {"initialised": init, "x_c_m": None if x is None else [x, 0.0, 0.0]}}
+
+    lst.estimates = [est(9.0, "approach", 99.0, init=False), est(10.0, "approach", 61.5), est(20.0, "approach", None),
+                     est(30.0, "approach", 19.8), est(50.0, "climb", 5.0)]
+    got = ekf_approach_errors(lst, np.array([60.0, 0.0, -30.0]))
+    assert set(got) == {"approach"}  # no final approach in this flight, the climb is not an approach
+    a = got["approach"]
+    assert a["start"] == pytest.approx(1.5) and a["start_true_m"] == pytest.approx(60.0)
+    assert a["end"] == pytest.approx(-0.2) and a["end_true_m"] == pytest.approx(20.0)
+
+
 def test_companion_command_parses_with_the_companions_own_parser() -> None:
     """The demo's and the fleet's companion command line: every option exists in ``python -m companion run``."""
     from companion.cli import _add_run

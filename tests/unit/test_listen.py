@@ -86,7 +86,8 @@ def test_cli_has_listen_and_report(tmp_path, capsys: pytest.CaptureFixture[str])
         rec.write(example("telemetry"))
     assert main(["report", str(tmp_path), "--out", str(tmp_path / "png")]) == 0
     printed = capsys.readouterr().out.split()
-    assert [p.rsplit("/", 1)[1] for p in printed] == ["climb_row_error.png", "trajectory_3d.png", "ekf_vs_depth.png"]
+    assert [p.rsplit("/", 1)[1] for p in printed] == ["climb_row_error.png", "trajectory_3d.png", "ekf_vs_depth.png",
+                                                     "confidence.png", "tip_pixel_error.png"]
 
 
 class FakeSample:
