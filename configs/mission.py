@@ -169,6 +169,26 @@ class TurbineConfig(Strict):
                                             "rotor's phase is then known for minutes, and the sightings measure "
                                             "tips only")
     tip_frames: int = Field(3, ge=1, le=50, description="'Mercedes' frames whose measured tips make one sighting")
+    still_frames: int = Field(5, ge=1, le=50,
+                              description="a still rotor: frames whose hub and blade length (measured from the blades' "
+                                          "lines) make one sighting of the tip a blade straight up would have")
+    still_timeout_s: float = Field(4.0, gt=0.0, le=60.0,
+                                   description="a still rotor: how long the still_frames of one sighting may take")
+    still_step_m: float = Field(3.0, gt=0.0, le=20.0,
+                                description="a still rotor: the climb's steps, a sighting after each (the rows against "
+                                            "the altitudes give the height, eq. 4 over all of them)")
+    still_sightings: int = Field(8, ge=3, le=50, description="a still rotor: the most sightings of the climb")
+    still_blade_tol: float = Field(0.05, gt=0.0, le=0.5,
+                                   description="a still rotor: frames whose blade length (px) is off the first "
+                                               "sighting's by more than this share are left out (the climb keeps "
+                                               "the distance)")
+    still_row_gate_px: float = Field(1.0, gt=0.0, le=20.0,
+                                     description="a still rotor: sightings whose row lies this far off the line of "
+                                                 "the others are left out; more than 3 left that do not fit: abort")
+    still_horizon_margin_px: float = Field(15.0, ge=0.0, le=200.0,
+                                           description="a still rotor: the climb stops before its lowest tip comes "
+                                                       "this close above the level line (below it the ground is "
+                                                       "behind the blades, and they are not measured)")
     mercedes_window_deg: float = Field(8.0, gt=0.0, le=30.0,
                                        description="frames this close to a blade straight up (as the rotor's phase "
                                                    "predicts it, and as the tip's column against the hub's measures "

@@ -41,7 +41,7 @@ from companion.planning.planner import PlannerParams
 from configs.mission import MissionConfig
 from configs.perception import BladesConfig, EkfConfig, ServoConfig
 
-TURBINE_STEPS = ("rotor", "lambda", "servo")
+TURBINE_STEPS = ("rotor", "lambda", "servo", "still_climb")
 
 
 def longest_uniform_run(t_s: np.ndarray, tol: float = 0.1) -> slice:
@@ -90,6 +90,11 @@ class TurbineMission(TowerMission):
         self._frame_R: dict[float, np.ndarray] = {}  # attitude of the recent frames by stamp (the stillness test)
         self._hover_omega = math.nan  # from the hover's blade period (active inference), where measured
         self._rotating = False
+        self._motion_seen = 0  # motion frames (eq. 7) of this sighting's fit, moving pixels or not
+        self._still = False  # the rotor is still: sightings measure its hub and blade length in single frames
+        self._still_obs: list = []  # the StillRotor of each frame of the current sighting
+        self._still_rows: list[RowSighting] = []  # a still rotor's climb: one sighting per step
+        self._still_ref_px = math.nan  # a still rotor: the blade's length in the first sighting (px)
         self._tips: list[tuple[float, float, float]] = []  # (stamp, levelled row above centre, altitude)
         self._tips_raw: list[tuple[float, float]] = []
         self._tips_since_s = math.nan
@@ -146,9 +151,16 @@ class TurbineMission(TowerMission):
         return self.model is None or self.phase.span_s < self.tcfg.phase_span_s
 
     def _start_sighting(self, fit: bool | None = None) -> None:
-        """A new sighting at the current goal: a blade fit first where one is needed (or asked for), then tips."""
+        """A new sighting at the current goal: a blade fit first where one is needed (or asked for), then tips; for a
+        still rotor, single frames in STILL mode."""
         self.fitter.reset()
+        self._motion_seen = 0
         self._reset_tips()
+        if self._still:
+            self._phase = "still"
+            self._req = dataclasses.replace(self._req, mode=PerceptionMode.STILL, epoch=self._req.epoch + 1,
+                                            blade_model=None, crops=False)
+            return
         self._fitted_here = False
         if fit if fit is not None else self._needs_fit():
             self._phase = "fit"
@@ -175,9 +187,10 @@ class TurbineMission(TowerMission):
         if R0 is not None and self._angles[-1] > self.tcfg.still_deg:
             self._turned += 1
             return None  # the camera turned between the two frames: the difference is not the blades'
-        self.fitter.add_points(ms.t0_s, ms.t1_s, ms.points_uv)
+        self.fitter.add_points(ms.t0_s, ms.t1_s, ms.points_uv)  # a still rotor's (next to) empty masks are left out
+        self._motion_seen += 1
         self._rotating = ms.rotating
-        if self.fitter.n_frames < self.tcfg.fit_frames:
+        if self._motion_seen < self.tcfg.fit_frames:
             return None
         m = self.fitter.fit()
         if m is not None and math.isfinite(self._hover_omega) \
@@ -193,8 +206,15 @@ class TurbineMission(TowerMission):
                         f"the camera turned; "
                         f"{self._fit_fails}/{self.tcfg.refit_retries})")
             if self._fit_fails > self.tcfg.refit_retries:
-                self._abort(t, "the rotor looks still: the still-rotor measurement is not built yet" if still
-                            else "the blade fit (eq. 8) did not converge")
+                if still:
+                    self._event("measurement", Severity.NOTICE, f"{self.step_name}: the rotor is still: its hub and "
+                                "blade length measured in single frames, the tip height reported as hub + blade length")
+                    self._still = True
+                    self.details["still_rotor"] = {"method": "hub + blade length, from the blades' lines in single "
+                                                             "frames"}
+                    self._start_sighting()
+                    return False
+                self._abort(t, "the blade fit (eq. 8) did not converge")
                 return False
             self._start_sighting(fit=True)
             return False
@@ -303,6 +323,8 @@ class TurbineMission(TowerMission):
     def _sighting(self, vs, fp, t) -> RowSighting | bool | None:
         """One sighting (module docstring): the tip's RowSighting, None while collecting, False after a failure
         (a new sighting with a fit has started, or the mission aborted)."""
+        if self._phase == "still":
+            return self._still_sighting(vs, fp, t)
         if self._phase == "fit":
             ok = self._fit_frame(vs, fp, t)
             if not ok:
@@ -333,6 +355,65 @@ class TurbineMission(TowerMission):
             self._tip_uv = None  # the prediction failed: look where the new fit says
             self._start_sighting(fit=True)
         return res
+
+    def _still_sighting(self, vs, fp, t) -> RowSighting | bool | None:
+        """A still rotor's sighting: ``still_frames`` settled frames whose hub and blade length
+        (:func:`~companion.perception.still_rotor.measure_still_rotor`) put the tip a blade straight up would have;
+        the medians. The climb keeps the distance, so the blade's length in pixels stays the first sighting's: a frame
+        more than ``still_blade_tol`` off it is left out (a tip taken from something else). False (and a new
+        sighting) when they take longer than ``still_timeout_s``; the mission aborts after ``refit_retries`` such
+        failures in a row."""
+        if not self._settled(vs):
+            return None
+        if not math.isfinite(self._tips_since_s):
+            self._tips_since_s, self._still_obs = t, []
+        ref = self._still_ref_px
+        if fp is not None and fp.still is not None and fp.pose is not None \
+                and fp.stamp_s >= max(self._tips_since_s, self._goal.settled_since_s) \
+                and (not math.isfinite(ref) or abs(fp.still.blade_px / ref - 1.0) <= self.tcfg.still_blade_tol):
+            row = self._top_row(fp)
+            if math.isfinite(row):
+                self._tips.append((fp.stamp_s, row, fp.pose.altitude_m))
+                self._tips_raw.append(fp.top_uv)
+                self._tip_poses.append(fp.pose)
+                self._still_obs.append(fp.still)
+        if len(self._tips) >= self.tcfg.still_frames and not math.isfinite(ref):
+            # the first sighting sets the blade's length: its frames must agree on it
+            lengths = np.array([o.blade_px for o in self._still_obs])
+            keep = np.abs(lengths / np.median(lengths) - 1.0) <= self.tcfg.still_blade_tol
+            if keep.sum() < self.tcfg.still_frames:
+                k = np.flatnonzero(keep)
+                self._tips = [self._tips[i] for i in k]
+                self._tips_raw = [self._tips_raw[i] for i in k]
+                self._tip_poses = [self._tip_poses[i] for i in k]
+                self._still_obs = [self._still_obs[i] for i in k]
+        if len(self._tips) >= self.tcfg.still_frames:
+            a = np.array(self._tips)
+            res = RowSighting(float(np.median(a[:, 0])), float(np.median(a[:, 2])), float(np.median(a[:, 1])))
+            obs = self._still_obs
+            self.blade_px = float(np.median([o.blade_px for o in obs]))
+            if not math.isfinite(ref):
+                self._still_ref_px = self.blade_px
+            hub = np.median(np.array([o.hub_uv for o in obs]), axis=0)
+            self._tip_fails = 0
+            self.details["still_rotor"].update(hub_px=[float(hub[0]), float(hub[1])], blade_px=self.blade_px,
+                                               tips_seen=int(np.median([len(o.tips_uv) for o in obs])),
+                                               blade_angle_deg=math.degrees(obs[len(obs) // 2].beta0_rad))
+            self._event("measurement", Severity.DEBUG, f"{self.step_name}: still rotor: hub ({hub[0]:.1f}, "
+                        f"{hub[1]:.1f}) px, blade {self.blade_px:.1f} px; tip {res.row_px:+.2f} px above the centre row"
+                        f" (levelled) at {res.alt_m:.2f} m, {len(self._tips)} frames")
+            return res
+        if t - self._tips_since_s > self.tcfg.still_timeout_s:
+            self._tip_fails += 1
+            self._event("fallback", Severity.NOTICE, f"{self.step_name}: the still rotor measured on {len(self._tips)} "
+                        f"of {self.tcfg.still_frames} frames in {self.tcfg.still_timeout_s:.1f} s "
+                        f"({self._tip_fails}/{self.tcfg.refit_retries})")
+            if self._tip_fails > self.tcfg.refit_retries:
+                self._abort(t, "the still rotor's hub and blades could not be measured in the image")
+                return False
+            self._start_sighting()
+            return False
+        return None
 
     # ------------------------------------------------------------------ active inference at the hover
     def _on_hover(self, vs, fp, t):
@@ -384,7 +465,7 @@ class TurbineMission(TowerMission):
         half = 0.5 * float(np.median(np.diff([c[0] for c in self._cal])))
         if fp.stamp_s < self._peak_s - half:
             return None
-        ai.update(done=True, active_confidence=conf, waited_s=fp.stamp_s - self._cal[-1][0],
+        ai.update(done=True, active_confidence=conf, active_stamp_s=fp.stamp_s, waited_s=fp.stamp_s - self._cal[-1][0],
                   peak_error_s=fp.stamp_s - self._peak_s)
         self._req = dataclasses.replace(self._req, crops=False)
         s = self._sample(fp)
@@ -404,10 +485,22 @@ class TurbineMission(TowerMission):
     # ------------------------------------------------------------------ the turbine's steps
     def _on_rotor(self, vs, fp, t):
         """At the approach stop: the first fit and the tip's sighting (the low row of eq. 4)."""
-        if self._req.mode is not PerceptionMode.MOTION:
+        if self._req.mode not in (PerceptionMode.MOTION, PerceptionMode.STILL):
             self._start_sighting(fit=True)
         res = self._sighting(vs, fp, t)
-        if isinstance(res, RowSighting):
+        if isinstance(res, RowSighting) and self._still:
+            self._low = res
+            sr = self.details["still_rotor"]
+            self.details["blade_fit"] = {"omega_radps": 0.0, "hub_px": sr["hub_px"], "l_b_measured_px": self.blade_px}
+            self._event("measurement", Severity.INFO, f"still rotor: hub ({sr['hub_px'][0]:.1f}, {sr['hub_px'][1]:.1f}) "
+                        f"px, blade {self.blade_px:.1f} px ({sr['tips_seen']} tips seen); the tip a blade straight up "
+                        f"would have {res.row_px:+.2f} px above the centre row at {res.alt_m:.2f} m")
+            self._still_rows = [res]
+            self._t_lambda_s = t
+            self.details["pixel_error"] = [[res.stamp_s, -res.row_px, res.alt_m]]
+            self._enter("still_climb", t)
+            self._still_climb_step(vs, t)
+        elif isinstance(res, RowSighting):
             m = self.model
             self._low = res
             self.details["blade_fit"] = {"omega_radps": m.omega_radps, "period_s": m.period_s, "hub_px":
@@ -416,15 +509,100 @@ class TurbineMission(TowerMission):
             self._event("measurement", Severity.INFO, f"rotor turning at {_rpm(m.omega_radps):.1f} rpm; hub "
                         f"({m.x_bc:.1f}, {m.y_bc:.1f}) px, blade {self.blade_px:.1f} px measured ({m.l_b:.1f} px from "
                         f"the motion); tip {res.row_px:+.2f} px above the centre row at {res.alt_m:.2f} m")
-            self.lam.reset()
-            self.lam.add(-res.row_px, -res.alt_m)
-            self._t_lambda_s = t
-            self.details["pixel_error"] = [[res.stamp_s, -res.row_px, res.alt_m]]
-            self._enter("lambda", t)
-            self._lambda_step(vs, t)
+            self._start_lambda(res, vs, t)
         elif res is None and self._step_timed_out(t, self.cfg.settle.step_timeout_s * 2):
             self._abort(t, "the rotor sighting timed out")
         return None
+
+    # ------------------------------------------------------------------ a still rotor
+    def _tip_point(self, H: float, x: float) -> np.ndarray:
+        """The tip (world NED) at height ``H`` and depth ``x``: along the camera's axis from the last sighting's
+        middle pose, and to its side by the tip's column there (levelled, eq. 6)."""
+        p = self._tip_poses[len(self._tip_poses) // 2]
+        u_l, _ = level_pixel(np.median(np.array(self._tips_raw), axis=0), p.R, self.cam.cx, self.cam.cy,
+                             self.cam.fx, self.cam.fy)
+        side, yaw = x * (float(u_l) - self.cam.cx) / self.cam.fx, p.yaw_rad
+        return np.array([p.pos_ned_m[0] + x * math.cos(yaw) - side * math.sin(yaw),
+                         p.pos_ned_m[1] + x * math.sin(yaw) + side * math.cos(yaw), -H])
+
+    def _still_climb_step(self, vs, t) -> None:
+        goal = self._goal.pos_ned_m.copy()
+        goal[2] -= self.tcfg.still_step_m
+        self._goto_sighting(goal, vs, t)
+
+    def _lowest_tip_row(self) -> float:
+        """The lowest tip of this sighting's frames, its row above the centre row of the levelled image (px)."""
+        rows = []
+        for o, p in zip(self._still_obs, self._tip_poses):
+            v_low = max(o.tips_uv, key=lambda uv: uv[1])
+            rows.append(self.cam.cy - level_pixel(v_low, p.R, self.cam.cx, self.cam.cy, self.cam.fx, self.cam.fy)[1])
+        return float(np.median(rows)) if rows else math.nan
+
+    def _on_still_climb(self, vs, fp, t):
+        """A still rotor: steps up with a sighting after each while the whole rotor stays against the sky, then the
+        height and depth from all the sightings' rows against their altitudes (eq. 4 by least squares: ``row = lambda
+        (H - alt)``, ``x = f / lambda``)."""
+        res = self._sighting(vs, fp, t)
+        if isinstance(res, RowSighting):
+            self._still_rows.append(res)
+            self.details["pixel_error"].append([res.stamp_s, -res.row_px, res.alt_m])
+            a = np.array([[s.alt_m, s.row_px] for s in self._still_rows])
+            lam = -np.polyfit(a[:, 0], a[:, 1], 1)[0] if len(a) >= 2 else math.nan
+            low = self._lowest_tip_row()
+            room = low - (lam if lam > 0 else 0.0) * self.tcfg.still_step_m  # the lowest tip after another step
+            if len(a) < self.tcfg.still_sightings and room >= self.tcfg.still_horizon_margin_px:
+                self._still_climb_step(vs, t)
+                return None
+            self._still_measured(a, vs, t)
+        elif res is None and self._step_timed_out(t, self.cfg.settle.step_timeout_s * self.tcfg.still_sightings):
+            self._abort(t, "the still rotor's climb timed out")
+        return None
+
+    def _still_measured(self, a: np.ndarray, vs, t) -> None:
+        """Height and depth of the tip a blade straight up would have, from the climb's sightings (``a``: altitude m,
+        row px above the centre row); the report and the end."""
+        a = a.copy()
+        while True:  # the line by least squares, its worst sighting left out while it lies off by more than a pixel
+            b, c = np.polyfit(a[:, 0], a[:, 1], 1)
+            r = a[:, 1] - (c + b * a[:, 0])
+            if len(a) <= 3 or float(np.abs(r).max()) <= self.tcfg.still_row_gate_px:
+                break
+            a = np.delete(a, int(np.argmax(np.abs(r))), axis=0)
+        lam, resid_px = -float(b), float(np.sqrt(np.mean(r ** 2)))
+        if not lam > 0.0 or float(np.abs(r).max()) > self.tcfg.still_row_gate_px:
+            self._abort(t, f"a still rotor: the rows of {len(a)} sightings do not lie on a line (lambda {lam:.3f} "
+                        f"px/m, rms {resid_px:.2f} px): no height")
+            return
+        H, x = float(c) / lam, self.cam.fy / lam
+        if x < self.standoff_m or not math.isfinite(H) or H <= 0.0:
+            self._abort(t, f"a still rotor: height {H:.1f} m at {x:.1f} m from its rows is not plausible")
+            return
+        top = self._tip_point(H, x)
+        blade_m = self.blade_px * x / self.cam.fy
+        self.hub_ned_m = top + np.array([0.0, 0.0, blade_m])
+        span = float(a[:, 0].max() - a[:, 0].min())
+        self.details["blade_fit"].update(blade_length_m=blade_m, hub_height_m=H - blade_m,
+                                         hub_ned_m=[float(v) for v in self.hub_ned_m])
+        self.details["still_rotor"].update(lambda_px_per_m=lam, sightings=len(a), climb_m=span,
+                                           row_residual_px=resid_px, time_s=t - self._t_lambda_s)
+        self.estimate = TargetEstimate(self.cfg.target, height_m=H, depth_m=x, top_ned_m=top)
+        self._estimate_changed = True
+        first, last = self._still_rows[0], self._still_rows[-1]
+        self._measurements.append(HeightMeasurement("still", H, x, first, last, frames=len(a)))
+        self._event("measurement", Severity.NOTICE, f"height {H:.2f} m (a still rotor: hub {H - blade_m:.2f} m + "
+                    f"blade {blade_m:.2f} m), depth {x:.2f} m, from {len(a)} sightings over {span:.1f} m of climb "
+                    f"(lambda {lam:.3f} px/m, rows within {resid_px:.2f} px rms of the line)")
+        self._enter("done", t, f"height {H:.2f} m")
+        self._finish(t, True, "measured (a still rotor: hub + blade length)", self.cfg.end)
+
+    def _start_lambda(self, res: RowSighting, vs, t) -> None:
+        """The approach stop's sighting is lambda's first point and the low row of eq. (4)."""
+        self.lam.reset()
+        self.lam.add(-res.row_px, -res.alt_m)
+        self._t_lambda_s = t
+        self.details["pixel_error"] = [[res.stamp_s, -res.row_px, res.alt_m]]
+        self._enter("lambda", t)
+        self._lambda_step(vs, t)
 
     def _lambda_step(self, vs, t) -> None:
         goal = self._goal.pos_ned_m.copy()
@@ -506,17 +684,11 @@ class TurbineMission(TowerMission):
             self._abort(t, f"height from the tip rows {low.row_px:.1f}/{res.row_px:.1f} px at "
                         f"{low.alt_m:.2f}/{res.alt_m:.2f} m is degenerate")
             return
-        # the tip along the camera's axis at the depth, and to its side by its column (levelled, eq. 6)
-        p = self._tip_poses[len(self._tip_poses) // 2]
-        u_l, _ = level_pixel(np.median(np.array(self._tips_raw), axis=0), p.R, self.cam.cx, self.cam.cy,
-                             self.cam.fx, self.cam.fy)
-        side = x * (float(u_l) - self.cam.cx) / self.cam.fx
-        yaw = p.yaw_rad
-        top = np.array([p.pos_ned_m[0] + x * math.cos(yaw) - side * math.sin(yaw),
-                        p.pos_ned_m[1] + x * math.sin(yaw) + side * math.cos(yaw), -H])
+        top = self._tip_point(H, x)
         blade_m = self.blade_px * x / self.cam.fy
         self.hub_ned_m = top + np.array([0.0, 0.0, blade_m])
-        self.details["blade_fit"].update(blade_length_m=blade_m, hub_height_m=H - blade_m)
+        self.details["blade_fit"].update(blade_length_m=blade_m, hub_height_m=H - blade_m,
+                                         hub_ned_m=[float(c) for c in self.hub_ned_m])
         self.estimate = TargetEstimate(self.cfg.target, height_m=H, depth_m=x, top_ned_m=top)
         self._estimate_changed = True
         self._depth_sigma_m = depth_sigma_from_two_rows(x, res.alt_m - low.alt_m, self.cam.fy,

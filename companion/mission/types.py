@@ -15,6 +15,7 @@ import numpy as np
 from companion.estimation.pose import Pose
 from companion.perception.blades import BladeModel
 from companion.perception.detector.infer import Detection
+from companion.perception.still_rotor import StillRotor
 from companion.perception.tracker import TrackState
 from companion.control.types import ControlOutput
 
@@ -39,6 +40,8 @@ class PerceptionMode(str, enum.Enum):
     #                    blade tip measured on the frames near the 'Mercedes' orientation
     TIP = "tip"  # no detector: the upper blade tip on the frames near 'Mercedes', looked for where the measured tip
     #              (top_ned_m) and hub (hub_ned_m) project at the frame's pose
+    STILL = "still"  # detector, and in the target's box a still rotor's hub, tips and blade length from its lines;
+    #                  top_uv: the tip it would have with a blade straight up
 
 
 @dataclass(frozen=True)
@@ -94,6 +97,7 @@ class FramePerception:
     epoch: int = 0
     crop: np.ndarray | None = None  # the target's 32x32 RGB crop (request.crops)
     motion: MotionSample | None = None  # MOTION mode
+    still: StillRotor | None = None  # STILL mode
 
 
 class Severity(str, enum.Enum):

@@ -7,7 +7,8 @@ time a frame took is measured by the caller.
 Which one of several detections is the target (:func:`choose_target`): among detections of the requested class
 at or above the requested confidence, the one nearest ``prefer_uv`` (the target chosen before, so a second tower
 never steals the track); without it, the one whose bearing is nearest ``bearing_hint_rad`` (configured); without
-either, the largest box (the nearest of similar objects), ties by confidence.
+either, the tallest box as seen on the centre column (:func:`apparent_size`: the nearest of similar objects; a
+box at the image's edge looks taller than it is), ties within a pixel by confidence.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from companion.estimation.geometry import camera_from_world, level_pixels
 from companion.perception.edges import masked_canny, refine_top_row, to_gray, upper_contour_point
 from companion.perception.frame import CameraFrame
 from companion.perception.motion import MotionDetector
+from companion.perception.still_rotor import measure_still_rotor
 from companion.perception.tracker import Tracker
 from configs.perception import PerceptionConfig
 
@@ -51,7 +53,14 @@ def choose_target(dets: list[Detection] | tuple[Detection, ...], req: Perception
         return min(cand, key=lambda d: math.hypot(d.u - pu, d.v - pv))
     if req.bearing_hint_rad is not None and pose is not None:
         return min(cand, key=lambda d: abs(wrap_pi(bearing_of(d, pose, cam) - req.bearing_hint_rad)))
-    return max(cand, key=lambda d: (round(d.w * d.h, -1), d.confidence))
+    return max(cand, key=lambda d: (round(apparent_size(d, cam)), d.confidence))
+
+
+def apparent_size(det: Detection, cam: PinholeCamera) -> float:
+    """The box's height as if it lay on the image's centre column (px): a pinhole magnifies an object off the axis
+    by ``1 / cos(theta)`` (its depth along the axis is the distance times ``cos(theta)``), so ``h cos(theta)``
+    follows the object's height over its distance and the largest is the nearest of similar objects."""
+    return det.h * math.cos(math.atan((det.u - cam.cx) / cam.fx))
 
 
 def horizon_band(cam: PinholeCamera, pcfg: PerceptionConfig) -> tuple[float, float]:
@@ -155,6 +164,13 @@ class PerceptionPipeline:
                                    crop=crop)
         if req.mode is PerceptionMode.MOTION:
             return self._motion(frame, gray, pose, req)
+        if req.mode is PerceptionMode.STILL:
+            dets = self._detect(frame)
+            tgt = choose_target(dets, req, cam, pose)
+            still = measure_still_rotor(gray, (tgt.u - 0.5 * tgt.w, tgt.v - 0.5 * tgt.h, tgt.u + 0.5 * tgt.w,
+                                               tgt.v + 0.5 * tgt.h)) if tgt is not None else None
+            return FramePerception(frame.stamp_s, frame.seq, pose, tuple(dets), tgt,
+                                   still.mercedes_tip_uv if still is not None else None, epoch=req.epoch, still=still)
         if req.mode is PerceptionMode.TIP:
             return FramePerception(frame.stamp_s, frame.seq, pose, top_uv=self._projected_tip(gray, cam, pose, frame.stamp_s, req),
                                    epoch=req.epoch)

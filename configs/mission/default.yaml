@@ -34,7 +34,8 @@ detect:
   min_hits: 3
   min_confidence: 0.4
   timeout_s: 6.0
-  bearing_hint_deg: null   # several of the class in view: the one nearest this bearing (null: the largest box)
+  bearing_hint_deg: null   # several of the class in view: the one nearest this bearing (null: the nearest,
+                           #   the tallest box once its off-axis magnification is taken out)
   scan_step_deg: 60.0
   retries: 3
 align:                     # eq. (6)
@@ -81,6 +82,13 @@ turbine:                   # the wind turbine's steps (target: wind_turbine)
   phase_span_s: 120.0        # fits at each sighting until they span this long: over the climb's ~70 s the phase
                              #   is pinned to ~0.05 %, enough to find the tip at the stand-off a minute later
   tip_frames: 3              # 'Mercedes' frames (one per blade period) whose measured tips make one sighting
+  still_frames: 5            # a still rotor: frames of hub and blade length (from the blades' lines) per sighting
+  still_timeout_s: 4.0       # ... within this long
+  still_step_m: 3.0          # a still rotor: climb steps, a sighting after each, the rows against the altitudes fitted
+  still_sightings: 8         # ... at most this many sightings
+  still_horizon_margin_px: 15.0  # ... stopping before the lowest tip comes this close above the level line
+  still_blade_tol: 0.05      # ... frames whose blade length is 5 % off the first sighting's are left out
+  still_row_gate_px: 1.0     # ... sightings 1 px off the others' line are left out
   mercedes_window_deg: 8.0   # a frame this close to a blade straight up shows the tip (moved to straight up)
   lambda_step_m: 1.0         # eq. (9)-(10): lambda from 1 m steps until it holds for servo.lambda_m_steps steps
   lambda_max_steps: 6        # ... or this many steps: the servoing goes on with the estimate so far

@@ -9,6 +9,10 @@ and the refinement there. Bounds: height error at most 0.5 m (the issue's goal, 
 holding at the end, and the report's turbine section: the hover's blade period within 1 % of the rotor's, the
 active confidence at least the hover's mean, lambda after the servoing within 5 % of f over the true depth. Real time (speed-up 1),
 over a lossy MAVLink path (harness/lossy_link.py; the tower flights fly clean links).
+
+The wind farm (configs/worlds/wind_farm.yaml): six turbines, four of them in view at the hover, the nearest still.
+The mission takes the nearest, finds nothing turning and measures the still rotor (hub and blade length in single
+frames, a climb while the whole rotor stays against the sky).
 """
 
 from __future__ import annotations
@@ -16,6 +20,8 @@ from __future__ import annotations
 import math
 
 import pytest
+
+import numpy as np
 
 from configs.world import load_world
 from harness.lossy_link import Impairment
@@ -52,3 +58,30 @@ def test_paper_turbine_through_px4_over_a_lossy_link(tmp_path) -> None:
     for way in ("down", "up"):
         assert s["link"]["received"][way] > 1000
         assert 0.17 <= s["link"]["dropped"][way] / s["link"]["received"][way] <= 0.23, s["link"]
+
+
+def test_wind_farm_takes_the_nearest_turbine_and_measures_its_still_rotor(tmp_path) -> None:
+    """PX4, clean link. wt2 (still, 200 m, 3 deg right of the heading) is the nearest; wt1 (turning, 240 m, 42 deg
+    left) has the taller box (its depth along the axis is 179 m): the nearest by apparent size is taken."""
+    s = run_demo(DemoOptions(world="wind_farm", target="wind_turbine", autopilot="px4", log_dir=str(tmp_path / "logs"),
+                             timeout_s=300.0, height_tolerance_m=3.0))
+    print("\n" + readable(s))
+    assert s.get("mission_success"), f"{s.get('reason') or s.get('error')} (logs {s.get('logs')})"
+    assert "still rotor" in s["reason"]
+    world = load_world("wind_farm")
+    wt2 = next(t for t in world.turbines if t.name == "wt2")
+    # the height scored is wt2's (the demo takes the world's turbine nearest the reported position)
+    assert s["height_true_m"] == pytest.approx(wt2.hub_height_m + wt2.blade_length_m)
+    # two flights: +0.58 and -2.15 m from 159-164 m. The climb stops 70 m below the tip (the lowest blade must stay
+    # against the sky), so the height is the rows' line extrapolated that far: 1 % of lambda is 0.7 m of height
+    assert abs(s["height_error_m"]) <= 3.0
+    assert abs(s["depth_error_m"]) <= 0.03 * s["depth_true_m"]
+    tb = s["turbine"]
+    assert tb["blade_fit"]["omega_radps"] == 0.0
+    assert tb["blade_fit"]["blade_length_m"] == pytest.approx(wt2.blade_length_m, rel=0.05)
+    hub = np.array(tb["blade_fit"]["hub_ned_m"])
+    assert math.hypot(hub[0] - wt2.hub_ned_m[0], hub[1] - wt2.hub_ned_m[1]) <= 0.03 * s["depth_true_m"]
+    assert tb["still_rotor"]["sightings"] >= 3
+    assert s["closest_approach_m"] >= 40.0 - 1.0
+    assert s["end_motion_m"] is not None and s["end_motion_m"] < 0.5
+    assert s["success"] and s["companion_exit"] == 0

@@ -15,7 +15,7 @@ from companion.estimation.camera_model import PinholeCamera
 from companion.estimation.pose import Pose
 from companion.mission.types import PerceptionMode, PerceptionRequest
 from companion.perception.detector.infer import Detection
-from companion.perception.pipeline import bearing_of, choose_target
+from companion.perception.pipeline import apparent_size, bearing_of, choose_target
 
 CAM = PinholeCamera(320.0, 320.0, 320.0, 240.0, 640, 480)
 
@@ -43,7 +43,7 @@ def test_bearing_of_adds_the_heading():
     assert bearing_of(TOWER_B, _pose(YAW), CAM) == pytest.approx(1.30, abs=1e-12)
 
 
-def test_class_filter_and_largest_box():
+def test_class_filter_and_the_largest_apparent_size():
     assert choose_target(DETS, REQ, CAM, _pose(YAW)) is TOWER_A  # the turbine is larger but the wrong class
     req = PerceptionRequest(PerceptionMode.DETECT, "wind_turbine")
     assert choose_target(DETS, req, CAM, _pose(YAW)) is TURBINE
@@ -99,8 +99,24 @@ def test_bearing_hint_wraps_across_180_degrees():
     assert choose_target((east_of_south, across), req, CAM, _pose(yaw)) is east_of_south
 
 
-def test_largest_box_ties_go_to_the_confidence():
-    a = Detection(100.0, 200.0, 20.0, 50.0, 0.6, 0, "electric_tower")
-    b = Detection(400.0, 200.0, 25.0, 40.0, 0.8, 0, "electric_tower")  # same area
+def test_largest_apparent_size_ties_go_to_the_confidence():
+    a = Detection(320.0, 200.0, 20.0, 50.0, 0.6, 0, "electric_tower")
+    b = Detection(320.0 + 320.0 * math.tan(0.3), 200.0, 25.0, 50.0 / math.cos(0.3), 0.8, 0, "electric_tower")
     c = Detection(500.0, 200.0, 10.0, 30.0, 0.99, 0, "electric_tower")
+    assert apparent_size(b, CAM) == pytest.approx(50.0)  # as tall as a, once its off-axis magnification is out
     assert choose_target((a, b, c), REQ, CAM, None) is b
+
+
+def test_the_nearest_of_two_similar_objects_off_the_axis():
+    """Two 92 m turbines: one 200 m away 3 deg right of the heading, one 240 m away 42 deg left. The far one's box
+    is the taller (164 px against 147: its depth along the axis is 179 m), the near one is chosen."""
+    def seen(dist: float, bearing_deg: float) -> Detection:
+        b = math.radians(bearing_deg)
+        x = dist * math.cos(b)
+        return Detection(CAM.cx + CAM.fx * math.tan(b), 200.0, 60.0, CAM.fy * 92.0 / x, 0.9, 1, "wind_turbine")
+
+    near, far = seen(200.0, 3.0), seen(240.0, -41.6)
+    assert far.h > near.h
+    req = PerceptionRequest(PerceptionMode.DETECT, "wind_turbine")
+    assert choose_target((far, near), req, CAM, None) is near
+    assert apparent_size(near, CAM) == pytest.approx(CAM.fy * 92.0 / 200.0)
