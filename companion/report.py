@@ -344,7 +344,8 @@ def plot_tip_pixel_error(data: FlightData, path: Path, tolerance_px: float = 2.0
     pe = [(float(r[0]), float(r[1])) for r in (rows if isinstance(rows, list) else [])
           if isinstance(r, (list, tuple)) and len(r) >= 2 and _finite(r[0]) and _finite(r[1])]
     if pe:
-        for name, color in (("lambda", "tab:orange"), ("servo", "tab:green")):
+        for name, color in (("lambda", "tab:orange"), ("servo", "tab:green"), ("still_climb", "tab:orange"),
+                            ("still_servo", "tab:green")):  # a still rotor's climb and servoing
             span = data.step_span(name)
             if span is not None:
                 ax.axvspan(*span, color=color, alpha=0.15, label=f"{name} step")

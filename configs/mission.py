@@ -182,9 +182,6 @@ class TurbineConfig(Strict):
                                    description="a still rotor: frames whose blade length (px) is off the first "
                                                "sighting's by more than this share are left out (the climb keeps "
                                                "the distance)")
-    still_row_gate_px: float = Field(1.0, gt=0.0, le=20.0,
-                                     description="a still rotor: sightings whose row lies this far off the line of "
-                                                 "the others are left out; more than 3 left that do not fit: abort")
     still_horizon_margin_px: float = Field(15.0, ge=0.0, le=200.0,
                                            description="a still rotor: the climb stops before its lowest tip comes "
                                                        "this close above the level line (below it the ground is "
@@ -212,6 +209,10 @@ class TurbineConfig(Strict):
     refine_agree_m: float = Field(0.75, gt=0.0, le=20.0,
                                   description="the stand-off's height is used only within this of the servoing's "
                                               "(their errors: 0.1-0.45 m at 140 m, 0.1-0.2 m at 44 m in 4 flights)")
+    refine_depth_tol: float = Field(0.05, gt=0.0, le=1.0,
+                                    description="... and only where its depth is the distance flown to the tip within "
+                                                "this share (a wrong tip at one of its two rows makes the depth "
+                                                "wrong: 14 % once)")
     standoff_below_tip_m: float = Field(4.0, ge=0.0, le=50.0,
                                         description="the stand-off lies this far below the tip: the tip is seen "
                                                     "against the sky, not the horizon")

@@ -129,6 +129,13 @@ def true_height_m(t: ElectricTower | Turbine) -> float:
     return t.height_m if isinstance(t, ElectricTower) else t.hub_height_m + t.blade_length_m
 
 
+def measured_point(t: ElectricTower | Turbine) -> np.ndarray:
+    """The point whose height the mission measures (world NED): a tower's top; a turbine's upper blade tip at
+    'Mercedes', above the hub in the rotor's plane (in front of the tower's axis by the rotor's overhang)."""
+    xy = t.hub_ned_m[:2] if isinstance(t, Turbine) else t.base_ned_m[:2]
+    return np.array([float(xy[0]), float(xy[1]), -true_height_m(t)])
+
+
 class Listener:
     """The demo's Zenoh subscriptions: the companion's report and events, the SITL's truth (vehicle pose)."""
 
@@ -259,7 +266,8 @@ def measurement_errors(rep: dict, top_ned_m: np.ndarray, lst: Listener, fx_px: f
 
 def _write_truth(path: Path, world: World, opts: DemoOptions, rep: dict, lst: Listener) -> None:
     """The truth beside the record, for ``python -m companion report DIR --truth DIR/truth.json``: the target's
-    base and height, the true longitudinal distance ``x_c`` of its top from the true camera pose per frame, and
+    base and height, the true longitudinal distance ``x_c`` of the measured point (:func:`measured_point`) from the
+    true camera pose per frame, and
     that pose (position NED, m; attitude quaternion w, x, y, z); for a turbine its rotor (hub, blade length, the
     heading its axis faces)."""
     from companion.estimation.geometry import camera_from_world
@@ -269,7 +277,7 @@ def _write_truth(path: Path, world: World, opts: DemoOptions, rep: dict, lst: Li
     if t is None:
         return
     base = np.asarray(t.base_ned_m, dtype=float)
-    top = base + np.array([0.0, 0.0, -true_height_m(t)])
+    top = measured_point(t)
     with lst._lock:
         samples = list(lst.truth)
     lon = [[s, float(camera_from_world(top, p, matrix_from_quaternion(q))[0])] for s, p, q in samples]
@@ -312,10 +320,8 @@ def score(world: World, opts: DemoOptions, rep: dict, lst: Listener) -> dict[str
     t = true_target(world, opts.target, lst.in_world(rep.get("target_ned_m")))
     if t is not None:
         H = true_height_m(t)
-        base = np.asarray(t.base_ned_m, dtype=float)
-        if isinstance(t, Turbine):  # the measured point: the upper tip at 'Mercedes', in the rotor's plane
-            base = np.array([t.hub_ned_m[0], t.hub_ned_m[1], 0.0])
-        top = base + np.array([0.0, 0.0, -H])
+        top = measured_point(t)
+        base = np.array([top[0], top[1], 0.0])
         out["height_true_m"] = H
         if rep.get("height_m") is not None:
             out["height_error_m"] = rep["height_m"] - H

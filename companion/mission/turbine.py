@@ -17,8 +17,11 @@ a blade straight up, whose tips are measured in the image
 (:func:`~companion.perception.blades.blade_tip_point`): the fit's own tip lies several pixels low (the motion
 masks miss the thin tips), so the measured tips give the blade length the later fits predict the tip with.
 
-Left for later (documented in docs/architecture.md): a still rotor (the mission aborts and says so). Nothing here
-reads simulator truth.
+A still rotor (no fit finds anything turning): ``rotor`` -> ``still_climb`` (the hub and the blade length in single
+frames, STILL perception mode, at 3 m steps while the whole rotor stays against the sky; the rows of hub + blade
+length against the altitudes give lambda, the depth and a first height) -> ``still_servo`` (eq. 11 onto the
+highest tip, STILL_TIP mode; its height plus its drop below 'Mercedes') -> ``done``. Nothing here reads simulator
+truth.
 """
 
 from __future__ import annotations
@@ -31,7 +34,8 @@ import numpy as np
 from companion.control.follower import PathFollower
 from companion.estimation.camera_model import PinholeCamera
 from companion.estimation.geometry import (LambdaEstimator, camera_from_world, depth_sigma_from_two_rows,
-                                          height_and_depth_from_two_rows, level_pixel, servo_setpoint_z)
+                                          height_and_depth_from_rows, height_and_depth_from_two_rows, level_pixel,
+                                          servo_setpoint_z)
 from companion.mission.tower import TowerMission
 from companion.mission.types import (FramePerception, HeightMeasurement, PerceptionMode, RowSighting, Severity,
                                      TargetEstimate, VehicleSnapshot)
@@ -41,7 +45,7 @@ from companion.planning.planner import PlannerParams
 from configs.mission import MissionConfig
 from configs.perception import BladesConfig, EkfConfig, ServoConfig
 
-TURBINE_STEPS = ("rotor", "lambda", "servo", "still_climb")
+TURBINE_STEPS = ("rotor", "lambda", "servo", "still_climb", "still_servo")
 
 
 def longest_uniform_run(t_s: np.ndarray, tol: float = 0.1) -> slice:
@@ -95,6 +99,9 @@ class TurbineMission(TowerMission):
         self._still_obs: list = []  # the StillRotor of each frame of the current sighting
         self._still_rows: list[RowSighting] = []  # a still rotor's climb: one sighting per step
         self._still_ref_px = math.nan  # a still rotor: the blade's length in the first sighting (px)
+        self._still_lam = math.nan  # ... lambda (px/m) and depth (m) from the climb's line
+        self._still_depth_m = math.nan
+        self._still_drop_m = 0.0  # ... how far the highest tip lies below the 'Mercedes' tip (m)
         self._tips: list[tuple[float, float, float]] = []  # (stamp, levelled row above centre, altitude)
         self._tips_raw: list[tuple[float, float]] = []
         self._tips_since_s = math.nan
@@ -127,6 +134,13 @@ class TurbineMission(TowerMission):
         got = self._tip_at_mercedes(fp)
         return np.array(got[:2]) if got is not None else None
 
+    def _gate_top(self, fp: FramePerception | None) -> FramePerception | None:
+        """The tower's gate about the measured top, but not for a still rotor's highest tip: it lies beside the
+        'Mercedes' point the estimate holds, and the perception looked for it only near its own projection."""
+        if self.step_name == "still_servo":
+            return fp
+        return super()._gate_top(fp)
+
     def _needs_frames(self) -> bool:
         return super()._needs_frames() or self.step_name in TURBINE_STEPS
 
@@ -157,9 +171,10 @@ class TurbineMission(TowerMission):
         self._motion_seen = 0
         self._reset_tips()
         if self._still:
-            self._phase = "still"
-            self._req = dataclasses.replace(self._req, mode=PerceptionMode.STILL, epoch=self._req.epoch + 1,
-                                            blade_model=None, crops=False)
+            self._phase = "still_tip" if self.step_name == "still_servo" else "still"
+            mode = PerceptionMode.STILL_TIP if self._phase == "still_tip" else PerceptionMode.STILL
+            self._req = dataclasses.replace(self._req, mode=mode, epoch=self._req.epoch + 1, blade_model=None,
+                                            crops=False)
             return
         self._fitted_here = False
         if fit if fit is not None else self._needs_fit():
@@ -325,6 +340,8 @@ class TurbineMission(TowerMission):
         (a new sighting with a fit has started, or the mission aborted)."""
         if self._phase == "still":
             return self._still_sighting(vs, fp, t)
+        if self._phase == "still_tip":
+            return self._upper_tip_sighting(vs, fp, t)
         if self._phase == "fit":
             ok = self._fit_frame(vs, fp, t)
             if not ok:
@@ -561,19 +578,12 @@ class TurbineMission(TowerMission):
     def _still_measured(self, a: np.ndarray, vs, t) -> None:
         """Height and depth of the tip a blade straight up would have, from the climb's sightings (``a``: altitude m,
         row px above the centre row); the report and the end."""
-        a = a.copy()
-        while True:  # the line by least squares, its worst sighting left out while it lies off by more than a pixel
-            b, c = np.polyfit(a[:, 0], a[:, 1], 1)
-            r = a[:, 1] - (c + b * a[:, 0])
-            if len(a) <= 3 or float(np.abs(r).max()) <= self.tcfg.still_row_gate_px:
-                break
-            a = np.delete(a, int(np.argmax(np.abs(r))), axis=0)
-        lam, resid_px = -float(b), float(np.sqrt(np.mean(r ** 2)))
-        if not lam > 0.0 or float(np.abs(r).max()) > self.tcfg.still_row_gate_px:
-            self._abort(t, f"a still rotor: the rows of {len(a)} sightings do not lie on a line (lambda {lam:.3f} "
-                        f"px/m, rms {resid_px:.2f} px): no height")
+        H, x, n = height_and_depth_from_rows(a[:, 0], a[:, 1], self.cam.fy)
+        if not (math.isfinite(H) and math.isfinite(x)):
+            self._abort(t, f"a still rotor: the rows of {len(a)} sightings give no line (eq. 4): no height")
             return
-        H, x = float(c) / lam, self.cam.fy / lam
+        lam = self.cam.fy / x
+        resid_px = float(np.sqrt(np.median((a[:, 1] - lam * (H - a[:, 0])) ** 2)))
         if x < self.standoff_m or not math.isfinite(H) or H <= 0.0:
             self._abort(t, f"a still rotor: height {H:.1f} m at {x:.1f} m from its rows is not plausible")
             return
@@ -583,17 +593,98 @@ class TurbineMission(TowerMission):
         span = float(a[:, 0].max() - a[:, 0].min())
         self.details["blade_fit"].update(blade_length_m=blade_m, hub_height_m=H - blade_m,
                                          hub_ned_m=[float(v) for v in self.hub_ned_m])
-        self.details["still_rotor"].update(lambda_px_per_m=lam, sightings=len(a), climb_m=span,
+        self.details["still_rotor"].update(lambda_px_per_m=lam, sightings=len(a), sightings_used=n, climb_m=span,
                                            row_residual_px=resid_px, time_s=t - self._t_lambda_s)
         self.estimate = TargetEstimate(self.cfg.target, height_m=H, depth_m=x, top_ned_m=top)
         self._estimate_changed = True
         first, last = self._still_rows[0], self._still_rows[-1]
-        self._measurements.append(HeightMeasurement("still", H, x, first, last, frames=len(a)))
+        self._measurements.append(HeightMeasurement("still", H, x, first, last, frames=n, used=False))
         self._event("measurement", Severity.NOTICE, f"height {H:.2f} m (a still rotor: hub {H - blade_m:.2f} m + "
-                    f"blade {blade_m:.2f} m), depth {x:.2f} m, from {len(a)} sightings over {span:.1f} m of climb "
-                    f"(lambda {lam:.3f} px/m, rows within {resid_px:.2f} px rms of the line)")
-        self._enter("done", t, f"height {H:.2f} m")
-        self._finish(t, True, "measured (a still rotor: hub + blade length)", self.cfg.end)
+                    f"blade {blade_m:.2f} m), depth {x:.2f} m, from {n} of {len(a)} sightings over {span:.1f} m of "
+                    f"climb (lambda {lam:.3f} px/m, rows {resid_px:.2f} px off the line, median); servoing onto the "
+                    "highest tip")
+        # the highest tip: below the 'Mercedes' tip by the last sighting's drop, beside the hub by its column
+        obs = self._still_obs
+        drop_m = float(np.median([o.upper_drop_px for o in obs])) * x / self.cam.fy
+        du = float(np.median([o.upper_tip_uv[0] - o.hub_uv[0] for o in obs])) * x / self.cam.fx
+        yaw = self._tip_poses[len(self._tip_poses) // 2].yaw_rad
+        up = self.hub_ned_m + np.array([-du * math.sin(yaw), du * math.cos(yaw), -(blade_m - drop_m)])
+        self._still_lam, self._still_drop_m, self._still_depth_m = lam, drop_m, x
+        self.details["still_rotor"].update(climb_height_m=H, drop_m=drop_m)
+        self._req = dataclasses.replace(self._req, top_ned_m=tuple(float(c) for c in up),
+                                        hub_ned_m=tuple(float(c) for c in self.hub_ned_m))
+        self._servo_iter = 0
+        self._t_servo_s = t
+        self._enter("still_servo", t, f"height {H:.2f} m from the climb")
+        self._servo_step(RowSighting(last.stamp_s, last.alt_m, self.cam.fy * (-up[2] - last.alt_m) / x), vs, t,
+                         lam=lam)
+
+    def _upper_tip_sighting(self, vs, fp, t) -> RowSighting | bool | None:
+        """``still_frames`` settled frames of the highest tip (STILL_TIP mode): the medians; False after
+        ``still_timeout_s`` (a new sighting; an abort after ``refit_retries`` in a row)."""
+        if not self._settled(vs):
+            return None
+        if not math.isfinite(self._tips_since_s):
+            self._tips_since_s = t
+        if fp is not None and fp.top_uv is not None and fp.pose is not None \
+                and fp.stamp_s >= max(self._tips_since_s, self._goal.settled_since_s):
+            row = self._top_row(fp)
+            if math.isfinite(row):
+                self._tips.append((fp.stamp_s, row, fp.pose.altitude_m))
+        if len(self._tips) >= self.tcfg.still_frames:
+            a = np.array(self._tips)
+            self._tip_fails = 0
+            return RowSighting(float(np.median(a[:, 0])), float(np.median(a[:, 2])), float(np.median(a[:, 1])))
+        if t - self._tips_since_s > self.tcfg.still_timeout_s:
+            self._tip_fails += 1
+            self._event("fallback", Severity.NOTICE, f"{self.step_name}: the highest tip seen on {len(self._tips)} of "
+                        f"{self.tcfg.still_frames} frames ({self._tip_fails}/{self.tcfg.refit_retries})")
+            if self._tip_fails > self.tcfg.refit_retries:
+                self._still_done(t, None, "the highest tip was lost: the climb's height")
+                return False
+            self._start_sighting()
+            return False
+        return None
+
+    def _on_still_servo(self, vs, fp, t):
+        """Eq. (11) with the climb's lambda onto the highest tip, until it lies within ``tolerance_px`` of the centre
+        row; its height there plus its drop below the 'Mercedes' tip is the report's."""
+        res = self._sighting(vs, fp, t)
+        if isinstance(res, RowSighting):
+            e = -res.row_px
+            self.details["pixel_error"].append([res.stamp_s, e, res.alt_m])
+            if abs(e) <= self.tcfg.tolerance_px:
+                self._still_done(t, res, "measured (a still rotor: hub + blade length)")
+            elif self._servo_iter >= self.tcfg.servo_max_iterations:
+                self._still_done(t, None, f"the servoing did not reach the highest tip in {self._servo_iter} steps: "
+                                 "the climb's height")
+            else:
+                self._servo_step(res, vs, t, lam=self._still_lam)
+        elif res is None and self._step_timed_out(t, self.cfg.settle.step_timeout_s * self.tcfg.servo_max_iterations):
+            self._still_done(t, None, "the servoing timed out: the climb's height")
+        return None
+
+    def _still_done(self, t: float, high: RowSighting | None, reason: str) -> None:
+        """The report: with ``high`` (the highest tip within tolerance of the centre row) its height (the
+        altitude, the residual row at the climb's depth) plus its drop; else the climb's height stands."""
+        H_climb = self.estimate.height_m
+        if high is not None:
+            H_up = high.alt_m + high.row_px / self._still_lam
+            H = H_up + self._still_drop_m
+            self.details["still_rotor"].update(servo_iterations=self._servo_iter, servo_time_s=t - self._t_servo_s,
+                                               upper_tip_height_m=H_up, residual_px=-high.row_px)
+            self.estimate = dataclasses.replace(self.estimate, height_m=H,
+                                                top_ned_m=np.array([*self.estimate.top_ned_m[:2], -H]))
+            self._estimate_changed = True
+            self.details["blade_fit"].update(hub_height_m=H - self.details["blade_fit"]["blade_length_m"])
+            self._event("measurement", Severity.NOTICE, f"height {H:.2f} m: the highest tip {H_up:.2f} m (its row "
+                        f"{high.row_px:+.2f} px at {high.alt_m:.2f} m) + {self._still_drop_m:.2f} m below 'Mercedes'; "
+                        f"the climb's line gave {H_climb:.2f} m")
+        else:
+            self._measurements[-1] = dataclasses.replace(self._measurements[-1], used=True)
+            self._event("fallback", Severity.NOTICE, f"{reason} ({H_climb:.2f} m)")
+        self._enter("done", t)
+        self._finish(t, True, reason if high is not None else f"measured (a still rotor: {reason})", self.cfg.end)
 
     def _start_lambda(self, res: RowSighting, vs, t) -> None:
         """The approach stop's sighting is lambda's first point and the low row of eq. (4)."""
@@ -641,10 +732,12 @@ class TurbineMission(TowerMission):
             self._abort(t, "the lambda steps timed out")
         return None
 
-    def _servo_step(self, here: RowSighting, vs, t) -> None:
-        """Eq. (11): ``z_des = z_w + (y_p - v0) / lambda`` (bounded), from the tip's row at this pose."""
+    def _servo_step(self, here: RowSighting, vs, t, lam: float | None = None) -> None:
+        """Eq. (11): ``z_des = z_w + (y_p - v0) / lambda`` (bounded), from the tip's row at this pose; ``lam``:
+        lambda (px/m), default the lambda steps' estimate."""
         z = -here.alt_m
-        z_des = servo_setpoint_z(z, self.cam.cy - here.row_px, self.cam.cy, self.lam.lam, self.tcfg.servo_max_step_m)
+        lam = self.lam.lam if lam is None else lam
+        z_des = servo_setpoint_z(z, self.cam.cy - here.row_px, self.cam.cy, lam, self.tcfg.servo_max_step_m)
         goal = self._goal.pos_ned_m.copy()
         goal[2] += z_des - z
         if -goal[2] > self.cfg.safety.max_altitude_m:
@@ -679,7 +772,13 @@ class TurbineMission(TowerMission):
         """Height and depth from the tip's rows at the approach stop and the servo's end (eq. 4); then the final
         approach, the tip looked for where it projects."""
         low = self._low
-        H, x = height_and_depth_from_two_rows(low.alt_m, low.row_px, res.alt_m, res.row_px, self.cam.fx)
+        # eq. (4) over every sighting of the climb (the approach stop's, lambda's, the servoing's), a wrong one left
+        # out (a wrong tip at the approach stop made the two-row depth 6 % long once, and the stand-off 5 m short)
+        pe = np.array(self.details["pixel_error"], dtype=float)
+        H, x, n_rows = height_and_depth_from_rows(pe[:, 2], -pe[:, 1], self.cam.fy)
+        if not (math.isfinite(H) and math.isfinite(x)):
+            H, x = height_and_depth_from_two_rows(low.alt_m, low.row_px, res.alt_m, res.row_px, self.cam.fx)
+            n_rows = 2
         if not (math.isfinite(H) and math.isfinite(x) and H > 0.0 and x > 0.5):
             self._abort(t, f"height from the tip rows {low.row_px:.1f}/{res.row_px:.1f} px at "
                         f"{low.alt_m:.2f}/{res.alt_m:.2f} m is degenerate")
@@ -693,9 +792,10 @@ class TurbineMission(TowerMission):
         self._estimate_changed = True
         self._depth_sigma_m = depth_sigma_from_two_rows(x, res.alt_m - low.alt_m, self.cam.fy,
                                                         self.ekf.cfg.depth_row_sigma_px)
-        self._measurements.append(HeightMeasurement("servo", H, x, low, res, frames=2))
+        self._measurements.append(HeightMeasurement("servo", H, x, low, res, frames=n_rows))
         self._event("measurement", Severity.NOTICE, f"height {H:.2f} m (tip {res.row_px:+.2f} px at "
-                    f"{res.alt_m:.2f} m, {low.row_px:+.2f} px at {low.alt_m:.2f} m), depth {x:.2f} m; blade "
+                    f"{res.alt_m:.2f} m, {low.row_px:+.2f} px at {low.alt_m:.2f} m; {n_rows} of {len(pe)} sightings "
+                    f"on the rows' line), depth {x:.2f} m; blade "
                     f"{blade_m:.2f} m, hub at {H - blade_m:.2f} m")
         self._enter("final_approach", t, f"height {H:.2f} m")
         # from here on the tip is looked for where it projects, on the 'Mercedes' frames: the camera moves
@@ -710,10 +810,10 @@ class TurbineMission(TowerMission):
     def _on_refine(self, vs, fp, t):
         """At the stand-off (below the tip, in front of the rotor): the tip's row there and ``refine_dz_m`` lower
         (the tip stays against the sky), two rows of eq. (4) at close range; where it agrees with the servoing's
-        within ``refine_agree_m``, the report's height is the two weighted by the inverse square of their depths
-        (else the servoing's stands: measured once, a wrong tip 9.7 px low gave -1.75 m where the servoing had
-        +0.11 m). The EKF keeps
-        updating on the 'Mercedes' frames."""
+        within ``refine_agree_m`` and its depth is the distance flown to within ``refine_depth_tol``, the report's
+        height is the two weighted by the inverse square of their depths (else the servoing's stands: measured
+        once, a wrong tip 9.7 px low gave -1.75 m where the servoing had +0.11 m; another, 6.5 px low, +0.59 m at a
+        depth 14 % long). The EKF keeps updating on the 'Mercedes' frames."""
         self._ekf_step(fp)
         if not self._settled(vs):
             if self._step_timed_out(t, self.cfg.settle.step_timeout_s * 3):
@@ -738,7 +838,11 @@ class TurbineMission(TowerMission):
         a, b = self._refine
         H, x = height_and_depth_from_two_rows(a.alt_m, a.row_px, b.alt_m, b.row_px, self.cam.fx)
         self._fuse_standoff_depth(vs, H, x, abs(b.alt_m - a.alt_m))
-        use = math.isfinite(H) and abs(H - self.estimate.height_m) <= self.tcfg.refine_agree_m
+        # the rows' depth must be the one the vehicle flew to: the distance to the measured tip's point
+        top = self.estimate.top_ned_m
+        x_flown = float(np.hypot(*(np.asarray(top[:2]) - vs.pose.pos_ned_m[:2])))
+        depth_ok = math.isfinite(x) and abs(x / x_flown - 1.0) <= self.tcfg.refine_depth_tol
+        use = math.isfinite(H) and abs(H - self.estimate.height_m) <= self.tcfg.refine_agree_m and depth_ok
         self._measurements.append(HeightMeasurement("refine", H, x, a, b, used=use))
         if use:
             # each height's error grows with its range (a row error, an attitude error, times the depth): weights by
@@ -753,8 +857,8 @@ class TurbineMission(TowerMission):
             self.estimate = dataclasses.replace(self.estimate, height_m=H_rep)
             self._estimate_changed = True
         else:
-            self._event("fallback", Severity.NOTICE, f"the stand-off rows give {H:.2f} m: keeping "
-                        f"{self.estimate.height_m:.2f} m")
+            self._event("fallback", Severity.NOTICE, f"the stand-off rows give {H:.2f} m at {x:.2f} m (the vehicle "
+                        f"is {x_flown:.2f} m from the tip): keeping {self.estimate.height_m:.2f} m")
         self._enter("done", t)
         self._finish(t, True, "measured", self.cfg.end)
         return None

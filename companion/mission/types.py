@@ -42,6 +42,8 @@ class PerceptionMode(str, enum.Enum):
     #              (top_ned_m) and hub (hub_ned_m) project at the frame's pose
     STILL = "still"  # detector, and in the target's box a still rotor's hub, tips and blade length from its lines;
     #                  top_uv: the tip it would have with a blade straight up
+    STILL_TIP = "still_tip"  # no detector: a still rotor's highest tip, looked for where it (top_ned_m) projects,
+    #                          its blade running towards where the hub (hub_ned_m) projects
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ from companion.estimation.geometry import camera_from_world, level_pixels
 from companion.perception.edges import masked_canny, refine_top_row, to_gray, upper_contour_point
 from companion.perception.frame import CameraFrame
 from companion.perception.motion import MotionDetector
-from companion.perception.still_rotor import measure_still_rotor
+from companion.perception.still_rotor import measure_still_rotor, upper_tip_point
 from companion.perception.tracker import Tracker
 from configs.perception import PerceptionConfig
 
@@ -61,6 +61,17 @@ def apparent_size(det: Detection, cam: PinholeCamera) -> float:
     by ``1 / cos(theta)`` (its depth along the axis is the distance times ``cos(theta)``), so ``h cos(theta)``
     follows the object's height over its distance and the largest is the nearest of similar objects."""
     return det.h * math.cos(math.atan((det.u - cam.cx) / cam.fx))
+
+
+def horizon_row(cam: PinholeCamera, pose: Pose | None, margin_px: float = 2.0) -> float | None:
+    """The image row where the horizon ahead lies at the frame's attitude (a point 10 km out at the camera's
+    height), less ``margin_px``; below it the ground is the background. None without a pose."""
+    if pose is None:
+        return None
+    yaw = pose.yaw_rad
+    far = pose.pos_ned_m + 1.0e4 * np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    uv, front = cam.project(camera_from_world(far, pose.pos_ned_m, pose.R))
+    return float(uv[1]) - margin_px if bool(front) else None
 
 
 def horizon_band(cam: PinholeCamera, pcfg: PerceptionConfig) -> tuple[float, float]:
@@ -168,9 +179,13 @@ class PerceptionPipeline:
             dets = self._detect(frame)
             tgt = choose_target(dets, req, cam, pose)
             still = measure_still_rotor(gray, (tgt.u - 0.5 * tgt.w, tgt.v - 0.5 * tgt.h, tgt.u + 0.5 * tgt.w,
-                                               tgt.v + 0.5 * tgt.h)) if tgt is not None else None
+                                               tgt.v + 0.5 * tgt.h), sky_end_v=horizon_row(cam, pose)) \
+                if tgt is not None else None
             return FramePerception(frame.stamp_s, frame.seq, pose, tuple(dets), tgt,
                                    still.mercedes_tip_uv if still is not None else None, epoch=req.epoch, still=still)
+        if req.mode is PerceptionMode.STILL_TIP:
+            return FramePerception(frame.stamp_s, frame.seq, pose, top_uv=self._still_tip(gray, cam, pose, req),
+                                   epoch=req.epoch)
         if req.mode is PerceptionMode.TIP:
             return FramePerception(frame.stamp_s, frame.seq, pose, top_uv=self._projected_tip(gray, cam, pose, frame.stamp_s, req),
                                    epoch=req.epoch)
@@ -224,6 +239,19 @@ class PerceptionPipeline:
             top = blade_tip_point(gray, m.upper_tip(frame.stamp_s), (m.x_bc, m.y_bc))
         return FramePerception(frame.stamp_s, frame.seq, pose, tuple(dets), tgt, top, None, epoch=req.epoch,
                                motion=ms)
+
+    @staticmethod
+    def _still_tip(gray: np.ndarray, cam: PinholeCamera, pose: Pose | None,
+                   req: PerceptionRequest) -> tuple[float, float] | None:
+        """STILL_TIP: a still rotor's highest tip (:func:`~companion.perception.still_rotor.upper_tip_point`) where
+        it projects at the frame's pose; None without a pose."""
+        if pose is None or req.top_ned_m is None or req.hub_ned_m is None:
+            return None
+        (tip, hub), front = cam.project(camera_from_world(np.array([req.top_ned_m, req.hub_ned_m], float),
+                                                          pose.pos_ned_m, pose.R))
+        if not bool(np.all(front)):
+            return None
+        return upper_tip_point(gray, np.asarray(tip, float), np.asarray(hub, float))
 
     @staticmethod
     def _projected_tip(gray: np.ndarray, cam: PinholeCamera, pose: Pose | None, stamp_s: float,

@@ -45,6 +45,16 @@ class StillRotor:
     def mercedes_tip_uv(self) -> tuple[float, float]:
         return (self.hub_uv[0], self.hub_uv[1] - self.blade_px)
 
+    @property
+    def upper_tip_uv(self) -> tuple[float, float]:
+        """The highest tip (px)."""
+        return min(self.tips_uv, key=lambda uv: uv[1])
+
+    @property
+    def upper_drop_px(self) -> float:
+        """How far the highest tip lies below the 'Mercedes' tip: ``l (1 - cos beta_up)`` (px, >= 0)."""
+        return max(0.0, self.upper_tip_uv[1] - self.mercedes_tip_uv[1])
+
 
 @dataclass(frozen=True)
 class _Line:
@@ -147,13 +157,16 @@ def _intersection(lines: list[_Line]) -> np.ndarray | None:
 
 def _tips_around(pts: np.ndarray, hub: np.ndarray, window: tuple[int, int, int, int], min_blade_px: float,
                  n_blades: int = 3, min_apart_deg: float = 60.0, cut_deg: float = 5.0,
-                 tower_deg: float = 8.0, min_share: float = 0.55) -> list[np.ndarray]:
+                 tower_deg: float = 8.0, min_share: float = 0.55, mask: np.ndarray | None = None,
+                 min_solid: float = 0.7) -> list[np.ndarray]:
     """The blade tips about ``hub``: the object pixels' farthest reach per degree of direction is a profile with a
     spike for each blade; the ``n_blades`` highest spikes at least ``min_apart_deg`` apart, each tip at its
     farthest pixel, half a pixel further out (to its edge). Spikes within ``tower_deg`` of straight down are the
     tower's (a blade in front of it hides); one that ends at the window's edge (a blade cut by the horizon) is no tip
     and keeps only ``cut_deg`` about it from the others; one shorter than ``min_blade_px`` or than ``min_share`` of
-    the longest tip's reach is none either."""
+    the longest tip's reach is none either. With the window's ``mask``, a blade runs solid from the hub to its tip:
+    a spike whose straight path from the hub is object on less than ``min_solid`` of its length (something behind
+    the rotor that touches it in the image, another turbine's tower) is passed over."""
     rel = pts - hub
     r = np.hypot(rel[:, 0], rel[:, 1])
     deg = (np.degrees(np.arctan2(rel[:, 0], -rel[:, 1])) % 360.0).astype(int) % 360
@@ -169,6 +182,8 @@ def _tips_around(pts: np.ndarray, hub: np.ndarray, window: tuple[int, int, int, 
             continue
         i = int(np.flatnonzero(deg == b)[np.argmax(r[deg == b])])
         p = pts[i] + 0.5 * rel[i] / max(r[i], 1e-9)
+        if mask is not None and _solid(mask, (u0, v0), hub, p) < min_solid:
+            continue
         down = abs(int(b) - 180) < tower_deg  # the tower, and a blade in front of it hides
         if not down and u0 + 1.5 <= p[0] <= u1 - 2.5 and v0 + 1.5 <= p[1] <= v1 - 2.5:
             tips.append(p)
@@ -179,6 +194,20 @@ def _tips_around(pts: np.ndarray, hub: np.ndarray, window: tuple[int, int, int, 
     # spike is the nacelle's or the tower top's edge
     longest = max((float(np.hypot(*(p - hub))) for p in tips), default=0.0)
     return [p for p in tips if float(np.hypot(*(p - hub))) >= min_share * longest]
+
+
+def _solid(mask: np.ndarray, origin: tuple[int, int], a: np.ndarray, b: np.ndarray) -> float:
+    """The share of the straight path from ``a`` to ``b`` (its outer 85 %, past the hub's blob) along which the
+    window's mask (top-left pixel ``origin``) has an object pixel within one pixel."""
+    n = max(8, int(np.hypot(*(b - a))))
+    h, w = mask.shape
+    hit = 0
+    for f in np.linspace(0.15, 1.0, n, endpoint=False):
+        u, v = (a + f * (b - a)) - origin
+        i0, j0 = int(round(v)), int(round(u))
+        win = mask[max(0, i0 - 1):min(h, i0 + 2), max(0, j0 - 1):min(w, j0 + 2)]
+        hit += bool(win.size and win.any())
+    return hit / n
 
 
 def _connected_to(mask: np.ndarray, uv: np.ndarray) -> np.ndarray:
@@ -248,7 +277,7 @@ def measure_still_rotor(gray: np.ndarray, box_xyxy: tuple[float, float, float, f
     _, hub, group = best
     h_win, w_win = mask.shape
     tips = _tips_around(_connected_to(mask, hub - (u0, v0)) + (u0, v0), hub, (u0, v0, u0 + w_win, v0 + h_win),
-                        min_blade_px)
+                        min_blade_px, mask=mask)
     if len(tips) < 2:
         return None
     tips_a = np.array(tips)
@@ -291,3 +320,41 @@ def _blade_length(rel: np.ndarray) -> tuple[float, float] | None:
             k0 = int(np.flatnonzero(order == 0)[0])
             best = (res, ll, float(math.remainder(beta + m[k0], 2.0 * math.pi)))
     return None if best is None else (best[1], best[2])
+
+
+def upper_tip_point(gray: np.ndarray, tip_uv: np.ndarray, hub_uv: np.ndarray, search_px: float = 12.0,
+                    min_contrast: float = 3.0) -> tuple[float, float] | None:
+    """The highest tip of a still rotor near its predicted pixel ``tip_uv`` (its blade runs down from it towards
+    ``hub_uv``): in a window ``search_px`` about the prediction, the object pixels (as :func:`object_mask`) of the
+    structure that runs farthest towards the hub (the blade; specks do not; gaps of a pixel bridged); the tip is its topmost
+    pixel, half a pixel above (its edge), the column of that row's pixels. None where nothing of it is in the
+    window, or it reaches the window's top (the tip lies above it)."""
+    import cv2
+
+    g = np.asarray(gray)
+    if g.ndim != 2:
+        raise ValueError(f"expected a grey image, got shape {g.shape}")
+    tu, tv = float(tip_uv[0]), float(tip_uv[1])
+    if not (math.isfinite(tu) and math.isfinite(tv)):
+        return None
+    r = search_px
+    mask, u0, v0 = object_mask(g, (tu - r, tv - r, tu + r, tv + r), min_contrast, pad_px=0)
+    if mask.size == 0 or not mask.any():
+        return None
+    # parts one pixel apart join (a thin tip breaks up); the pixels themselves are the mask's
+    n, lab = cv2.connectedComponents(cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8)), connectivity=8)
+    d = np.asarray(hub_uv, float) - (tu, tv)
+    d /= max(float(np.hypot(*d)), 1e-9)
+    best = None
+    for k in range(1, n):
+        vs, us = np.nonzero((lab == k) & mask)
+        reach = float(np.max((us + u0 - tu) * d[0] + (vs + v0 - tv) * d[1]))  # how far towards the hub it runs
+        if best is None or reach > best[0]:
+            best = (reach, us, vs)
+    if best is None or best[0] < 0.5 * r:  # nothing runs from the window's middle towards the hub: no blade
+        return None
+    _, us, vs = best
+    top = int(vs.min())
+    if top == 0 and v0 > 0:
+        return None
+    return float(np.mean(us[vs == top]) + u0), float(top + v0 - 0.5)

@@ -88,7 +88,6 @@ turbine:                   # the wind turbine's steps (target: wind_turbine)
   still_sightings: 8         # ... at most this many sightings
   still_horizon_margin_px: 15.0  # ... stopping before the lowest tip comes this close above the level line
   still_blade_tol: 0.05      # ... frames whose blade length is 5 % off the first sighting's are left out
-  still_row_gate_px: 1.0     # ... sightings 1 px off the others' line are left out
   mercedes_window_deg: 8.0   # a frame this close to a blade straight up shows the tip (moved to straight up)
   lambda_step_m: 1.0         # eq. (9)-(10): lambda from 1 m steps until it holds for servo.lambda_m_steps steps
   lambda_max_steps: 6        # ... or this many steps: the servoing goes on with the estimate so far
@@ -100,4 +99,5 @@ turbine:                   # the wind turbine's steps (target: wind_turbine)
                              #   the blades; the 'Mercedes' tip can be half a blade higher, and needs sky above it)
   standoff_m: 40.0           # the final approach ends this far from the rotor's plane (horizontally) ...
   refine_agree_m: 0.75       # the stand-off's height is used only within this of the servoing's
+  refine_depth_tol: 0.05     # ... and where its depth is the distance flown to the tip within 5 %
   standoff_below_tip_m: 4.0  # ... and this far below the tip: the tip against the sky; the refinement descends

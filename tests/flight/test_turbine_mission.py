@@ -12,7 +12,7 @@ over a lossy MAVLink path (harness/lossy_link.py; the tower flights fly clean li
 
 The wind farm (configs/worlds/wind_farm.yaml): six turbines, four of them in view at the hover, the nearest still.
 The mission takes the nearest, finds nothing turning and measures the still rotor (hub and blade length in single
-frames, a climb while the whole rotor stays against the sky).
+frames, a climb while the whole rotor stays against the sky, the servoing onto its highest tip).
 """
 
 from __future__ import annotations
@@ -64,7 +64,7 @@ def test_wind_farm_takes_the_nearest_turbine_and_measures_its_still_rotor(tmp_pa
     """PX4, clean link. wt2 (still, 200 m, 3 deg right of the heading) is the nearest; wt1 (turning, 240 m, 42 deg
     left) has the taller box (its depth along the axis is 179 m): the nearest by apparent size is taken."""
     s = run_demo(DemoOptions(world="wind_farm", target="wind_turbine", autopilot="px4", log_dir=str(tmp_path / "logs"),
-                             timeout_s=300.0, height_tolerance_m=3.0))
+                             timeout_s=300.0, height_tolerance_m=1.0))
     print("\n" + readable(s))
     assert s.get("mission_success"), f"{s.get('reason') or s.get('error')} (logs {s.get('logs')})"
     assert "still rotor" in s["reason"]
@@ -72,11 +72,13 @@ def test_wind_farm_takes_the_nearest_turbine_and_measures_its_still_rotor(tmp_pa
     wt2 = next(t for t in world.turbines if t.name == "wt2")
     # the height scored is wt2's (the demo takes the world's turbine nearest the reported position)
     assert s["height_true_m"] == pytest.approx(wt2.hub_height_m + wt2.blade_length_m)
-    # two flights: +0.58 and -2.15 m from 159-164 m. The climb stops 70 m below the tip (the lowest blade must stay
-    # against the sky), so the height is the rows' line extrapolated that far: 1 % of lambda is 0.7 m of height
-    assert abs(s["height_error_m"]) <= 3.0
-    assert abs(s["depth_error_m"]) <= 0.03 * s["depth_true_m"]
     tb = s["turbine"]
+    # the climb's line alone (it stops 70 m below the tip, the lowest blade against the sky): +0.58, -2.15 and
+    # +0.77 m from 159-167 m (1 % of lambda is 0.7 m there); the servoing onto the highest tip then: -0.27 m. The
+    # attitude estimate's nose-up bias, 0.1-0.2 deg, is 0.3-0.6 m at 167 m
+    assert abs(s["height_error_m"]) <= 1.0
+    assert abs(tb["still_rotor"]["residual_px"]) <= 2.0
+    assert abs(s["depth_error_m"]) <= 0.03 * s["depth_true_m"]
     assert tb["blade_fit"]["omega_radps"] == 0.0
     assert tb["blade_fit"]["blade_length_m"] == pytest.approx(wt2.blade_length_m, rel=0.05)
     hub = np.array(tb["blade_fit"]["hub_ned_m"])

@@ -1,4 +1,4 @@
-"""A still rotor's hub, tips and blade length from single frames rendered by the SITL camera.
+"""A still rotor's hub, tips and blade length, and its highest tip, from single frames rendered by the SITL camera.
 
 The paper world's turbine (hub 50 m, blades 27.48 m) with its rotor stopped at three angles, seen from the
 approach stop's range (120-143 m) at two altitudes; the renderer's labels (the hub and the tips projected) and the
@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 import pytest
 
-from companion.perception.still_rotor import _blade_length, measure_still_rotor
+from companion.perception.still_rotor import _blade_length, measure_still_rotor, upper_tip_point
 from configs.camera import load_camera
 from configs.world import load_world
 from sitl.camera import pinhole
@@ -67,6 +67,29 @@ def test_a_blade_hidden_in_front_of_the_tower():
         assert np.hypot(*np.subtract(m.hub_uv, lab.turbine["hub_px"])) <= 2.0
         assert m.mercedes_tip_uv[1] == pytest.approx(tip[1], abs=2.0)
         assert m.blade_px == pytest.approx(hub[1] - tip[1], rel=0.06)
+
+
+def test_the_highest_tip_against_sky_horizon_and_ground():
+    """wind_farm.yaml's still wt2 (its highest tip 86.2 m up, 35 deg off straight up) from 164 m, the camera from
+    5 m up to 88 m: the tip against the sky, at the horizon (86 m) and below it; the prediction up to 6 px off."""
+    w = load_world("wind_farm")
+    wt = next(t for t in w.turbines if t.name == "wt2")
+    b = math.atan2(wt.hub_ned_m[1], wt.hub_ned_m[0])
+    with Renderer(w, CAM) as r:
+        for alt in (5.0, 45.0, 75.0, 86.0, 88.0):
+            pos = np.array([wt.hub_ned_m[0] - 164.4 * math.cos(b), wt.hub_ned_m[1] - 164.4 * math.sin(b), -alt])
+            f = r.render(pos, quat_from_euler(0.0, math.radians(0.15), b), 0.0)
+            lab = next(x for x in f.labels if x.name == "wt2")
+            gray = cv2.cvtColor(f.rgb, cv2.COLOR_RGB2GRAY)
+            tips = np.array(lab.turbine["blade_tips_px"])
+            up = tips[np.argmin(tips[:, 1])]
+            for off in ((0.0, 0.0), (4.0, -3.0), (-5.0, 4.0)):
+                got = upper_tip_point(gray, up + np.array(off), np.array(lab.turbine["hub_px"]))
+                assert got is not None, (alt, off)
+                assert got[1] == pytest.approx(up[1], abs=0.6), (alt, off)
+                assert got[0] == pytest.approx(up[0], abs=1.0), (alt, off)
+    sky = np.full((480, 640), 180, np.uint8)
+    assert upper_tip_point(sky, np.array([300.0, 100.0]), np.array([320.0, 160.0])) is None  # nothing there
 
 
 def test_blade_length_from_tips_known_answers():

@@ -57,6 +57,9 @@ class StillTurbineFlight(Flight):
             return FramePerception(pose.stamp_s, k, pose, epoch=req.epoch)
         uv, _ = CAM.project(c)
         uv = np.asarray(uv, float)
+        if req.mode is PerceptionMode.STILL_TIP:  # no detector: the highest tip, exactly
+            i = 1 + int(np.argmin(uv[1:4, 1]))
+            return FramePerception(pose.stamp_s, k, pose, top_uv=(float(uv[i, 0]), float(uv[i, 1])), epoch=req.epoch)
         u0, v0 = uv[:, 0].min(), max(uv[:, 1].min(), -0.5)
         u1, v1 = uv[:, 0].max(), min(uv[:, 1].max(), CAM.height - 0.5)
         if u1 < -0.5 or u0 > CAM.width - 0.5:
@@ -89,21 +92,29 @@ def test_a_still_rotor_is_measured_as_hub_plus_blade_length():
     assert rep.success, rep.reason
     assert "still rotor" in rep.reason
     steps = fl.steps()
-    assert steps[steps.index("rotor"):] == ["rotor", "still_climb", "done"]
-    assert rep.estimate.height_m == pytest.approx(-HUB[2] + BLADE_M, abs=0.05)
-    x_true = math.hypot(*(HUB[:2] - fl.poses[-1][:2]))
-    assert rep.estimate.depth_m == pytest.approx(x_true, rel=0.002)
+    assert steps[steps.index("rotor"):] == ["rotor", "still_climb", "still_servo", "done"]
     tb = rep.turbine
     sr = tb["still_rotor"]
+    # the climb's line alone is exact here (0.00 px of noise); the report adds the highest tip's drop below
+    # 'Mercedes' measured at the climb's end, 88 m below that tip: the camera's 2 deg off the rotor's axis (it
+    # centres the box, not the hub) puts that tip 0.6 m nearer than the hub, its row 0.35 px off, 0.22 m
+    assert sr["climb_height_m"] == pytest.approx(-HUB[2] + BLADE_M, abs=0.01)
+    assert rep.estimate.height_m == pytest.approx(-HUB[2] + BLADE_M, abs=0.3)
+    x_true = math.hypot(*(HUB[:2] - fl.poses[-1][:2]))
+    assert rep.estimate.depth_m == pytest.approx(x_true, rel=0.002)
     assert sr["tips_seen"] == 3 and tb["blade_fit"]["omega_radps"] == 0.0
     assert tb["blade_fit"]["blade_length_m"] == pytest.approx(BLADE_M, rel=0.005)
-    assert tb["blade_fit"]["hub_height_m"] == pytest.approx(-HUB[2], abs=0.1)
+    assert tb["blade_fit"]["hub_height_m"] == pytest.approx(-HUB[2], abs=0.3)
     # the climb ends before its lowest tip comes within the margin above the level line: its last sighting's
     # lowest tip (the blade at 145 deg, 80 - 38 cos 35 deg = 48.9 m) still clears it
-    alt_end = -fl.poses[-1][2]
+    alt_end = -fl.poses[fl.first_step_in("still_servo") - 1][2]
     low_tip_m = -HUB[2] + BLADE_M * min(math.cos(BETA + k * 2.0 * math.pi / 3.0) for k in range(3))
     assert CAM.fy * (low_tip_m - alt_end) / x_true >= cfg.turbine.still_horizon_margin_px
     assert 3 <= sr["sightings"] <= cfg.turbine.still_sightings
+    # then the servoing onto the highest tip (80 + 38 cos 25 deg = 114.4 m): it ends there, the drop added
+    assert -fl.poses[-1][2] == pytest.approx(-HUB[2] + BLADE_M * math.cos(BETA), abs=1.0)
+    assert sr["drop_m"] == pytest.approx(BLADE_M * (1.0 - math.cos(BETA)), abs=0.25)
+    assert abs(sr["residual_px"]) <= cfg.turbine.tolerance_px
     # the blade fit was tried and found nothing turning before the still measurement
     assert any("the rotor is still" in e.detail for _, e in fl.events("measurement"))
     # never nearer the rotor's plane than the approach stop
