@@ -94,7 +94,8 @@ def _check_record(record: Path) -> None:
     assert seen.get("HEARTBEAT", 0) > 100 and seen.get("SET_POSITION_TARGET_LOCAL_NED", 0) > 100, seen
     truth = json.loads((record / "truth.json").read_text())
     pngs = make_report(record, record / "plots", truth)
-    assert len(pngs) == 3
+    assert [p.name for p in pngs] == ["climb_row_error.png", "trajectory_3d.png", "ekf_vs_depth.png",
+                                      "confidence.png", "tip_pixel_error.png"]  # the turbine's two say "no data"
     for p in pngs:
         img = cv2.imread(str(p))
         assert img is not None and img.shape[0] > 100 and img.shape[1] > 100, p
