@@ -303,6 +303,16 @@ class FaultFlight:
         with self.lst._lock:
             return [(s, p) for s, p, _ in self.lst.truth if s >= stamp_s]
 
+    def truth_around(self, stamp0: float, stamp1: float) -> list[tuple[float, np.ndarray]]:
+        """The true positions within [``stamp0``, ``stamp1``] and the one on each side of it: the truth comes with
+        the camera's frames (a frame period or more apart on a busy machine), so a window shorter than that may
+        hold none; the pair around it then still says where the vehicle was."""
+        with self.lst._lock:
+            tr = [(s, p) for s, p, _ in self.lst.truth]
+        before = [x for x in tr if x[0] < stamp0][-1:]
+        after = [x for x in tr if x[0] > stamp1][:1]
+        return before + [x for x in tr if stamp0 <= x[0] <= stamp1] + after
+
     def target_ned_m(self) -> np.ndarray:
         """The base of the world's first electric tower (the scorer reads the world file)."""
         t = next(t for t in self.world_file.targets if type(t).__name__ == "ElectricTower")
@@ -376,8 +386,10 @@ def freeze(ff: FaultFlight, seconds: float, link_lost_hold_s: float = 0.5, after
     held = np.array([s.pos_ned_m for s in in_pause if not s.moves and s.pos_ned_m is not None])
     first_hold = next((s.t for s in sent if len(held) and s.kind == "setpoint" and not s.moves
                        and s.pos_ned_m is not None and np.allclose(s.pos_ned_m, held[0], atol=1e-4)), math.nan)
-    # until the motion resumed: the SITL runs in real time again from the SIGCONT on
-    _, P = _positions(ff, stamp0, stamp0 + (first_move - t_cont if math.isfinite(first_move) else after_s))
+    # until the motion resumed: the SITL runs in real time again from the SIGCONT on; the resume can come within
+    # one truth period of the stop (ArduPilot: 0.2 s of its clock), so the samples around the window count too
+    tr = ff.truth_around(stamp0, stamp0 + (first_move - t_cont if math.isfinite(first_move) else after_s))
+    P = np.array([p for _, p in tr]).reshape(-1, 3)
     ev = _new_events(ff, n_ev)
     return {"seconds": seconds, "paused": any(e["kind"] == "fault" and e.get("fault") == "telemetry" for e in ev),
             "cleared": any(e["kind"] == "fault_cleared" and e.get("fault") == "telemetry" for e in ev),
