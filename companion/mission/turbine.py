@@ -279,14 +279,10 @@ class TurbineMission(TowerMission):
         if fp is not None and fp.top_uv is not None and fp.pose is not None and fp.stamp_s >= self._tips_since_s:
             got = self._tip_at_mercedes(fp)
             uv = got[:2] if got is not None else None
-            row = self._top_row(dataclasses.replace(fp, top_uv=uv)) if uv is not None else math.nan
-            if math.isfinite(row):
-                self._tips.append((fp.stamp_s, row, fp.pose.altitude_m))
-                self._tips_raw.append(uv)
-                self._tip_poses.append(fp.pose)
+            if uv is not None:
+                self._add_tip(dataclasses.replace(fp, top_uv=uv))
         if len(self._tips) >= self.tcfg.tip_frames:
-            a = np.array(self._tips)
-            return RowSighting(float(np.median(a[:, 0])), float(np.median(a[:, 2])), float(np.median(a[:, 1])))
+            return self._median_tip()
         if t - self._tips_since_s > self._tips_wait_s():
             return False
         return None
@@ -334,6 +330,22 @@ class TurbineMission(TowerMission):
 
     def _reset_tips(self) -> None:
         self._tips, self._tips_raw, self._tip_poses, self._tips_since_s = [], [], [], math.nan
+
+    def _add_tip(self, fp: FramePerception) -> bool:
+        """One frame's tip (``fp.top_uv``) into this sighting: its levelled row, the altitude, the pixel and the
+        pose; False where the row is not finite (nothing added)."""
+        row = self._top_row(fp)
+        if not math.isfinite(row):
+            return False
+        self._tips.append((fp.stamp_s, row, fp.pose.altitude_m))
+        self._tips_raw.append(fp.top_uv)
+        self._tip_poses.append(fp.pose)
+        return True
+
+    def _median_tip(self) -> RowSighting:
+        """This sighting's frames as one: the medians of their stamps, altitudes and rows."""
+        a = np.array(self._tips)
+        return RowSighting(float(np.median(a[:, 0])), float(np.median(a[:, 2])), float(np.median(a[:, 1])))
 
     def _sighting(self, vs, fp, t) -> RowSighting | bool | None:
         """One sighting (module docstring): the tip's RowSighting, None while collecting, False after a failure
@@ -388,11 +400,7 @@ class TurbineMission(TowerMission):
         if fp is not None and fp.still is not None and fp.pose is not None \
                 and fp.stamp_s >= max(self._tips_since_s, self._goal.settled_since_s) \
                 and (not math.isfinite(ref) or abs(fp.still.blade_px / ref - 1.0) <= self.tcfg.still_blade_tol):
-            row = self._top_row(fp)
-            if math.isfinite(row):
-                self._tips.append((fp.stamp_s, row, fp.pose.altitude_m))
-                self._tips_raw.append(fp.top_uv)
-                self._tip_poses.append(fp.pose)
+            if self._add_tip(fp):
                 self._still_obs.append(fp.still)
         if len(self._tips) >= self.tcfg.still_frames and not math.isfinite(ref):
             # the first sighting sets the blade's length: its frames must agree on it
@@ -405,8 +413,7 @@ class TurbineMission(TowerMission):
                 self._tip_poses = [self._tip_poses[i] for i in k]
                 self._still_obs = [self._still_obs[i] for i in k]
         if len(self._tips) >= self.tcfg.still_frames:
-            a = np.array(self._tips)
-            res = RowSighting(float(np.median(a[:, 0])), float(np.median(a[:, 2])), float(np.median(a[:, 1])))
+            res = self._median_tip()
             obs = self._still_obs
             self.blade_px = float(np.median([o.blade_px for o in obs]))
             if not math.isfinite(ref):
@@ -628,13 +635,10 @@ class TurbineMission(TowerMission):
             self._tips_since_s = t
         if fp is not None and fp.top_uv is not None and fp.pose is not None \
                 and fp.stamp_s >= max(self._tips_since_s, self._goal.settled_since_s):
-            row = self._top_row(fp)
-            if math.isfinite(row):
-                self._tips.append((fp.stamp_s, row, fp.pose.altitude_m))
+            self._add_tip(fp)
         if len(self._tips) >= self.tcfg.still_frames:
-            a = np.array(self._tips)
             self._tip_fails = 0
-            return RowSighting(float(np.median(a[:, 0])), float(np.median(a[:, 2])), float(np.median(a[:, 1])))
+            return self._median_tip()
         if t - self._tips_since_s > self.tcfg.still_timeout_s:
             self._tip_fails += 1
             self._event("fallback", Severity.NOTICE, f"{self.step_name}: the highest tip seen on {len(self._tips)} of "
