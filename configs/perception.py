@@ -118,12 +118,11 @@ class EkfConfig(Strict):
 
 
 class ServoConfig(Strict):
-    """Lambda estimation, eqs. (9)-(10), and the eq. (11) altitude step bound."""
+    """Lambda estimation, eqs. (9)-(10); the eq. (11) step's bound is the mission's ``turbine.servo_max_step_m``."""
 
     lambda_m_steps: int = Field(ge=1, le=100)
     lambda_rel_tol: float = Field(gt=0.0, le=1.0)
     min_dz_m: float = Field(gt=0.0, le=10.0)
-    max_step_m: float = Field(gt=0.0, le=50.0)
 
 
 class PerceptionConfig(Strict):

@@ -72,8 +72,7 @@ ekf:                         # eq. (12) process, eq. (4) measurement
   parallax_min_mps: 0.15     # parallax gate: camera speed across the ray below which updates leave the depth alone
   parallax_full_mps: 0.4     #   ... and above which the update is the plain EKF (linear in between)
 
-servo:                       # lambda, eqs. (9)-(10), and the servo step, eq. (11)
+servo:                       # lambda, eqs. (9)-(10) (the eq. 11 step's bound: the mission's turbine.servo_max_step_m)
   lambda_m_steps: 3          # m: consecutive non-zero altitude steps with a steady lambda
   lambda_rel_tol: 0.05       # "steady": |d lambda| <= this share of lambda
   min_dz_m: 0.2              # altitude differences below this are not a step
-  max_step_m: 5.0            # bound of one eq. (11) altitude setpoint step
