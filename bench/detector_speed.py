@@ -97,7 +97,8 @@ def detectors(weights: str | None, wh: tuple[int, int], backends: list[str], bas
     if wh == tuple(base.input_wh):
         return [Detector.load(weights, backend=b, **kw) for b in backends]
     pt = tmp / f"untrained_{wh[0]}x{wh[1]}.pt"
-    save_weights(pt, YoloDetector(base.spec), base.classes, wh, {"note": "untrained, timing only"})
+    save_weights(pt, YoloDetector(base.spec), base.classes, wh,
+                 {"note": "untrained, timing only", "resize": kw.get("resize", base._pre.resize)})
     out = []
     for b in backends:
         if b == "onnxruntime":

@@ -222,6 +222,7 @@ def train_detector(
         "val": metrics_last,
         "best_val_map50_95": best,
         "init": str(init) if init else None,
+        "resize": cfg.inference.resize,  # the letterbox the weights learnt: Detector.load warns when run with another
         "date_utc": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "params": count_params(final),
     }

@@ -1,6 +1,8 @@
 """Detector parts with known answers: CIoU, DFL, task-aligned assignment, NMS, letterbox, decode, metrics,
 weights checks and bad frames."""
 
+import logging
+
 import cv2
 import numpy as np
 import pytest
@@ -158,6 +160,20 @@ def test_weights_round_trip_and_wrong_architecture(tmp_path):
     torch.save({"state_dict": {}}, tmp_path / "noformat.pt")
     with pytest.raises(WeightsError, match="noformat.pt: wrong weights format"):
         load_weights(tmp_path / "noformat.pt")
+
+
+def test_load_warns_when_run_with_another_resize_than_trained(tmp_path, caplog):
+    m = YoloDetector(SMALL).eval()
+    lin, old = tmp_path / "lin.pt", tmp_path / "old.pt"
+    save_weights(lin, m, ["wind_turbine", "electric_tower"], (96, 64), {"resize": "linear"})
+    save_weights(old, m, ["wind_turbine", "electric_tower"], (96, 64), {})  # before the field: trained with area
+    with caplog.at_level(logging.WARNING, logger="companion.perception.detector.infer"):
+        Detector.load(lin, backend="torch", resize="linear")
+        Detector.load(old, backend="torch", resize="area")
+        assert not caplog.records
+        det = Detector.load(lin, backend="torch", resize="area")
+    assert det._pre.resize == "area"  # the caller's choice runs, with one warning naming the file and both resizes
+    assert len(caplog.records) == 1 and "lin.pt was trained with the linear" in caplog.text and "with area" in caplog.text
 
 
 def test_blank_and_corrupt_frames_give_no_detection(tmp_path):

@@ -1,5 +1,6 @@
 """The shipped detector on fixed rendered frames of the paper world: it finds the wind turbine and the electric
-tower with IoU >= 0.7 to the renderer's truth boxes, and returns eq. (1) boxes in image pixels."""
+tower with IoU >= 0.7 to the renderer's truth boxes, and returns eq. (1) boxes in image pixels; at the wind farm's
+hover, no box the mission would take (its detect.min_confidence) lies on nothing."""
 
 import math
 import os
@@ -70,3 +71,26 @@ def test_bgr_flag_and_empty_sky(frames):
     assert [(x.name, round(x.u, 3)) for x in a] == [(x.name, round(x.u, 3)) for x in b]
     sky = np.ascontiguousarray(rgb[:100])  # a strip of sky only
     assert all(d.confidence < 0.5 for d in det.detect(sky))
+
+
+def test_no_false_turbine_at_the_wind_farm_hover():
+    """wind_farm.yaml from its hover (5 m up, facing north): six turbines at 200-560 m, trees. Every turbine box at or
+    above the mission's min_confidence (0.4) must lie on a true turbine: at least half of it inside one's truth box
+    (not IoU: a far turbine's box narrower than its blades' reach is a true one). A candidate detector trained with
+    the bilinear letterbox gave a box over two turbines and the ground (0.51; 8 % of it on one), the largest in
+    view, and the mission flew to it."""
+    from configs.camera import load_camera
+    from configs.mission import load_mission
+    from configs.world import load_world
+    from sitl.camera.renderer import Renderer
+
+    with Renderer(load_world("wind_farm"), load_camera()) as r:
+        f = r.render(np.array([0.0, 0.0, -5.0]), _q_yaw(0.0), 0.0)
+    truth = np.array([lb.box_xyxy_px for lb in f.labels if lb.cls == "wind_turbine"])
+    min_conf = load_mission().detect.min_confidence
+    dets = [d for d in Detector.load().detect(f.rgb) if d.name == "wind_turbine" and d.confidence >= min_conf]
+    assert len(dets) >= 4  # wt1, wt2, wt4, wt6 at least (wt3 and wt5 are partly hidden)
+    b = np.array([d.xyxy() for d in dets])
+    wh = np.clip(np.minimum(b[:, None, 2:], truth[None, :, 2:]) - np.maximum(b[:, None, :2], truth[None, :, :2]), 0, None)
+    on = (wh[..., 0] * wh[..., 1]).max(axis=1) / ((b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1]))  # share inside a turbine
+    assert (on >= 0.5).all(), [(d.xyxy(), d.confidence, s) for d, s in zip(dets, on) if s < 0.5]

@@ -105,6 +105,12 @@ def load_weights(path: str | Path) -> tuple[YoloDetector, list[str], tuple[int, 
     return model, classes, input_wh, dict(ck.get("meta", {}))
 
 
+def trained_resize(meta: dict[str, Any]) -> str:
+    """The letterbox interpolation the weights were trained with (their ``meta["resize"]``; weights from before
+    that field was written were trained with ``"area"``)."""
+    return str(meta.get("resize", "area"))
+
+
 def grey_std(image: np.ndarray) -> float:
     """The standard deviation of all of an (H, W, 3) image's values (``image.std()``), by OpenCV's per-channel
     means and deviations on a contiguous copy: a quarter of NumPy's time on a strided view."""
@@ -174,6 +180,11 @@ class Detector:
             raise ValueError(f"unknown detector backend {backend!r}; one of {BACKENDS}")
         model, classes, input_wh, meta = load_weights(path)
         inf = cfg.inference
+        resize = overrides.get("resize", inf.resize)
+        trained = trained_resize(meta)
+        if resize != trained:
+            log.warning("detector: %s was trained with the %s letterbox resize, run here with %s (inference.resize):"
+                        " expect lower accuracy", path, trained, resize)
         kw = dict(conf_thres=inf.conf_thres, iou_thres=inf.iou_thres, max_det=inf.max_det, min_std=inf.min_std,
                   resize=inf.resize)
         kw.update(overrides)
@@ -187,7 +198,7 @@ class Detector:
             return False
         if image.shape[0] < 8 or image.shape[1] < 8 or image.dtype != np.uint8:
             return False
-        return grey_std(image[::4, ::4]) >= self.min_std
+        return grey_std(image[::8, ::8]) >= self.min_std  # 4800 samples of a 640x480 frame: 0.05 ms (0.16 at ::4)
 
     def network(self, x: np.ndarray) -> np.ndarray:
         """The network alone, by the backend in use: input (B, 3, H, W) float32 in [0, 1] -> raw head outputs
