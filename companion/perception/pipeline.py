@@ -5,8 +5,10 @@ frame with the mission's newest :class:`~companion.mission.types.PerceptionReque
 time a frame took is measured by the caller.
 
 Which one of several detections is the target (:func:`choose_target`): among detections of the requested class
-at or above the requested confidence, the one nearest ``prefer_uv`` (the target chosen before, so a second tower
-never steals the track); without it, the one whose bearing is nearest ``bearing_hint_rad`` (configured); without
+at or above the requested confidence, with ``prefer_uv`` (the target chosen before, so a second tower never steals
+the track) the largest by :func:`apparent_size` of the boxes over that pixel, or where none is, the one whose
+centre is nearest it (a turbine far behind the target, whose small box lies over the growing target's old centre,
+was taken once by the centre rule alone); without it, the one whose bearing is nearest ``bearing_hint_rad`` (configured); without
 either, the tallest box as seen on the centre column (:func:`apparent_size`: the nearest of similar objects; a
 box at the image's edge looks taller than it is), ties within a pixel by confidence.
 """
@@ -50,6 +52,9 @@ def choose_target(dets: list[Detection] | tuple[Detection, ...], req: Perception
         return None
     if req.prefer_uv is not None:
         pu, pv = req.prefer_uv
+        over = [d for d in cand if abs(d.u - pu) <= d.w / 2.0 and abs(d.v - pv) <= d.h / 2.0]
+        if over:  # boxes over the target's last pixel: the nearest object there (one behind it is smaller)
+            return max(over, key=lambda d: (round(apparent_size(d, cam)), d.confidence))
         return min(cand, key=lambda d: math.hypot(d.u - pu, d.v - pv))
     if req.bearing_hint_rad is not None and pose is not None:
         return min(cand, key=lambda d: abs(wrap_pi(bearing_of(d, pose, cam) - req.bearing_hint_rad)))

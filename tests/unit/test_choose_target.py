@@ -73,6 +73,20 @@ def test_prefer_uv_picks_the_nearest_pixel_over_bearing_and_size():
         (TOWER_A, TOWER_B), key=lambda d: math.hypot(d.u - TURBINE.u, d.v - TURBINE.v))
 
 
+def test_prefer_uv_keeps_the_near_target_over_a_far_one_behind_it():
+    """The wind farm's boxes at 80 m of the approach (rendered): wt2 (the target, 200 m off at the start) grows
+    upward, and wt5, 300 m behind it, has its small box around the target's old centre. The nearest centre alone
+    would take wt5; the boxes over that pixel give the larger, the near one."""
+    wt2 = Detection(301.0, 130.5, 140.0, 247.0, 0.93, 1, "wind_turbine")  # [231, 7, 371, 254] px
+    wt5 = Detection(287.5, 204.0, 41.0, 84.0, 0.69, 1, "wind_turbine")  # [267, 162, 308, 246] px
+    req = PerceptionRequest(PerceptionMode.TRACK, "wind_turbine", prefer_uv=(305.0, 200.0))
+    assert math.hypot(wt5.u - 305.0, wt5.v - 200.0) < math.hypot(wt2.u - 305.0, wt2.v - 200.0)
+    assert choose_target((wt5, wt2), req, CAM, None) is wt2
+    # over a pixel only the far one covers, the far one is the one looked at
+    req = PerceptionRequest(PerceptionMode.TRACK, "wind_turbine", prefer_uv=(290.0, 240.0))
+    assert choose_target((wt5, Detection(301.0, 120.0, 140.0, 200.0, 0.93, 1, "wind_turbine")), req, CAM, None) is wt5
+
+
 def test_bearing_hint_picks_the_nearest_world_bearing():
     pose = _pose(YAW)
     for hint, want in [(1.25, TOWER_B), (1.10, TOWER_B), (1.00, TOWER_A), (0.5, TOWER_A), (-2.0, TOWER_A)]:
