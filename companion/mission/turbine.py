@@ -99,8 +99,7 @@ class TurbineMission(TowerMission):
         self._still_obs: list = []  # the StillRotor of each frame of the current sighting
         self._still_rows: list[RowSighting] = []  # a still rotor's climb: one sighting per step
         self._still_ref_px = math.nan  # a still rotor: the blade's length in the first sighting (px)
-        self._still_lam = math.nan  # ... lambda (px/m) and depth (m) from the climb's line
-        self._still_depth_m = math.nan
+        self._still_lam = math.nan  # ... lambda (px/m) from the climb's line
         self._still_drop_m = 0.0  # ... how far the highest tip lies below the 'Mercedes' tip (m)
         self._tips: list[tuple[float, float, float]] = []  # (stamp, levelled row above centre, altitude)
         self._tips_raw: list[tuple[float, float]] = []
@@ -616,7 +615,7 @@ class TurbineMission(TowerMission):
         du = float(np.median([o.upper_tip_uv[0] - o.hub_uv[0] for o in obs])) * x / self.cam.fx
         yaw = self._tip_poses[len(self._tip_poses) // 2].yaw_rad
         up = self.hub_ned_m + np.array([-du * math.sin(yaw), du * math.cos(yaw), -(blade_m - drop_m)])
-        self._still_lam, self._still_drop_m, self._still_depth_m = lam, drop_m, x
+        self._still_lam, self._still_drop_m = lam, drop_m
         self.details["still_rotor"].update(climb_height_m=H, drop_m=drop_m)
         self._req = dataclasses.replace(self._req, top_ned_m=tuple(float(c) for c in up),
                                         hub_ned_m=tuple(float(c) for c in self.hub_ned_m))

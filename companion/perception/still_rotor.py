@@ -199,15 +199,15 @@ def _tips_around(pts: np.ndarray, hub: np.ndarray, window: tuple[int, int, int, 
 def _solid(mask: np.ndarray, origin: tuple[int, int], a: np.ndarray, b: np.ndarray) -> float:
     """The share of the straight path from ``a`` to ``b`` (its outer 85 %, past the hub's blob) along which the
     window's mask (top-left pixel ``origin``) has an object pixel within one pixel."""
+    import cv2
+
     n = max(8, int(np.hypot(*(b - a))))
-    h, w = mask.shape
-    hit = 0
-    for f in np.linspace(0.15, 1.0, n, endpoint=False):
-        u, v = (a + f * (b - a)) - origin
-        i0, j0 = int(round(v)), int(round(u))
-        win = mask[max(0, i0 - 1):min(h, i0 + 2), max(0, j0 - 1):min(w, j0 + 2)]
-        hit += bool(win.size and win.any())
-    return hit / n
+    uv = a + np.linspace(0.15, 1.0, n, endpoint=False)[:, None] * (b - a) - origin
+    # the mask one pixel larger each way, each pixel set where an object pixel lies within one of it
+    near = cv2.dilate(np.pad(mask, 1).astype(np.uint8), np.ones((3, 3), np.uint8))
+    i, j = np.rint(uv[:, 1]).astype(int) + 1, np.rint(uv[:, 0]).astype(int) + 1
+    inside = (i >= 0) & (i < near.shape[0]) & (j >= 0) & (j < near.shape[1])
+    return int(np.count_nonzero(near[i[inside], j[inside]])) / n
 
 
 def _connected_to(mask: np.ndarray, uv: np.ndarray) -> np.ndarray:

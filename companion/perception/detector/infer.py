@@ -180,14 +180,13 @@ class Detector:
             raise ValueError(f"unknown detector backend {backend!r}; one of {BACKENDS}")
         model, classes, input_wh, meta = load_weights(path)
         inf = cfg.inference
-        resize = overrides.get("resize", inf.resize)
-        trained = trained_resize(meta)
-        if resize != trained:
-            log.warning("detector: %s was trained with the %s letterbox resize, run here with %s (inference.resize):"
-                        " expect lower accuracy", path, trained, resize)
         kw = dict(conf_thres=inf.conf_thres, iou_thres=inf.iou_thres, max_det=inf.max_det, min_std=inf.min_std,
                   resize=inf.resize)
         kw.update(overrides)
+        trained = trained_resize(meta)
+        if kw["resize"] != trained:
+            log.warning("detector: %s was trained with the %s letterbox resize, run here with %s (inference.resize):"
+                        " expect lower accuracy", path, trained, kw["resize"])
         det = cls(model, classes, input_wh, meta=meta, **kw)
         if backend == "onnxruntime":
             det.onnx = _open_onnx(det, Path(path), onnx_path, torch.get_num_threads() if threads is None else threads)
