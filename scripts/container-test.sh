@@ -2,7 +2,7 @@
 # Build the SITL and companion images with Podman and fly the tower mission across a user-defined network: the
 # SITL in one container, the companion in another, a Zenoh router in a third; scored on the host as the demo
 # scores it (python -m harness.score_flight). Needs root (rootful Podman), podman, runc and mmdebstrap:
-#   apt-get install mmdebstrap podman runc
+#   apt-get install mmdebstrap podman runc netavark aardvark-dns iptables
 #   bash scripts/container-test.sh            # exit 0: built, flown, within the demo's bounds
 # The base image is a Debian 12 minbase rootfs made with mmdebstrap from this machine's apt mirror and cached in
 # $UAV_CONTAINER_CACHE (default ~/.cache/uav-containers) between runs. pip inside a build sees this machine's CA
@@ -20,7 +20,7 @@ PY="$top/.venv/bin/python"
 say() { echo "container-test: $*" >&2; }
 
 for tool in podman mmdebstrap runc iptables-save; do
-  command -v "$tool" >/dev/null || { say "$tool not found: apt-get install mmdebstrap podman runc"; exit 2; }
+  command -v "$tool" >/dev/null || { say "$tool not found: apt-get install mmdebstrap podman runc netavark aardvark-dns iptables"; exit 2; }
 done
 [ "$(id -u)" = 0 ] || { say "needs root (rootful Podman)"; exit 2; }
 [ -x "$PY" ] || { say "no .venv: run bash scripts/bootstrap.sh first (the host scores the flight)"; exit 2; }
@@ -48,7 +48,8 @@ mirror="${mirror:-http://deb.debian.org/debian}"
 mkdir -p "$cache"
 if [ ! -s "$cache/rootfs-bookworm.tar" ]; then
   say "making the base rootfs from $mirror"
-  mmdebstrap --quiet --variant=minbase bookworm "$cache/rootfs-bookworm.tar.part" "$mirror"
+  # --format: mmdebstrap takes the format from the name, and ".part" is none it knows (it would write a folder)
+  mmdebstrap --quiet --variant=minbase --format=tar bookworm "$cache/rootfs-bookworm.tar.part" "$mirror"
   mv "$cache/rootfs-bookworm.tar.part" "$cache/rootfs-bookworm.tar"
 fi
 if ! podman image exists localhost/uav-base:bookworm; then
