@@ -88,6 +88,37 @@ def time_detect(dets: list, img: np.ndarray, n: int, between=None, block: int = 
     return out
 
 
+STAGES = ("check", "pre", "network", "post")
+
+
+def time_stages(det, img: np.ndarray, n: int, between=None, block: int = 5) -> dict[str, float]:
+    """Median ms of each step of one ``detect`` call, timed inside the call's own sequence (the steps
+    ``Detector.detect`` runs: ``usable``, ``prepare``, ``network``, ``finish``), so each step pays the cold caches
+    and the thread wake-ups it meets in use; ``total`` is the median of their sums. ``between`` as in
+    :func:`time_detect`."""
+    ts: dict[str, list[float]] = {k: [] for k in (*STAGES, "total")}
+    shape = [img.shape[:2]]
+    for i in range(10 + n):
+        if between is not None and i > 10 and (i - 10) % block == 0:
+            between(block)
+        with torch.inference_mode():
+            t0 = time.perf_counter()
+            det.usable(img)
+            t1 = time.perf_counter()
+            x, maps = det.prepare([img])
+            t2 = time.perf_counter()
+            raw = det.network(x)
+            t3 = time.perf_counter()
+            det.finish(raw, maps, shape)
+            t4 = time.perf_counter()
+        if i >= 10:
+            for k, a, b in zip((*STAGES, "total"), (t0, t1, t2, t3, t0), (t1, t2, t3, t4, t4)):
+                ts[k].append((b - a) * 1e3)
+    if between is not None:
+        between(block)
+    return {k: float(np.median(v)) for k, v in ts.items()}
+
+
 def detectors(weights: str | None, wh: tuple[int, int], backends: list[str], base, tmp: Path, **kw) -> list:
     """One detector per backend at input size ``wh`` (the shipped weights at their size, else untrained ones);
     ``kw``: overrides of the detector config (``resize``)."""
@@ -98,7 +129,7 @@ def detectors(weights: str | None, wh: tuple[int, int], backends: list[str], bas
         return [Detector.load(weights, backend=b, **kw) for b in backends]
     pt = tmp / f"untrained_{wh[0]}x{wh[1]}.pt"
     save_weights(pt, YoloDetector(base.spec), base.classes, wh,
-                 {"note": "untrained, timing only", "resize": kw.get("resize", base._pre.resize)})
+                 {"note": "untrained, timing only", "resize": kw.get("resize", base.resize)})
     out = []
     for b in backends:
         if b == "onnxruntime":
@@ -210,7 +241,7 @@ def main() -> None:
             print(f"\n{threads} thread{'s' if threads > 1 else ''} (torch, ONNX Runtime intra-op, OpenCV)")
             print(f"{'input':>9} {'backend':>12} {'params':>8} {'GFLOPs':>7} {'median ms':>10} {'p90 ms':>7} {'net ms':>7} "
                   f"{'pre+post ms':>11} {'pre+post %':>10} {'dets':>5}")
-            shipped_rows = []
+            shipped_rows, stage_rows = [], []
             try:
                 for s in a.sizes.split(","):
                     w, h = (int(v) for v in s.split("x"))
@@ -229,6 +260,13 @@ def main() -> None:
                               f"{net:>7.2f} {rest:>11.2f} {100 * rest / med:>9.0f}% {n_det:>5}")
                         if shipped:
                             shipped_rows.append((det.backend, med))
+                            stage_rows.append((det.backend, time_stages(det, img, a.frames, between)))
+                for backend, st in stage_rows:
+                    pp = st["check"] + st["pre"] + st["post"]
+                    print(f"  inside the call, {backend} at {base.input_wh[0]}x{base.input_wh[1]}: "
+                          + ", ".join(f"{k} {st[k]:.2f}" for k in STAGES)
+                          + f" ms; total {st['total']:.2f} ms, check + letterbox + decode + NMS {pp:.2f} ms = "
+                          f"{100 * pp / st['total']:.0f} %")
                 if yolo is not None:
                     for sz in yolo.sizes:
                         t = {k: np.array(v) for k, v in yolo.times[sz].items()}
@@ -251,7 +289,8 @@ def main() -> None:
                   f"(80 classes), {yolo.boxes} boxes out in all; its net ms is predict()'s own 'inference' figure; "
                   f"{yolo.info['note']}")
     print("(FLOPs counted by torch.utils.flop_counter, multiply-add = 2 FLOPs, BN folded; pre+post = median total - "
-          "median network: letterbox, /255 and CHW, decode, NMS, boxes to the frame; "
+          "median network alone (run again on a warm input, so it also holds what the network pays only in the call: "
+          "cold caches, a second thread's wake-up); 'inside the call': each step timed in the call's own sequence; "
           "two one-class models, as the paper ran, would cost about twice the network time: one two-class model is shipped)")
 
 

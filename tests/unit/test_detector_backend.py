@@ -45,7 +45,7 @@ def reference_predict(det: Detector, img: np.ndarray) -> tuple[np.ndarray, int]:
     """The pre/post-processing before the fast path: letterbox, tensor, decode of every anchor, batched_nms, boxes
     to the frame. Returns the (K, 6) rows and how many (anchor, class) scores passed the threshold."""
     w, h = det.input_wh
-    lb, m = letterbox(img, w, h, det._pre.resize)
+    lb, m = letterbox(img, w, h, det.resize)
     x = torch.from_numpy(lb[None]).permute(0, 3, 1, 2).float().div_(255.0)
     with torch.inference_mode():
         boxes, probs = decode(det.model(x), det.spec, h, w, det._anchors)

@@ -172,7 +172,7 @@ def test_load_warns_when_run_with_another_resize_than_trained(tmp_path, caplog):
         Detector.load(old, backend="torch", resize="area")
         assert not caplog.records
         det = Detector.load(lin, backend="torch", resize="area")
-    assert det._pre.resize == "area"  # the caller's choice runs, with one warning naming the file and both resizes
+    assert det.resize == "area"  # the caller's choice runs, with one warning naming the file and both resizes
     assert len(caplog.records) == 1 and "lin.pt was trained with the linear" in caplog.text and "with area" in caplog.text
 
 

@@ -23,6 +23,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from companion.perception.detector.letterbox import LetterboxMap
 from companion.perception.detector.model import ConvBnAct, ModelSpec, YoloDetector, make_anchors
 from companion.perception.detector.prepost import Preprocessor, postprocess
 
@@ -146,8 +147,14 @@ class Detector:
         self.meta = meta or {}
         self.onnx = onnx
         self._anchors = make_anchors(input_wh[1], input_wh[0], self.spec.strides)
+        self._anchor_arrays = (self._anchors[0].numpy(), self._anchors[1].numpy())  # for postprocess
         self._pre = Preprocessor(*input_wh, resize=resize)
         self._lock = threading.Lock()  # the pre-processing buffers are shared between calls
+
+    @property
+    def resize(self) -> str:
+        """The letterbox interpolation this detector runs (``inference.resize``: ``"area"`` or ``"linear"``)."""
+        return self._pre.resize
 
     @property
     def backend(self) -> str:
@@ -192,7 +199,9 @@ class Detector:
             det.onnx = _open_onnx(det, Path(path), onnx_path, torch.get_num_threads() if threads is None else threads)
         return det
 
-    def _valid(self, image: Any) -> bool:
+    def usable(self, image: Any) -> bool:
+        """Whether :meth:`detect` runs the network on ``image``: (H, W, 3) uint8 of at least 8x8 pixels, not blank
+        (grey standard deviation at least ``min_std``); otherwise it returns []."""
         if not isinstance(image, np.ndarray) or image.ndim != 3 or image.shape[2] != 3:
             return False
         if image.shape[0] < 8 or image.shape[1] < 8 or image.dtype != np.uint8:
@@ -211,17 +220,27 @@ class Detector:
 
     @torch.inference_mode()
     def predict_raw(self, images_rgb: list[np.ndarray], bgr: bool = False) -> list[np.ndarray]:
-        """Batch inference: per image an (K, 6) array (x1, y1, x2, y2, confidence, class) in image pixels."""
+        """Batch inference: per image an (K, 6) array (x1, y1, x2, y2, confidence, class) in image pixels. The
+        three steps (:meth:`prepare`, :meth:`network`, :meth:`finish`) are what ``bench/detector_speed.py`` times."""
         with self._lock:
-            x, maps = self._pre(images_rgb, bgr)
+            x, maps = self.prepare(images_rgb, bgr)
             raw = self.network(x)
+        return self.finish(raw, maps, [im.shape[:2] for im in images_rgb])
+
+    def prepare(self, images_rgb: list[np.ndarray], bgr: bool = False) -> tuple[np.ndarray, list[LetterboxMap]]:
+        """Pre-processing: the letterboxed network input (B, 3, H, W) float32 in [0, 1] (a reused buffer) and each
+        image's letterbox map."""
+        return self._pre(images_rgb, bgr)
+
+    def finish(self, raw: np.ndarray, maps: list[LetterboxMap], shapes_hw: list[tuple[int, int]]) -> list[np.ndarray]:
+        """Post-processing: raw outputs (B, A, C) -> per image (K, 6) rows in image pixels (decode, NMS, the
+        letterbox undone, clipped to the image of shape (H, W))."""
         out = []
-        for b, m in enumerate(maps):
-            det = postprocess(raw[b], self._anchors, self.spec.reg_max, self.conf_thres, self.iou_thres, self.max_det)
+        for b, (m, (hh, ww)) in enumerate(zip(maps, shapes_hw)):
+            det = postprocess(raw[b], self._anchor_arrays, self.spec.reg_max, self.conf_thres, self.iou_thres, self.max_det)
             det = det.astype(np.float64)
             if len(det):
                 det[:, :4] = m.to_image(det[:, :4])
-                hh, ww = images_rgb[b].shape[:2]
                 det[:, [0, 2]] = det[:, [0, 2]].clip(0, ww)
                 det[:, [1, 3]] = det[:, [1, 3]].clip(0, hh)
             out.append(det)
@@ -229,7 +248,7 @@ class Detector:
 
     def detect(self, image: np.ndarray, bgr: bool = False) -> list[Detection]:
         """Detections in ``image`` (H, W, 3) uint8, highest confidence first; [] for blank/corrupt frames."""
-        if not self._valid(image):
+        if not self.usable(image):
             return []
         det = self.predict_raw([image], bgr=bgr)[0]
         res = []

@@ -5,9 +5,9 @@ buffer, then scaled to [0, 1] and transposed to (B, 3, H, W) once into a reused 
 swapped on that last copy (the area resize works per channel, so the result equals resizing the RGB frame).
 
 Post: the anchors whose class logit can pass ``conf_thres`` are found on the raw output first; only those are
-decoded (DFL expectation) and go through the class-aware greedy NMS. The arithmetic is that of
-:func:`model.decode` and :func:`nms.batched_nms` on the same values, so the result equals theirs on the whole
-output (:func:`postprocess` docstring).
+decoded (DFL expectation) and go through the class-aware greedy NMS, in NumPy. The arithmetic is that of
+:func:`model.decode` and :func:`nms.batched_nms`, so the result equals theirs on the whole output to float32
+rounding (:func:`postprocess` docstring).
 """
 
 from __future__ import annotations
@@ -16,10 +16,8 @@ import math
 
 import cv2
 import numpy as np
-import torch
 
 from companion.perception.detector.letterbox import PAD_VALUE, LetterboxMap, interpolation
-from companion.perception.detector.model import dfl_expect, dist2bbox
 
 # logit margin of the pre-selection: sigmoid's slope is at most 1/4, so 0.01 in logit is at most 0.0025 in score;
 # the exact ``score > conf_thres`` test follows on the selected anchors.
@@ -102,7 +100,7 @@ def _greedy_keep(iou_upper: np.ndarray, iou_thres: float) -> np.ndarray:
 
 def postprocess(
     raw: np.ndarray,
-    anchors: tuple[torch.Tensor, torch.Tensor],
+    anchors: tuple[np.ndarray, np.ndarray],
     reg_max: int,
     conf_thres: float,
     iou_thres: float,
@@ -111,31 +109,31 @@ def postprocess(
 ) -> np.ndarray:
     """One image's raw output (A, 4*reg_max + nc) float32 -> (K, 6) float32 rows (x1, y1, x2, y2, confidence,
     class) in input pixels, highest confidence first: what ``batched_nms(*decode(raw))`` gives, computed on the
-    anchors above ``conf_thres`` only. ``anchors``: :func:`model.make_anchors` (points (A, 2), strides (A, 1)).
+    anchors above ``conf_thres`` only. ``anchors``: :func:`model.make_anchors` as arrays (points (A, 2), strides
+    (A, 1) float32).
 
-    The class sigmoid, the DFL expectation, the top-k and the score sort stay torch's (same values, same order
-    of equal scores); the rest is the same float32 arithmetic in NumPy."""
+    NumPy float32 throughout (torch's dispatch cost more than the arithmetic on a few dozen rows, and more again
+    right after the network has filled the caches: 0.5 against 0.8 ms there): the sigmoid, the DFL softmax
+    expectation (:func:`model.dfl_expect`) and the box corners agree with torch's to float32 rounding; equal
+    scores keep their row-major order (a stable sort)."""
     r4 = 4 * reg_max
-    best = raw[:, r4]
-    for c in range(r4 + 1, raw.shape[1]):
-        best = np.maximum(best, raw[:, c])
+    best = raw[:, r4:].max(1)
     cand = np.flatnonzero(best > math.log(conf_thres / (1.0 - conf_thres)) - _LOGIT_MARGIN)
     if cand.size == 0:
         return np.zeros((0, 6), np.float32)
-    sub = torch.from_numpy(raw[cand])  # (K, 4R + nc): the few candidates
-    probs = sub[:, r4:].sigmoid().numpy()  # a strided slice, as in decode: the same values
-    idx, cls = np.nonzero(probs > np.float32(conf_thres))  # row-major, as torch's nonzero
+    sub = raw[cand]  # (K, 4R + nc): the few candidates
+    probs = np.float32(1.0) / (np.float32(1.0) + np.exp(-sub[:, r4:]))
+    idx, cls = np.nonzero(probs > np.float32(conf_thres))  # row-major
     if idx.size == 0:
         return np.zeros((0, 6), np.float32)
     sc = probs[idx, cls]
-    if sc.size > max_candidates:
-        top = torch.from_numpy(sc).topk(max_candidates).indices.numpy()
-        idx, cls, sc = idx[top], cls[top], sc[top]
-    pts, strides = anchors
-    ci = torch.from_numpy(cand)
-    boxes = dist2bbox(dfl_expect(sub[:, :r4], reg_max) * strides[ci], pts[ci]).numpy()[idx]
-    order = torch.from_numpy(sc).argsort(descending=True).numpy()
+    order = np.argsort(-sc, kind="stable")[:max_candidates]  # the top-k by score, highest first
+    idx, cls, sc = idx[order], cls[order], sc[order]
+    reg = sub[:, :r4].reshape(-1, 4, reg_max)
+    e = np.exp(reg - reg.max(-1, keepdims=True))
+    dist = (e @ np.arange(reg_max, dtype=np.float32)) / e.sum(-1) * anchors[1][cand]  # (K, 4) l, t, r, b in pixels
+    pts = anchors[0][cand]
+    boxes = np.concatenate((pts - dist[:, :2], pts + dist[:, 2:]), 1)[idx]
     clsf = cls.astype(np.float32)
-    shifted = (boxes + clsf[:, None] * np.float32(1e5))[order]  # class offset: one pass is class-aware
-    k = order[_greedy_keep(_iou_upper(shifted), iou_thres)][:max_det]
+    k = np.flatnonzero(_greedy_keep(_iou_upper(boxes + clsf[:, None] * np.float32(1e5)), iou_thres))[:max_det]
     return np.concatenate((boxes[k], sc[k, None], clsf[k, None]), 1)
