@@ -46,6 +46,8 @@ trap cleanup EXIT
 mirror="${UAV_DEBIAN_MIRROR:-$(sed -n 's/^URIs: *\(http[^ ]*debian\)$/\1/p' /etc/apt/sources.list.d/debian.sources 2>/dev/null | head -1)}"
 mirror="${mirror:-http://deb.debian.org/debian}"
 mkdir -p "$cache"
+# a folder of that name is what the script wrote before it told mmdebstrap the format: made again as a tar
+if [ -d "$cache/rootfs-bookworm.tar" ]; then rm -rf "$cache/rootfs-bookworm.tar"; fi
 if [ ! -s "$cache/rootfs-bookworm.tar" ]; then
   say "making the base rootfs from $mirror"
   # --format: mmdebstrap takes the format from the name, and ".part" is none it knows (it would write a folder)
